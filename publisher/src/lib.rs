@@ -1,0 +1,2 @@
+//! posegauge's pose producer: file replay at real-time pace, synthetic scenarios and the iceoryx2
+//! publisher. Filled by the live-pipeline issue; it depends only on `posegauge-shared`.

@@ -1,0 +1,260 @@
+//! Time as integer nanoseconds.
+//!
+//! Every stamp inside posegauge is an `i64` count of nanoseconds on the clock of its source
+//! (sensor time for poses, `CLOCK_MONOTONIC` for latency). Decimal seconds from text files are
+//! parsed straight into nanoseconds without going through `f64`, so `1403638158.1950969696`
+//! becomes `1403638158195096970` exactly (digits past the ninth decimal are rounded half to even,
+//! METRICS.md section 0). Seconds as `f64` appear only at the edges: printing and reports.
+
+/// Nanoseconds per second.
+pub const NANOS_PER_SEC: i64 = 1_000_000_000;
+
+/// Why a decimal-seconds token could not become nanoseconds.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum SecondsParseError {
+    /// The token is empty.
+    #[error("empty number")]
+    Empty,
+    /// The token is `nan`, `inf` or similar.
+    #[error("non-finite number")]
+    NonFinite,
+    /// The token is not a decimal number.
+    #[error("not a decimal number")]
+    Invalid,
+    /// The value does not fit in ±292 years of nanoseconds.
+    #[error("out of range for integer nanoseconds (±9.2e9 s)")]
+    OutOfRange,
+}
+
+/// Parses decimal seconds (`12`, `-0.5`, `1403638158.1950969696`, `1.4037e+09`) into integer
+/// nanoseconds, exactly, rounding digits past the ninth decimal half to even.
+pub fn parse_seconds_ns(token: &str) -> Result<i64, SecondsParseError> {
+    let b = token.as_bytes();
+    if b.is_empty() {
+        return Err(SecondsParseError::Empty);
+    }
+    let mut i = 0;
+    let negative = match b[0] {
+        b'-' => {
+            i += 1;
+            true
+        }
+        b'+' => {
+            i += 1;
+            false
+        }
+        _ => false,
+    };
+    let rest = &token[i..];
+    if rest.eq_ignore_ascii_case("nan") || rest.eq_ignore_ascii_case("inf") || rest.eq_ignore_ascii_case("infinity") {
+        return Err(SecondsParseError::NonFinite);
+    }
+    // Significant digits go into `mantissa` (at most 36 of them); later non-zero digits only
+    // matter for rounding and are remembered in `sticky`.
+    const MAX_DIGITS: u32 = 36;
+    let mut mantissa: i128 = 0;
+    let mut kept_digits = 0u32;
+    let mut dropped_int_digits: i64 = 0;
+    let mut frac_digits: i64 = 0;
+    let mut sticky = false;
+    let mut any_digit = false;
+    let mut seen_dot = false;
+    while i < b.len() {
+        let c = b[i];
+        if c.is_ascii_digit() {
+            any_digit = true;
+            let d = (c - b'0') as i128;
+            if kept_digits < MAX_DIGITS {
+                if mantissa != 0 || d != 0 {
+                    kept_digits += 1;
+                }
+                mantissa = mantissa * 10 + d;
+                if seen_dot {
+                    frac_digits += 1;
+                }
+            } else {
+                sticky |= d != 0;
+                if !seen_dot {
+                    dropped_int_digits += 1;
+                }
+            }
+        } else if c == b'.' && !seen_dot {
+            seen_dot = true;
+        } else {
+            break;
+        }
+        i += 1;
+    }
+    if !any_digit {
+        return Err(SecondsParseError::Invalid);
+    }
+    let mut exponent: i64 = 0;
+    if i < b.len() {
+        if b[i] != b'e' && b[i] != b'E' {
+            return Err(SecondsParseError::Invalid);
+        }
+        i += 1;
+        let exp_negative = match b.get(i) {
+            Some(b'-') => {
+                i += 1;
+                true
+            }
+            Some(b'+') => {
+                i += 1;
+                false
+            }
+            _ => false,
+        };
+        let start = i;
+        while i < b.len() && b[i].is_ascii_digit() {
+            exponent = (exponent * 10 + (b[i] - b'0') as i64).min(100_000);
+            i += 1;
+        }
+        if i == start || i != b.len() {
+            return Err(SecondsParseError::Invalid);
+        }
+        if exp_negative {
+            exponent = -exponent;
+        }
+    }
+    // value = mantissa · 10^(exponent + dropped_int_digits − frac_digits) seconds.
+    let shift = exponent + dropped_int_digits - frac_digits + 9;
+    let ns: i128 = if mantissa == 0 {
+        0
+    } else if shift >= 0 {
+        if shift > 30 {
+            return Err(SecondsParseError::OutOfRange);
+        }
+        mantissa.checked_mul(10i128.pow(shift as u32)).ok_or(SecondsParseError::OutOfRange)?
+    } else if -shift > 38 {
+        // Far below one nanosecond: rounds to zero (half to even: 0.5 ns → 0, anything less → 0).
+        0
+    } else {
+        let div = 10i128.pow((-shift) as u32);
+        let q = mantissa / div;
+        let r = mantissa % div;
+        let half = div / 2;
+        let round_up = r > half || (r == half && (sticky || q % 2 == 1));
+        q + i128::from(round_up)
+    };
+    let ns = if negative { -ns } else { ns };
+    i64::try_from(ns).map_err(|_| SecondsParseError::OutOfRange)
+}
+
+/// Nanoseconds as `f64` seconds, for printing and reports only.
+#[inline]
+pub fn ns_to_s(ns: i64) -> f64 {
+    // Split so that large epoch stamps keep their sub-microsecond digits.
+    (ns / NANOS_PER_SEC) as f64 + (ns % NANOS_PER_SEC) as f64 * 1e-9
+}
+
+/// `f64` seconds from a command-line option (`--max-dt 0.01`) as nanoseconds, rounded to nearest.
+/// Returns `None` for non-finite or out-of-range values.
+pub fn s_to_ns(seconds: f64) -> Option<i64> {
+    let ns = (seconds * 1e9).round();
+    (ns.is_finite() && ns.abs() < 9.2e18).then_some(ns as i64)
+}
+
+/// The `f64` seconds nearest to `ns / 10⁹`, correctly rounded (ties to even).
+///
+/// This is the value evo holds for a stamp written in decimal seconds with at most nine decimals
+/// (Python's `float()` rounds the decimal correctly, and that decimal is exactly `ns / 10⁹`).
+/// posegauge uses it where evo's results depend on `f64` arithmetic on stamps: the nearest-stamp
+/// association, whose ties and `max_dt` boundary evo resolves in floating point.
+pub fn evo_seconds(ns: i64) -> f64 {
+    const TWO_POW_53: u64 = 1 << 53;
+    let magnitude = ns.unsigned_abs();
+    let value = if magnitude < TWO_POW_53 {
+        // Both operands are exact, so one IEEE division rounds correctly.
+        magnitude as f64 / 1e9
+    } else {
+        // |value| ≥ 2^53 ns ≈ 9.0e6 s: every double there is m·2^e with e ≥ −29, so scaling by
+        // 2^32 makes candidates and target integers that fit in i128; pick the nearest candidate.
+        let target = (magnitude as i128) << 32;
+        let scaled = |c: f64| -> i128 {
+            let bits = c.to_bits();
+            let exp = ((bits >> 52) & 0x7ff) as i32 - 1075;
+            let mantissa = ((bits & ((1u64 << 52) - 1)) | (1u64 << 52)) as i128;
+            (mantissa << (exp + 32)) * 1_000_000_000
+        };
+        let guess = magnitude as f64 / 1e9;
+        let mut best = guess;
+        let mut best_err = (scaled(guess) - target).abs();
+        for candidate in [f64::from_bits(guess.to_bits() - 1), f64::from_bits(guess.to_bits() + 1)] {
+            let err = (scaled(candidate) - target).abs();
+            if err < best_err || (err == best_err && candidate.to_bits() % 2 == 0) {
+                best = candidate;
+                best_err = err;
+            }
+        }
+        best
+    };
+    if ns < 0 { -value } else { value }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn decimal_seconds_parse_exactly_into_nanoseconds() {
+        assert_eq!(parse_seconds_ns("1403638158.1950969696"), Ok(1_403_638_158_195_096_970));
+        assert_eq!(parse_seconds_ns("1.403715529112143517e+09"), Ok(1_403_715_529_112_143_517));
+        assert_eq!(parse_seconds_ns("0"), Ok(0));
+        assert_eq!(parse_seconds_ns("-0.5"), Ok(-500_000_000));
+        assert_eq!(parse_seconds_ns("1.037359e-01"), Ok(103_735_900));
+        assert_eq!(parse_seconds_ns("12"), Ok(12 * NANOS_PER_SEC));
+        assert_eq!(parse_seconds_ns(".25"), Ok(250_000_000));
+        assert_eq!(parse_seconds_ns("3."), Ok(3 * NANOS_PER_SEC));
+        assert_eq!(parse_seconds_ns("1e-9"), Ok(1));
+        assert_eq!(parse_seconds_ns("1E3"), Ok(1000 * NANOS_PER_SEC));
+    }
+
+    #[test]
+    fn digits_past_the_ninth_decimal_round_half_to_even() {
+        assert_eq!(parse_seconds_ns("0.0000000005"), Ok(0));
+        assert_eq!(parse_seconds_ns("0.0000000015"), Ok(2));
+        assert_eq!(parse_seconds_ns("0.0000000025"), Ok(2));
+        assert_eq!(parse_seconds_ns("0.00000000250001"), Ok(3));
+        assert_eq!(parse_seconds_ns("0.0000000024999"), Ok(2));
+        assert_eq!(parse_seconds_ns("-0.0000000015"), Ok(-2));
+        // Sticky digits beyond the kept mantissa still break the tie upwards.
+        assert_eq!(parse_seconds_ns("0.0000000025000000000000000000000000000000001"), Ok(3));
+    }
+
+    #[test]
+    fn malformed_and_non_finite_tokens_are_rejected() {
+        for bad in ["", "-", ".", "abc", "1.2.3", "1e", "1e+", "1x", "--1", "1e5x"] {
+            assert!(parse_seconds_ns(bad).is_err(), "{bad:?} should be rejected");
+        }
+        for nf in ["nan", "NaN", "inf", "-inf", "Infinity"] {
+            assert_eq!(parse_seconds_ns(nf), Err(SecondsParseError::NonFinite));
+        }
+        assert_eq!(parse_seconds_ns("1e30"), Err(SecondsParseError::OutOfRange));
+        assert_eq!(parse_seconds_ns("9300000000"), Err(SecondsParseError::OutOfRange));
+    }
+
+    #[test]
+    fn evo_seconds_equal_the_correctly_rounded_decimal() {
+        for token in
+            ["1311868226.31095", "1311868226.3093", "1403715529.112143517", "0.01", "-0.5", "1e-9", "9000000.123456789"]
+        {
+            let ns = parse_seconds_ns(token).unwrap();
+            assert_eq!(evo_seconds(ns), token.parse::<f64>().unwrap(), "{token}");
+        }
+        // Exhaustively around one epoch second: every ns maps to the double nearest its decimal.
+        let base = 1_311_868_226_000_000_000i64;
+        for k in (0..2_000_000).step_by(997) {
+            let ns = base + k;
+            let text = format!("{}.{:09}", ns / NANOS_PER_SEC, ns % NANOS_PER_SEC);
+            assert_eq!(evo_seconds(ns), text.parse::<f64>().unwrap(), "{text}");
+        }
+    }
+
+    #[test]
+    fn nanoseconds_print_back_as_seconds() {
+        assert_eq!(ns_to_s(1_500_000_000), 1.5);
+        assert_eq!(s_to_ns(0.01), Some(10_000_000));
+        assert_eq!(s_to_ns(f64::NAN), None);
+    }
+}
