@@ -1,0 +1,322 @@
+//! The batch evaluation behind `posegauge eval`: association, alignment, APE, RPE, drift,
+//! robustness and motion statistics of one estimate against one reference, into a [`Report`].
+
+use crate::align::{AlignError, AlignMethod, Alignment, UmeyamaSums, origin_alignment};
+use crate::associate::{AssociateError, Association, AssociationOptions, Unmatched, associate};
+use crate::drift::{KittiDrift, RpgLength, kitti_drift, rpg_relative_errors};
+use crate::relative::{PairError, PairOptions, ape_errors, pairs_from_delta, rpe_errors};
+use crate::report::*;
+use crate::robustness::{
+    KnotState, RobustnessAccumulator, RobustnessOptions, Thresholds, discrete_auc, f_score, knot_states,
+};
+use crate::stats::ErrorStats;
+use nalgebra::Isometry3;
+use posegauge_shared::se3::isometry_from_pose;
+use posegauge_shared::time::ns_to_s;
+use posegauge_shared::{Pose, Trajectory};
+
+/// Alignment applied before the robustness metric (`--robustness-align`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RobustnessAlign {
+    /// The estimate is already in the reference frame (SubT-MRS convention).
+    None,
+    /// `G = Q₀P₀⁻¹` from the first associated pair.
+    Origin,
+    /// The Umeyama SE(3) alignment of the association (batch only).
+    Se3,
+}
+
+/// Every option of `posegauge eval`.
+#[derive(Debug, Clone)]
+pub struct EvalOptions {
+    /// Time association.
+    pub association: AssociationOptions,
+    /// Alignment for APE/RPE.
+    pub align: AlignMethod,
+    /// Fit the alignment on the first N matched pairs only.
+    pub n_to_align: Option<usize>,
+    /// RPE pairs.
+    pub rpe: PairOptions,
+    /// Choose RPE pairs on the reference instead of the estimate.
+    pub pairs_from_reference: bool,
+    /// Robustness options.
+    pub robustness: RobustnessOptions,
+    /// Robustness alignment.
+    pub robustness_align: RobustnessAlign,
+    /// The authors' discrete threshold sum instead of the closed form.
+    pub thresholds: Option<Thresholds>,
+}
+
+/// Why an evaluation cannot produce a report.
+#[derive(Debug, thiserror::Error)]
+pub enum EvalError {
+    /// Association impossible.
+    #[error(transparent)]
+    Associate(#[from] AssociateError),
+    /// No pose matched.
+    #[error("no estimate pose matched the reference: {0}")]
+    NoMatches(String),
+    /// Alignment impossible.
+    #[error(transparent)]
+    Align(#[from] AlignError),
+    /// RPE pairs impossible.
+    #[error(transparent)]
+    Pairs(#[from] PairError),
+    /// The robustness metric has no reference velocity.
+    #[error(
+        "the reference has no valid velocity sample: it needs 4 consecutive valid knots (knot spacing {spacing_s} s, max gap {gap_s} s)"
+    )]
+    NoReferenceVelocity {
+        /// Knot spacing, s.
+        spacing_s: f64,
+        /// Max gap, s.
+        gap_s: f64,
+    },
+}
+
+/// Grid of the F-score curve in the report: τ = 0, 0.01, …, 1.0 (m/s or rad/s).
+pub const CURVE_STEPS: usize = 100;
+/// Step of the F-score curve grid.
+pub const CURVE_STEP: f64 = 0.01;
+
+fn explain_unmatched(u: &Unmatched, opts: &AssociationOptions) -> String {
+    format!(
+        "{} before the reference, {} after it, {} in reference gaps (max-dt {} s, max-gap {} s, t-offset {} s)",
+        u.before_reference,
+        u.after_reference,
+        u.reference_gap,
+        ns_to_s(opts.max_dt_ns),
+        ns_to_s(opts.max_gap_ns),
+        ns_to_s(opts.t_offset_ns)
+    )
+}
+
+/// Evaluates `est` against `reference`.
+pub fn evaluate(reference: &Trajectory, est: &Trajectory, opts: &EvalOptions) -> Result<Report, EvalError> {
+    let association = associate(reference, est, &opts.association)?;
+    if association.pairs.is_empty() {
+        return Err(EvalError::NoMatches(explain_unmatched(&association.unmatched, &opts.association)));
+    }
+    let alignment = fit_alignment(&association, opts)?;
+    let aligned: Vec<Pose> = association.pairs.iter().map(|p| alignment.alignment.apply(&p.est)).collect();
+    let refs: Vec<Pose> = association.pairs.iter().map(|p| p.reference).collect();
+
+    // APE.
+    let (mut ape_t, mut ape_r): (Vec<f64>, Vec<f64>) = refs.iter().zip(&aligned).map(|(q, p)| ape_errors(q, p)).unzip();
+    let ape = ApeSection {
+        translation_m: ErrorStats::from_errors(&mut ape_t),
+        rotation_deg: ErrorStats::from_errors(&mut ape_r),
+        translation_sse_closed_form: alignment.closed_form_sse,
+    };
+
+    // RPE.
+    let stamps: Option<Vec<i64>> = association.pairs.iter().map(|p| p.stamp_ns).collect();
+    let pair_source = if opts.pairs_from_reference { &refs } else { &aligned };
+    let ids = pairs_from_delta(pair_source, stamps.as_deref(), &opts.rpe)?;
+    let (mut rpe_t, mut rpe_r): (Vec<f64>, Vec<f64>) =
+        ids.iter().map(|&(i, j)| rpe_errors(&refs[i], &refs[j], &aligned[i], &aligned[j])).unzip();
+    let rpe = RpeSection {
+        delta: opts.rpe.delta,
+        delta_unit: opts.rpe.unit,
+        all_pairs: opts.rpe.all_pairs,
+        pairs_from: if opts.pairs_from_reference { "reference" } else { "estimate" },
+        translation_m: ErrorStats::from_errors(&mut rpe_t),
+        rotation_deg: ErrorStats::from_errors(&mut rpe_r),
+    };
+
+    let kitti: KittiDrift = kitti_drift(&refs, &aligned);
+    let rpg: Vec<RpgLength> = rpg_relative_errors(&refs, &aligned);
+
+    // Robustness and motion need stamps.
+    let (robustness, motion) = match (&reference.stamps_ns, &est.stamps_ns) {
+        (Some(rs), Some(es)) => {
+            let g = match opts.robustness_align {
+                RobustnessAlign::None => None,
+                RobustnessAlign::Origin => {
+                    let first = &association.pairs[0];
+                    Some(origin_alignment(&first.est, &first.reference))
+                }
+                RobustnessAlign::Se3 => Some(se3_of(&association, opts)?),
+            };
+            let est_poses: Vec<Isometry3<f64>> =
+                est.poses.iter().map(|p| isometry_from_pose(&g.map_or(*p, |g| g.apply(p)))).collect();
+            let ref_poses: Vec<Isometry3<f64>> = reference.poses.iter().map(isometry_from_pose).collect();
+            let est_shifted: Vec<i64> = es.iter().map(|&t| t.saturating_add(opts.association.t_offset_ns)).collect();
+            let ref_knots = knot_states(rs, &ref_poses, &opts.robustness);
+            let est_knots = knot_states(&est_shifted, &est_poses, &opts.robustness);
+            let robustness = robustness_section(&ref_knots, &est_knots, opts)?;
+            let motion =
+                MotionSection { reference: motion_of(reference, &ref_knots), estimate: motion_of(est, &est_knots) };
+            (Some(robustness), Some(motion))
+        }
+        _ => (None, None),
+    };
+
+    Ok(Report {
+        schema: SCHEMA,
+        association: AssociationSection {
+            method: opts.association.method,
+            max_dt_s: ns_to_s(opts.association.max_dt_ns),
+            max_gap_s: ns_to_s(opts.association.max_gap_ns),
+            t_offset_s: ns_to_s(opts.association.t_offset_ns),
+            reference_poses: reference.len() as u64,
+            estimate_poses: est.len() as u64,
+            matched: association.pairs.len() as u64,
+            unmatched: association.unmatched.total(),
+            unmatched_by_reason: association.unmatched,
+            walked: if association.walked_reference { "reference" } else { "estimate" },
+        },
+        alignment: alignment.alignment,
+        ape,
+        rpe,
+        kitti,
+        rpg,
+        robustness,
+        motion,
+        input: InputSection::of(reference, est),
+    })
+}
+
+struct FittedAlignment {
+    alignment: Alignment,
+    closed_form_sse: Option<f64>,
+}
+
+fn umeyama_sums(association: &Association, n: Option<usize>) -> UmeyamaSums {
+    let mut sums = UmeyamaSums::default();
+    let take = n.unwrap_or(usize::MAX);
+    for p in association.pairs.iter().take(take) {
+        sums.push(&p.est.translation, &p.reference.translation);
+    }
+    sums
+}
+
+fn se3_of(association: &Association, opts: &EvalOptions) -> Result<Alignment, EvalError> {
+    Ok(umeyama_sums(association, opts.n_to_align).solve(AlignMethod::Se3)?.alignment)
+}
+
+fn fit_alignment(association: &Association, opts: &EvalOptions) -> Result<FittedAlignment, EvalError> {
+    let first = &association.pairs[0];
+    Ok(match opts.align {
+        AlignMethod::None => {
+            FittedAlignment { alignment: Alignment::identity(AlignMethod::None), closed_form_sse: None }
+        }
+        AlignMethod::Origin => {
+            FittedAlignment { alignment: origin_alignment(&first.est, &first.reference), closed_form_sse: None }
+        }
+        method => {
+            let sums = umeyama_sums(association, opts.n_to_align);
+            let sol = sums.solve(method)?;
+            // The closed form describes the fitted pairs; it equals the APE SSE when all are fitted.
+            let all_fitted = sums.count() == association.pairs.len() as u64;
+            FittedAlignment { alignment: sol.alignment, closed_form_sse: all_fitted.then_some(sol.sse) }
+        }
+    })
+}
+
+fn robustness_section(
+    ref_knots: &[KnotState],
+    est_knots: &[KnotState],
+    opts: &EvalOptions,
+) -> Result<RobustnessSection, EvalError> {
+    let kappa = opts.robustness.kappa;
+    let mut acc = RobustnessAccumulator::default();
+    let (mut dv, mut dw) = (Vec::new(), Vec::new());
+    let (mut i, mut j) = (0, 0);
+    while i < ref_knots.len() || j < est_knots.len() {
+        match (ref_knots.get(i), est_knots.get(j)) {
+            (Some(r), Some(e)) if r.knot == e.knot => {
+                let (a, b) = acc.push_both(r, e, kappa);
+                dv.push(a);
+                dw.push(b);
+                i += 1;
+                j += 1;
+            }
+            (Some(r), Some(e)) if r.knot < e.knot => {
+                acc.push_reference_only();
+                i += 1;
+            }
+            (Some(_), None) => {
+                acc.push_reference_only();
+                i += 1;
+            }
+            _ => {
+                acc.push_estimate_only();
+                j += 1;
+            }
+        }
+    }
+    let Some((closed_p, closed_r)) = acc.value() else {
+        return Err(EvalError::NoReferenceVelocity {
+            spacing_s: ns_to_s(opts.robustness.knot_spacing_ns),
+            gap_s: ns_to_s(opts.robustness.knot_max_gap_ns),
+        });
+    };
+    dv.sort_unstable_by(f64::total_cmp);
+    dw.sort_unstable_by(f64::total_cmp);
+    let g = acc.reference_samples;
+    let (r_p, r_r) = match &opts.thresholds {
+        None => (closed_p, closed_r),
+        Some(th) => (discrete_auc(&dv, g, kappa, th), discrete_auc(&dw, g, kappa, th)),
+    };
+    let taus: Vec<f64> = (0..=CURVE_STEPS).map(|k| k as f64 * CURVE_STEP).collect();
+    let curve = Curve {
+        x: taus.iter().map(|t| (-kappa * t).exp()).collect(),
+        f_p: taus.iter().map(|&t| f_score(&dv, g, t)).collect(),
+        f_r: taus.iter().map(|&t| f_score(&dw, g, t)).collect(),
+        tau: taus,
+    };
+    Ok(RobustnessSection {
+        r_p,
+        r_r,
+        method: if opts.thresholds.is_some() { "discrete" } else { "closed_form" },
+        thresholds: opts.thresholds,
+        reference_samples: g,
+        estimate_samples: acc.matched_samples + acc.unverifiable_estimate_samples,
+        matched_samples: acc.matched_samples,
+        unverifiable_estimate_samples: acc.unverifiable_estimate_samples,
+        knot_spacing_s: ns_to_s(opts.robustness.knot_spacing_ns),
+        knot_max_gap_s: ns_to_s(opts.robustness.knot_max_gap_ns),
+        spline: opts.robustness.spline.into(),
+        angular_frame: opts.robustness.angular_frame,
+        align: opts.robustness_align,
+        kappa,
+        linear_error_m_per_s: ErrorStats::from_errors(&mut dv.clone()),
+        angular_error_rad_per_s: ErrorStats::from_errors(&mut dw.clone()),
+        curve,
+    })
+}
+
+fn percentile(sorted: &[f64], p: f64) -> Option<f64> {
+    // Linear interpolation between closest ranks (numpy's default).
+    if sorted.is_empty() {
+        return None;
+    }
+    let h = p / 100.0 * (sorted.len() - 1) as f64;
+    let lo = h.floor() as usize;
+    let hi = (lo + 1).min(sorted.len() - 1);
+    Some(sorted[lo] + (h - lo as f64) * (sorted[hi] - sorted[lo]))
+}
+
+fn motion_of(t: &Trajectory, knots: &[KnotState]) -> Motion {
+    let duration_s = t.stamps_ns.as_ref().and_then(|s| Some(ns_to_s(s.last()? - s.first()?))).unwrap_or(0.0);
+    let mut speed: Vec<f64> = knots.iter().map(|k| k.linear_velocity.norm()).collect();
+    let mut rate: Vec<f64> = knots.iter().map(|k| k.angular_velocity.norm().to_degrees()).collect();
+    let mut accel: Vec<f64> = knots.iter().map(|k| k.linear_acceleration.norm()).collect();
+    for v in [&mut speed, &mut rate, &mut accel] {
+        v.sort_unstable_by(f64::total_cmp);
+    }
+    Motion {
+        duration_s,
+        length_m: t.path_length_m(),
+        knots: knots.len() as u64,
+        max_speed_m_per_s: speed.last().copied(),
+        p95_speed_m_per_s: percentile(&speed, 95.0),
+        mean_speed_m_per_s: (!speed.is_empty()).then(|| speed.iter().sum::<f64>() / speed.len() as f64),
+        max_angular_rate_deg_per_s: rate.last().copied(),
+        p95_angular_rate_deg_per_s: percentile(&rate, 95.0),
+        max_acceleration_m_per_s2: accel.last().copied(),
+        p95_acceleration_m_per_s2: percentile(&accel, 95.0),
+    }
+}

@@ -1,0 +1,16 @@
+//! posegauge's evaluation engine: time association, alignment, APE/RPE as evo computes them,
+//! KITTI and rpg drift, the SubT-MRS robustness metric, motion statistics, and the report.
+//!
+//! Data path: two [`posegauge_shared::Trajectory`] → [`associate`] (matched pairs) →
+//! [`align`] (Umeyama from sufficient statistics) → [`relative`] (APE/RPE errors) and
+//! [`drift`] → [`stats`]; in parallel, each trajectory → [`robustness`] (knots → spline window →
+//! accumulator). [`eval::evaluate`] runs the whole batch into a [`report::Report`].
+
+pub mod align;
+pub mod associate;
+pub mod drift;
+pub mod eval;
+pub mod relative;
+pub mod report;
+pub mod robustness;
+pub mod stats;

@@ -1,0 +1,355 @@
+//! The evaluation report: the JSON schema `posegauge.report/1` (a contract scripts rely on) and
+//! its readable summary.
+
+use crate::align::Alignment;
+use crate::associate::{AssociationMethod, Unmatched};
+use crate::drift::{KittiDrift, RpgLength};
+use crate::eval::RobustnessAlign;
+use crate::relative::DeltaUnit;
+use crate::robustness::{AngularFrame, Thresholds};
+use crate::stats::ErrorStats;
+use posegauge_shared::Trajectory;
+use posegauge_shared::spline::SplineKind;
+use serde::Serialize;
+use std::fmt::Write as _;
+
+/// Schema name and version of the report.
+pub const SCHEMA: &str = "posegauge.report/1";
+
+/// The whole report.
+#[derive(Debug, Clone, Serialize)]
+pub struct Report {
+    /// Always [`SCHEMA`].
+    pub schema: &'static str,
+    /// Time association.
+    pub association: AssociationSection,
+    /// Alignment applied for APE and RPE.
+    pub alignment: Alignment,
+    /// Absolute pose error.
+    pub ape: ApeSection,
+    /// Relative pose error.
+    pub rpe: RpeSection,
+    /// KITTI segment drift.
+    pub kitti: KittiDrift,
+    /// rpg sub-trajectory relative errors.
+    pub rpg: Vec<RpgLength>,
+    /// SubT-MRS robustness (`null` without stamps).
+    pub robustness: Option<RobustnessSection>,
+    /// Motion statistics (`null` without stamps).
+    pub motion: Option<MotionSection>,
+    /// What the readers counted.
+    pub input: InputSection,
+}
+
+/// Association counts.
+#[derive(Debug, Clone, Serialize)]
+pub struct AssociationSection {
+    /// Method.
+    pub method: AssociationMethod,
+    /// Max |Δt|, s.
+    pub max_dt_s: f64,
+    /// Max bracket for interpolation, s.
+    pub max_gap_s: f64,
+    /// Offset added to estimate stamps, s.
+    pub t_offset_s: f64,
+    /// Reference poses read.
+    pub reference_poses: u64,
+    /// Estimate poses read.
+    pub estimate_poses: u64,
+    /// Matched pairs.
+    pub matched: u64,
+    /// Unmatched estimate poses.
+    pub unmatched: u64,
+    /// Unmatched estimate poses by reason.
+    pub unmatched_by_reason: Unmatched,
+    /// Which trajectory evo's rule walked (the shorter one).
+    pub walked: &'static str,
+}
+
+/// APE section.
+#[derive(Debug, Clone, Serialize)]
+pub struct ApeSection {
+    /// Translation error, m.
+    pub translation_m: Option<ErrorStats>,
+    /// Rotation error, deg.
+    pub rotation_deg: Option<ErrorStats>,
+    /// The aligned SSE from the alignment's sufficient statistics (equals `translation_m.sse` up
+    /// to rounding; what a bounded stream reports).
+    pub translation_sse_closed_form: Option<f64>,
+}
+
+/// RPE section.
+#[derive(Debug, Clone, Serialize)]
+pub struct RpeSection {
+    /// Delta.
+    pub delta: f64,
+    /// Unit of delta.
+    pub delta_unit: DeltaUnit,
+    /// Every start index.
+    pub all_pairs: bool,
+    /// Trajectory the pairs were chosen on.
+    pub pairs_from: &'static str,
+    /// Translation error, m.
+    pub translation_m: Option<ErrorStats>,
+    /// Rotation error, deg.
+    pub rotation_deg: Option<ErrorStats>,
+}
+
+/// The F-score curve against `x = exp(−κτ)`.
+#[derive(Debug, Clone, Serialize)]
+pub struct Curve {
+    /// Thresholds τ (m/s for `f_p`, rad/s for `f_r`).
+    pub tau: Vec<f64>,
+    /// `exp(−κτ)`.
+    pub x: Vec<f64>,
+    /// F-score of linear velocity errors.
+    pub f_p: Vec<f64>,
+    /// F-score of angular velocity errors.
+    pub f_r: Vec<f64>,
+}
+
+/// Spline name in the report.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SplineName {
+    /// Cumulative B-spline on SE(3).
+    Se3,
+    /// Separate R³ and SO(3) splines.
+    Split,
+}
+
+impl From<SplineKind> for SplineName {
+    fn from(k: SplineKind) -> Self {
+        match k {
+            SplineKind::Se3 => SplineName::Se3,
+            SplineKind::Split => SplineName::Split,
+        }
+    }
+}
+
+/// Robustness section.
+#[derive(Debug, Clone, Serialize)]
+pub struct RobustnessSection {
+    /// Linear robustness `R_p`.
+    pub r_p: f64,
+    /// Angular robustness `R_r`.
+    pub r_r: f64,
+    /// `closed_form` or `discrete`.
+    pub method: &'static str,
+    /// The discrete sweep, when used.
+    pub thresholds: Option<Thresholds>,
+    /// `|G|`.
+    pub reference_samples: u64,
+    /// Estimate knots with a valid velocity.
+    pub estimate_samples: u64,
+    /// `|E|`.
+    pub matched_samples: u64,
+    /// Estimate knots without a reference velocity.
+    pub unverifiable_estimate_samples: u64,
+    /// Knot spacing, s.
+    pub knot_spacing_s: f64,
+    /// Max bridged gap, s.
+    pub knot_max_gap_s: f64,
+    /// Spline kind.
+    pub spline: SplineName,
+    /// Angular velocity frame.
+    pub angular_frame: AngularFrame,
+    /// Robustness alignment.
+    pub align: RobustnessAlign,
+    /// κ.
+    pub kappa: f64,
+    /// Linear velocity errors over E, m/s.
+    pub linear_error_m_per_s: Option<ErrorStats>,
+    /// Angular velocity errors over E, rad/s.
+    pub angular_error_rad_per_s: Option<ErrorStats>,
+    /// F-score curve.
+    pub curve: Curve,
+}
+
+/// Motion statistics of one trajectory (from the spline at the knots).
+#[derive(Debug, Clone, Serialize)]
+pub struct Motion {
+    /// Last stamp − first stamp, s.
+    pub duration_s: f64,
+    /// Sum of distances between consecutive positions, m.
+    pub length_m: f64,
+    /// Knots with a valid spline state.
+    pub knots: u64,
+    /// Largest speed, m/s.
+    pub max_speed_m_per_s: Option<f64>,
+    /// 95th percentile speed, m/s.
+    pub p95_speed_m_per_s: Option<f64>,
+    /// Mean speed, m/s.
+    pub mean_speed_m_per_s: Option<f64>,
+    /// Largest angular rate, deg/s.
+    pub max_angular_rate_deg_per_s: Option<f64>,
+    /// 95th percentile angular rate, deg/s.
+    pub p95_angular_rate_deg_per_s: Option<f64>,
+    /// Largest linear acceleration, m/s².
+    pub max_acceleration_m_per_s2: Option<f64>,
+    /// 95th percentile linear acceleration, m/s².
+    pub p95_acceleration_m_per_s2: Option<f64>,
+}
+
+/// Motion of both trajectories.
+#[derive(Debug, Clone, Serialize)]
+pub struct MotionSection {
+    /// Reference.
+    pub reference: Motion,
+    /// Estimate.
+    pub estimate: Motion,
+}
+
+/// Reader counts of one file.
+#[derive(Debug, Clone, Serialize)]
+pub struct InputCounts {
+    /// Quaternions off unit norm by more than 1e-3.
+    pub quaternion_norm_warnings: u64,
+    /// Largest quaternion norm error.
+    pub max_quaternion_norm_error: f64,
+    /// Consecutive equal stamps, as `[line, line]`.
+    pub duplicate_stamps: Vec<(u64, u64)>,
+    /// Sorted on request.
+    pub sorted: bool,
+}
+
+/// Reader counts of both files.
+#[derive(Debug, Clone, Serialize)]
+pub struct InputSection {
+    /// Reference file.
+    pub reference: InputCounts,
+    /// Estimate file.
+    pub estimate: InputCounts,
+}
+
+impl InputSection {
+    /// From two trajectories.
+    pub fn of(reference: &Trajectory, est: &Trajectory) -> Self {
+        let c = |t: &Trajectory| InputCounts {
+            quaternion_norm_warnings: t.input.quaternion_norm_warnings,
+            max_quaternion_norm_error: t.input.max_quaternion_norm_error,
+            duplicate_stamps: t.input.duplicate_stamps.clone(),
+            sorted: t.input.sorted,
+        };
+        Self { reference: c(reference), estimate: c(est) }
+    }
+}
+
+fn stats_line(out: &mut String, name: &str, unit: &str, s: &Option<ErrorStats>) {
+    match s {
+        Some(s) => {
+            let _ = writeln!(
+                out,
+                "  {name:<16} rmse {:.6} {unit}  mean {:.6}  median {}  std {:.6}  min {:.6}  max {:.6}  (n = {})",
+                s.rmse,
+                s.mean,
+                s.median.map_or("-".to_string(), |m| format!("{m:.6}")),
+                s.std,
+                s.min,
+                s.max,
+                s.count
+            );
+        }
+        None => {
+            let _ = writeln!(out, "  {name:<16} no samples");
+        }
+    }
+}
+
+impl Report {
+    /// The readable summary printed on stdout.
+    pub fn summary(&self) -> String {
+        let mut o = String::new();
+        let a = &self.association;
+        let u = &a.unmatched_by_reason;
+        let _ = writeln!(
+            o,
+            "association  {:?}: {} reference poses, {} estimate poses, {} matched, {} unmatched",
+            a.method, a.reference_poses, a.estimate_poses, a.matched, a.unmatched
+        );
+        if a.unmatched > 0 {
+            let _ = writeln!(
+                o,
+                "             unmatched: {} before the reference, {} after it, {} in reference gaps, {} not nearest (max-dt {} s)",
+                u.before_reference, u.after_reference, u.reference_gap, u.not_nearest, a.max_dt_s
+            );
+        }
+        let al = &self.alignment;
+        let _ = writeln!(
+            o,
+            "alignment    {} on {} pairs: scale {:.9}, translation [{:.6}, {:.6}, {:.6}] m",
+            al.method.name(),
+            al.fitted_pairs,
+            al.scale,
+            al.translation.x,
+            al.translation.y,
+            al.translation.z
+        );
+        let _ = writeln!(o, "APE");
+        stats_line(&mut o, "translation", "m", &self.ape.translation_m);
+        stats_line(&mut o, "rotation", "deg", &self.ape.rotation_deg);
+        let r = &self.rpe;
+        let _ = writeln!(
+            o,
+            "RPE          delta {} {} ({}, pairs from the {})",
+            r.delta,
+            r.delta_unit.name(),
+            if r.all_pairs { "all pairs" } else { "consecutive" },
+            r.pairs_from
+        );
+        stats_line(&mut o, "translation", "m", &r.translation_m);
+        stats_line(&mut o, "rotation", "deg", &r.rotation_deg);
+        if let (Some(t), Some(rr)) = (self.kitti.t_err_percent, self.kitti.r_err_deg_per_m) {
+            let _ = writeln!(
+                o,
+                "KITTI drift  t_err {t:.4} %  r_err {rr:.6} deg/m over {} segments of 100-800 m",
+                self.kitti.segments
+            );
+        }
+        match &self.robustness {
+            Some(rb) => {
+                let _ = writeln!(
+                    o,
+                    "robustness   R_p {:.6}  R_r {:.6}  ({}, {:?} spline, {:?} angular velocity, knots every {} s; |G| {}, |E| {}, {} estimate knots unverifiable)",
+                    rb.r_p,
+                    rb.r_r,
+                    rb.method,
+                    rb.spline,
+                    rb.angular_frame,
+                    rb.knot_spacing_s,
+                    rb.reference_samples,
+                    rb.matched_samples,
+                    rb.unverifiable_estimate_samples
+                );
+            }
+            None => {
+                let _ = writeln!(o, "robustness   not computed: the files have no stamps");
+            }
+        }
+        if let Some(m) = &self.motion {
+            for (name, t) in [("reference", &m.reference), ("estimate", &m.estimate)] {
+                let _ = writeln!(
+                    o,
+                    "motion       {name:<9} {:.3} s, {:.3} m, max speed {} m/s, max angular rate {} deg/s",
+                    t.duration_s,
+                    t.length_m,
+                    t.max_speed_m_per_s.map_or("-".into(), |v| format!("{v:.3}")),
+                    t.max_angular_rate_deg_per_s.map_or("-".into(), |v| format!("{v:.1}"))
+                );
+            }
+        }
+        for (name, c) in [("reference", &self.input.reference), ("estimate", &self.input.estimate)] {
+            if c.quaternion_norm_warnings > 0 || !c.duplicate_stamps.is_empty() || c.sorted {
+                let _ = writeln!(
+                    o,
+                    "input        {name}: {} quaternions off unit norm by > 1e-3, {} duplicate stamps{}{}",
+                    c.quaternion_norm_warnings,
+                    c.duplicate_stamps.len(),
+                    c.duplicate_stamps.first().map_or(String::new(), |(a, b)| format!(" (first at lines {a} and {b})")),
+                    if c.sorted { ", sorted by stamp" } else { "" }
+                );
+            }
+        }
+        o
+    }
+}
