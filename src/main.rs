@@ -199,6 +199,12 @@ struct EvalArgs {
     /// Robustness: largest sample gap bridged by a control pose, seconds (inclusive).
     #[arg(long, value_name = "S", default_value = "0.3", value_parser = non_negative_seconds)]
     knot_max_gap: i64,
+    /// Also compute KITTI odometry segment drift (100…800 m of reference path).
+    #[arg(long)]
+    kitti: bool,
+    /// Also compute rpg_trajectory_evaluation sub-trajectory errors (10…50 % of the path).
+    #[arg(long)]
+    rpg: bool,
     /// Write the JSON report to FILE (`-` for stdout, which then gets no summary).
     #[arg(long, value_name = "FILE|-")]
     json: Option<PathBuf>,
@@ -256,6 +262,8 @@ impl EvalArgs {
                 RobustnessAlignArg::Se3 => RobustnessAlign::Se3,
             },
             thresholds: self.thresholds,
+            kitti: self.kitti,
+            rpg: self.rpg,
         }
     }
 }
@@ -283,8 +291,14 @@ fn run_eval(args: &EvalArgs) -> Result<(), Failure> {
         };
         read_trajectory(path, &opts).map_err(bad_input)
     };
-    let reference = read(&args.reference, args.ref_format)?;
-    let estimate = read(&args.estimate, args.est_format)?;
+    // The two files are independent: read them on two threads.
+    let (reference, estimate) = std::thread::scope(|s| {
+        let est = s.spawn(|| read(&args.estimate, args.est_format));
+        let reference = read(&args.reference, args.ref_format);
+        let est = est.join().unwrap_or_else(|_| Err(other(anyhow::anyhow!("the estimate reader panicked"))));
+        (reference, est)
+    });
+    let (reference, estimate) = (reference?, estimate?);
     let report = evaluate(&reference, &estimate, &args.options()).map_err(bad_input)?;
     let json_to_stdout = args.json.as_deref().is_some_and(|p| p.as_os_str() == "-");
     if !json_to_stdout {

@@ -110,6 +110,8 @@ fn every_evo_reference_row_is_reproduced_to_1e9_relative() {
             robustness: RobustnessOptions::default(),
             robustness_align: RobustnessAlign::None,
             thresholds: None,
+            kitti: false,
+            rpg: false,
         };
         let report =
             evaluate(&reference, &estimate, &opts).unwrap_or_else(|e| panic!("{} {}: {e}", row.pair, row.variant));

@@ -48,8 +48,8 @@ impl Default for AssociationOptions {
     }
 }
 
-/// One matched pair: the estimate pose and the reference pose it is compared with.
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// One matched pair: which estimate pose is compared with which reference pose.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct MatchedPair {
     /// Stamp of the pair (the estimate stamp plus offset; the walked trajectory's stamp for evo's
     /// reversed walk), nanoseconds; `None` for index association.
@@ -58,10 +58,6 @@ pub struct MatchedPair {
     pub est_index: usize,
     /// Index of the reference pose (the earlier bracket pose when interpolated).
     pub ref_index: usize,
-    /// Estimate pose.
-    pub est: Pose,
-    /// Reference pose (interpolated for `Interpolate`).
-    pub reference: Pose,
 }
 
 /// Why estimate poses found no reference pose, by reason.
@@ -90,6 +86,8 @@ impl Unmatched {
 pub struct Association {
     /// Matched pairs, in the order evo would list them.
     pub pairs: Vec<MatchedPair>,
+    /// The reference pose of each pair (interpolated for `Interpolate`), parallel to `pairs`.
+    pub reference_poses: Vec<Pose>,
     /// Unmatched estimate poses by reason.
     pub unmatched: Unmatched,
     /// True when evo's rule made posegauge walk the reference (the estimate had more poses).
@@ -134,16 +132,13 @@ fn associate_by_index(reference: &Trajectory, est: &Trajectory) -> Result<Associ
     if reference.len() != est.len() {
         return Err(AssociateError::LengthMismatch { reference: reference.len(), estimate: est.len() });
     }
-    let pairs = (0..est.len())
-        .map(|i| MatchedPair {
-            stamp_ns: None,
-            est_index: i,
-            ref_index: i,
-            est: est.poses[i],
-            reference: reference.poses[i],
-        })
-        .collect();
-    Ok(Association { pairs, unmatched: Unmatched::default(), walked_reference: false })
+    let pairs = (0..est.len()).map(|i| MatchedPair { stamp_ns: None, est_index: i, ref_index: i }).collect();
+    Ok(Association {
+        pairs,
+        reference_poses: reference.poses.clone(),
+        unmatched: Unmatched::default(),
+        walked_reference: false,
+    })
 }
 
 /// evo 1.38's `matching_time_indices` for one stamp: the index in the sorted `stamps` (seconds as
@@ -198,15 +193,13 @@ fn associate_nearest(
         // evo walks the estimate and searches the reference (shifted by −offset).
         let ref_s = seconds(ref_stamps, -offset);
         out.pairs.reserve(est.len());
+        out.reference_poses.reserve(est.len());
         for (i, &t) in est_stamps.iter().enumerate() {
             match nearest_index(&ref_s, evo_seconds(t), max_diff) {
-                Some(j) => out.pairs.push(MatchedPair {
-                    stamp_ns: Some(shifted(t)),
-                    est_index: i,
-                    ref_index: j,
-                    est: est.poses[i],
-                    reference: reference.poses[j],
-                }),
+                Some(j) => {
+                    out.pairs.push(MatchedPair { stamp_ns: Some(shifted(t)), est_index: i, ref_index: j });
+                    out.reference_poses.push(reference.poses[j]);
+                }
                 None => classify_unmatched(&mut out.unmatched, ref_stamps, shifted(t), opts.max_dt_ns),
             }
         }
@@ -218,13 +211,8 @@ fn associate_nearest(
         for (j, &t) in ref_stamps.iter().enumerate() {
             if let Some(i) = nearest_index(&est_s, evo_seconds(t), max_diff) {
                 used[i] = true;
-                out.pairs.push(MatchedPair {
-                    stamp_ns: Some(shifted(est_stamps[i])),
-                    est_index: i,
-                    ref_index: j,
-                    est: est.poses[i],
-                    reference: reference.poses[j],
-                });
+                out.pairs.push(MatchedPair { stamp_ns: Some(shifted(est_stamps[i])), est_index: i, ref_index: j });
+                out.reference_poses.push(reference.poses[j]);
             }
         }
         let ref_s = seconds(ref_stamps, 0.0);
@@ -250,16 +238,14 @@ fn associate_interpolated(
 ) -> Association {
     let mut out = Association::default();
     out.pairs.reserve(est.len());
+    out.reference_poses.reserve(est.len());
     for (i, &t) in est_stamps.iter().enumerate() {
         let t = t.saturating_add(opts.t_offset_ns);
         match interpolate_at(ref_stamps, &reference.poses, t, opts.max_gap_ns) {
-            Ok((j, pose)) => out.pairs.push(MatchedPair {
-                stamp_ns: Some(t),
-                est_index: i,
-                ref_index: j,
-                est: est.poses[i],
-                reference: pose,
-            }),
+            Ok((j, pose)) => {
+                out.pairs.push(MatchedPair { stamp_ns: Some(t), est_index: i, ref_index: j });
+                out.reference_poses.push(pose);
+            }
             Err(Bracket::Before) => out.unmatched.before_reference += 1,
             Err(Bracket::After) => out.unmatched.after_reference += 1,
             Err(Bracket::Gap) => out.unmatched.reference_gap += 1,
@@ -367,8 +353,8 @@ mod tests {
         let opts = AssociationOptions { method: AssociationMethod::Interpolate, max_gap_ns: 50, ..Default::default() };
         let a = associate(&reference, &est, &opts).unwrap();
         assert_eq!(a.pairs.len(), 2);
-        assert!((a.pairs[0].reference.translation.x - 5.0).abs() < 1e-12);
-        assert_eq!(a.pairs[1].reference.translation.x, 10.0);
+        assert!((a.reference_poses[0].translation.x - 5.0).abs() < 1e-12);
+        assert_eq!(a.reference_poses[1].translation.x, 10.0);
         assert_eq!(
             a.unmatched,
             Unmatched { before_reference: 1, after_reference: 1, reference_gap: 1, not_nearest: 0 }

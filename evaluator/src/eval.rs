@@ -10,7 +10,6 @@ use crate::robustness::{
     KnotState, RobustnessAccumulator, RobustnessOptions, Thresholds, discrete_auc, f_score, knot_states,
 };
 use crate::stats::ErrorStats;
-use nalgebra::Isometry3;
 use posegauge_shared::se3::isometry_from_pose;
 use posegauge_shared::time::ns_to_s;
 use posegauge_shared::{Pose, Trajectory};
@@ -46,6 +45,10 @@ pub struct EvalOptions {
     pub robustness_align: RobustnessAlign,
     /// The authors' discrete threshold sum instead of the closed form.
     pub thresholds: Option<Thresholds>,
+    /// Compute KITTI segment drift (100…800 m).
+    pub kitti: bool,
+    /// Compute rpg sub-trajectory relative errors (10…50 % of the path).
+    pub rpg: bool,
 }
 
 /// Why an evaluation cannot produce a report.
@@ -98,59 +101,23 @@ pub fn evaluate(reference: &Trajectory, est: &Trajectory, opts: &EvalOptions) ->
     if association.pairs.is_empty() {
         return Err(EvalError::NoMatches(explain_unmatched(&association.unmatched, &opts.association)));
     }
-    let alignment = fit_alignment(&association, opts)?;
-    let aligned: Vec<Pose> = association.pairs.iter().map(|p| alignment.alignment.apply(&p.est)).collect();
-    let refs: Vec<Pose> = association.pairs.iter().map(|p| p.reference).collect();
-
-    // APE.
-    let (mut ape_t, mut ape_r): (Vec<f64>, Vec<f64>) = refs.iter().zip(&aligned).map(|(q, p)| ape_errors(q, p)).unzip();
-    let ape = ApeSection {
-        translation_m: ErrorStats::from_errors(&mut ape_t),
-        rotation_deg: ErrorStats::from_errors(&mut ape_r),
-        translation_sse_closed_form: alignment.closed_form_sse,
+    let alignment = fit_alignment(&association, est, opts)?;
+    let refs = &association.reference_poses;
+    let robustness_alignment = match opts.robustness_align {
+        RobustnessAlign::None => None,
+        RobustnessAlign::Origin => Some(origin_alignment(&est.poses[association.pairs[0].est_index], &refs[0])),
+        RobustnessAlign::Se3 => Some(se3_of(&association, est, opts)?),
     };
-
-    // RPE.
-    let stamps: Option<Vec<i64>> = association.pairs.iter().map(|p| p.stamp_ns).collect();
-    let pair_source = if opts.pairs_from_reference { &refs } else { &aligned };
-    let ids = pairs_from_delta(pair_source, stamps.as_deref(), &opts.rpe)?;
-    let (mut rpe_t, mut rpe_r): (Vec<f64>, Vec<f64>) =
-        ids.iter().map(|&(i, j)| rpe_errors(&refs[i], &refs[j], &aligned[i], &aligned[j])).unzip();
-    let rpe = RpeSection {
-        delta: opts.rpe.delta,
-        delta_unit: opts.rpe.unit,
-        all_pairs: opts.rpe.all_pairs,
-        pairs_from: if opts.pairs_from_reference { "reference" } else { "estimate" },
-        translation_m: ErrorStats::from_errors(&mut rpe_t),
-        rotation_deg: ErrorStats::from_errors(&mut rpe_r),
-    };
-
-    let kitti: KittiDrift = kitti_drift(&refs, &aligned);
-    let rpg: Vec<RpgLength> = rpg_relative_errors(&refs, &aligned);
-
-    // Robustness and motion need stamps.
-    let (robustness, motion) = match (&reference.stamps_ns, &est.stamps_ns) {
-        (Some(rs), Some(es)) => {
-            let g = match opts.robustness_align {
-                RobustnessAlign::None => None,
-                RobustnessAlign::Origin => {
-                    let first = &association.pairs[0];
-                    Some(origin_alignment(&first.est, &first.reference))
-                }
-                RobustnessAlign::Se3 => Some(se3_of(&association, opts)?),
-            };
-            let est_poses: Vec<Isometry3<f64>> =
-                est.poses.iter().map(|p| isometry_from_pose(&g.map_or(*p, |g| g.apply(p)))).collect();
-            let ref_poses: Vec<Isometry3<f64>> = reference.poses.iter().map(isometry_from_pose).collect();
-            let est_shifted: Vec<i64> = es.iter().map(|&t| t.saturating_add(opts.association.t_offset_ns)).collect();
-            let ref_knots = knot_states(rs, &ref_poses, &opts.robustness);
-            let est_knots = knot_states(&est_shifted, &est_poses, &opts.robustness);
-            let robustness = robustness_section(&ref_knots, &est_knots, opts)?;
-            let motion =
-                MotionSection { reference: motion_of(reference, &ref_knots), estimate: motion_of(est, &est_knots) };
-            (Some(robustness), Some(motion))
-        }
-        _ => (None, None),
+    // Robustness and motion are independent of APE/RPE: they run on a second thread.
+    let (relative, spline) = std::thread::scope(|s| {
+        let spline = s.spawn(|| robustness_and_motion(reference, est, robustness_alignment.as_ref(), opts));
+        let relative = relative_metrics(&association, &alignment, est, opts);
+        (relative, spline.join())
+    });
+    let (ape, rpe, kitti, rpg) = relative?;
+    let (robustness, motion) = match spline {
+        Ok(result) => result?,
+        Err(panic) => std::panic::resume_unwind(panic),
     };
 
     Ok(Report {
@@ -178,35 +145,93 @@ pub fn evaluate(reference: &Trajectory, est: &Trajectory, opts: &EvalOptions) ->
     })
 }
 
+type RelativeSections = (ApeSection, RpeSection, Option<KittiDrift>, Option<Vec<RpgLength>>);
+
+/// APE, RPE and the optional drift metrics over the matched pairs.
+fn relative_metrics(
+    association: &Association,
+    alignment: &FittedAlignment,
+    est: &Trajectory,
+    opts: &EvalOptions,
+) -> Result<RelativeSections, EvalError> {
+    let refs = &association.reference_poses;
+    let aligned: Vec<Pose> =
+        association.pairs.iter().map(|p| alignment.alignment.apply(&est.poses[p.est_index])).collect();
+    let (mut ape_t, mut ape_r): (Vec<f64>, Vec<f64>) = refs.iter().zip(&aligned).map(|(q, p)| ape_errors(q, p)).unzip();
+    let ape = ApeSection {
+        translation_m: ErrorStats::from_errors(&mut ape_t),
+        rotation_deg: ErrorStats::from_errors(&mut ape_r),
+        translation_sse_closed_form: alignment.closed_form_sse,
+    };
+    let stamps: Option<Vec<i64>> = association.pairs.iter().map(|p| p.stamp_ns).collect();
+    let pair_source = if opts.pairs_from_reference { refs } else { &aligned };
+    let ids = pairs_from_delta(pair_source, stamps.as_deref(), &opts.rpe)?;
+    let (mut rpe_t, mut rpe_r): (Vec<f64>, Vec<f64>) =
+        ids.iter().map(|&(i, j)| rpe_errors(&refs[i], &refs[j], &aligned[i], &aligned[j])).unzip();
+    let rpe = RpeSection {
+        delta: opts.rpe.delta,
+        delta_unit: opts.rpe.unit,
+        all_pairs: opts.rpe.all_pairs,
+        pairs_from: if opts.pairs_from_reference { "reference" } else { "estimate" },
+        translation_m: ErrorStats::from_errors(&mut rpe_t),
+        rotation_deg: ErrorStats::from_errors(&mut rpe_r),
+    };
+    let kitti = opts.kitti.then(|| kitti_drift(refs, &aligned));
+    let rpg = opts.rpg.then(|| rpg_relative_errors(refs, &aligned));
+    Ok((ape, rpe, kitti, rpg))
+}
+
+/// Robustness and motion statistics; `None` for both when either file has no stamps.
+fn robustness_and_motion(
+    reference: &Trajectory,
+    est: &Trajectory,
+    g: Option<&Alignment>,
+    opts: &EvalOptions,
+) -> Result<(Option<RobustnessSection>, Option<MotionSection>), EvalError> {
+    let (Some(rs), Some(es)) = (&reference.stamps_ns, &est.stamps_ns) else { return Ok((None, None)) };
+    let est_poses = est.poses.iter().map(|p| isometry_from_pose(&g.map_or(*p, |g| g.apply(p))));
+    let ref_poses = reference.poses.iter().map(isometry_from_pose);
+    let est_shifted: Vec<i64> = es.iter().map(|&t| t.saturating_add(opts.association.t_offset_ns)).collect();
+    let ref_knots = knot_states(rs, ref_poses, &opts.robustness);
+    let est_knots = knot_states(&est_shifted, est_poses, &opts.robustness);
+    let robustness = robustness_section(&ref_knots, &est_knots, opts)?;
+    let motion = MotionSection { reference: motion_of(reference, &ref_knots), estimate: motion_of(est, &est_knots) };
+    Ok((Some(robustness), Some(motion)))
+}
+
 struct FittedAlignment {
     alignment: Alignment,
     closed_form_sse: Option<f64>,
 }
 
-fn umeyama_sums(association: &Association, n: Option<usize>) -> UmeyamaSums {
+fn umeyama_sums(association: &Association, est: &Trajectory, n: Option<usize>) -> UmeyamaSums {
     let mut sums = UmeyamaSums::default();
     let take = n.unwrap_or(usize::MAX);
-    for p in association.pairs.iter().take(take) {
-        sums.push(&p.est.translation, &p.reference.translation);
+    for (p, q) in association.pairs.iter().zip(&association.reference_poses).take(take) {
+        sums.push(&est.poses[p.est_index].translation, &q.translation);
     }
     sums
 }
 
-fn se3_of(association: &Association, opts: &EvalOptions) -> Result<Alignment, EvalError> {
-    Ok(umeyama_sums(association, opts.n_to_align).solve(AlignMethod::Se3)?.alignment)
+fn se3_of(association: &Association, est: &Trajectory, opts: &EvalOptions) -> Result<Alignment, EvalError> {
+    Ok(umeyama_sums(association, est, opts.n_to_align).solve(AlignMethod::Se3)?.alignment)
 }
 
-fn fit_alignment(association: &Association, opts: &EvalOptions) -> Result<FittedAlignment, EvalError> {
-    let first = &association.pairs[0];
+fn fit_alignment(
+    association: &Association,
+    est: &Trajectory,
+    opts: &EvalOptions,
+) -> Result<FittedAlignment, EvalError> {
+    let (first_est, first_ref) = (&est.poses[association.pairs[0].est_index], &association.reference_poses[0]);
     Ok(match opts.align {
         AlignMethod::None => {
             FittedAlignment { alignment: Alignment::identity(AlignMethod::None), closed_form_sse: None }
         }
         AlignMethod::Origin => {
-            FittedAlignment { alignment: origin_alignment(&first.est, &first.reference), closed_form_sse: None }
+            FittedAlignment { alignment: origin_alignment(first_est, first_ref), closed_form_sse: None }
         }
         method => {
-            let sums = umeyama_sums(association, opts.n_to_align);
+            let sums = umeyama_sums(association, est, opts.n_to_align);
             let sol = sums.solve(method)?;
             // The closed form describes the fitted pairs; it equals the APE SSE when all are fitted.
             let all_fitted = sums.count() == association.pairs.len() as u64;

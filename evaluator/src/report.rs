@@ -29,10 +29,10 @@ pub struct Report {
     pub ape: ApeSection,
     /// Relative pose error.
     pub rpe: RpeSection,
-    /// KITTI segment drift.
-    pub kitti: KittiDrift,
-    /// rpg sub-trajectory relative errors.
-    pub rpg: Vec<RpgLength>,
+    /// KITTI segment drift (`null` unless asked for).
+    pub kitti: Option<KittiDrift>,
+    /// rpg sub-trajectory relative errors (`null` unless asked for).
+    pub rpg: Option<Vec<RpgLength>>,
     /// SubT-MRS robustness (`null` without stamps).
     pub robustness: Option<RobustnessSection>,
     /// Motion statistics (`null` without stamps).
@@ -299,12 +299,28 @@ impl Report {
         );
         stats_line(&mut o, "translation", "m", &r.translation_m);
         stats_line(&mut o, "rotation", "deg", &r.rotation_deg);
-        if let (Some(t), Some(rr)) = (self.kitti.t_err_percent, self.kitti.r_err_deg_per_m) {
-            let _ = writeln!(
-                o,
-                "KITTI drift  t_err {t:.4} %  r_err {rr:.6} deg/m over {} segments of 100-800 m",
-                self.kitti.segments
-            );
+        if let Some(k) = &self.kitti {
+            match (k.t_err_percent, k.r_err_deg_per_m) {
+                (Some(t), Some(rr)) => {
+                    let _ = writeln!(
+                        o,
+                        "KITTI drift  t_err {t:.4} %  r_err {rr:.6} deg/m over {} segments of 100-800 m",
+                        k.segments
+                    );
+                }
+                _ => {
+                    let _ = writeln!(o, "KITTI drift  no segment: the reference path is shorter than 100 m");
+                }
+            }
+        }
+        for l in self.rpg.iter().flatten() {
+            if let (Some(t), Some(r)) = (&l.translation_percent, &l.rotation_deg) {
+                let _ = writeln!(
+                    o,
+                    "rpg {:>5} m   translation mean {:.4} %  rotation mean {:.4} deg  (n = {})",
+                    l.length_m, t.mean, r.mean, t.count
+                );
+            }
         }
         match &self.robustness {
             Some(rb) => {

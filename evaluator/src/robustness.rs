@@ -19,6 +19,7 @@ use nalgebra::{Isometry3, Vector3};
 use posegauge_shared::se3::interpolate;
 use posegauge_shared::spline::{SplineKind, SplineSegment};
 use serde::Serialize;
+use std::borrow::Borrow;
 
 /// Frame of the angular velocity compared (`--angular-frame`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
@@ -178,17 +179,22 @@ impl SplineWindow {
     }
 }
 
-/// Knot states of a whole trajectory (batch helper over [`KnotSampler`] and [`SplineWindow`]).
-pub fn knot_states(stamps_ns: &[i64], poses: &[Isometry3<f64>], opts: &RobustnessOptions) -> Vec<KnotState> {
+/// Knot states of a whole trajectory (batch helper over [`KnotSampler`] and [`SplineWindow`]):
+/// `poses` yields one pose per stamp (a slice of isometries or a converting iterator).
+pub fn knot_states<I>(stamps_ns: &[i64], poses: I, opts: &RobustnessOptions) -> Vec<KnotState>
+where
+    I: IntoIterator,
+    I::Item: Borrow<Isometry3<f64>>,
+{
     let mut sampler = KnotSampler::new(opts.knot_spacing_ns, opts.knot_max_gap_ns);
     let mut window = SplineWindow::new(opts.spline, opts.knot_spacing_ns, opts.angular_frame);
-    let mut out = Vec::with_capacity(
-        ((stamps_ns.last().unwrap_or(&0) - stamps_ns.first().unwrap_or(&0)) / opts.knot_spacing_ns.max(1)).max(0)
-            as usize
-            + 1,
-    );
+    let span = match (stamps_ns.first(), stamps_ns.last()) {
+        (Some(a), Some(b)) => (b.saturating_sub(*a) / opts.knot_spacing_ns.max(1)).clamp(0, 1 << 24) as usize + 1,
+        _ => 0,
+    };
+    let mut out = Vec::with_capacity(span);
     for (&t, p) in stamps_ns.iter().zip(poses) {
-        sampler.push(t, p, |j, c| out.extend(window.push(j, c)));
+        sampler.push(t, p.borrow(), |j, c| out.extend(window.push(j, c)));
     }
     out
 }

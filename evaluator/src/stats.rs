@@ -63,7 +63,7 @@ pub fn pairwise_sum(a: &[f64]) -> f64 {
 }
 
 impl ErrorStats {
-    /// Statistics of `errors` (which is reordered: the median needs a selection).
+    /// Statistics of `errors` (which is reordered: the median is found by selection).
     /// Returns `None` for an empty array.
     pub fn from_errors(errors: &mut [f64]) -> Option<ErrorStats> {
         let n = errors.len();
@@ -80,8 +80,15 @@ impl ErrorStats {
             min = min.min(e);
             max = max.max(e);
         }
-        errors.sort_unstable_by(f64::total_cmp);
-        let median = if n % 2 == 1 { errors[n / 2] } else { (errors[n / 2 - 1] + errors[n / 2]) / 2.0 };
+        // Selection, not a sort: O(n). For an even count the lower middle is the largest value
+        // left of the upper middle.
+        let (left, &mut upper, _) = errors.select_nth_unstable_by(n / 2, f64::total_cmp);
+        let median = if n % 2 == 1 {
+            upper
+        } else {
+            let lower = left.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+            (lower + upper) / 2.0
+        };
         Some(ErrorStats {
             rmse: (sse / n as f64).sqrt(),
             mean,
