@@ -155,10 +155,10 @@ struct EvalArgs {
     #[arg(long = "associate", value_enum, default_value = "nearest")]
     associate: AssociateArg,
     /// Largest |Δt| of a nearest pair, seconds.
-    #[arg(long, value_name = "S", default_value = "0.01", value_parser = non_negative_seconds)]
+    #[arg(long, value_name = "S", default_value = "0.01", value_parser = non_negative_seconds, allow_hyphen_values = true)]
     max_dt: i64,
     /// Largest reference bracket bridged by interpolation, seconds.
-    #[arg(long, value_name = "S", default_value = "0.1", value_parser = positive_seconds)]
+    #[arg(long, value_name = "S", default_value = "0.1", value_parser = positive_seconds, allow_hyphen_values = true)]
     max_gap: i64,
     /// Offset added to the estimate stamps, seconds.
     #[arg(long, value_name = "S", default_value = "0", value_parser = seconds, allow_hyphen_values = true)]
@@ -170,7 +170,7 @@ struct EvalArgs {
     #[arg(long, value_name = "N", value_parser = clap::value_parser!(u64).range(1..))]
     n_to_align: Option<u64>,
     /// RPE delta.
-    #[arg(long, value_name = "D", default_value = "1")]
+    #[arg(long, value_name = "D", default_value = "1", allow_hyphen_values = true)]
     delta: f64,
     /// Unit of the RPE delta.
     #[arg(long, value_enum, default_value = "frames")]
@@ -194,10 +194,10 @@ struct EvalArgs {
     #[arg(long, value_enum, default_value = "none")]
     robustness_align: RobustnessAlignArg,
     /// Robustness: knot spacing, seconds.
-    #[arg(long, value_name = "S", default_value = "0.1", value_parser = positive_seconds)]
+    #[arg(long, value_name = "S", default_value = "0.1", value_parser = positive_seconds, allow_hyphen_values = true)]
     knot_spacing: i64,
     /// Robustness: largest sample gap bridged by a control pose, seconds (inclusive).
-    #[arg(long, value_name = "S", default_value = "0.3", value_parser = non_negative_seconds)]
+    #[arg(long, value_name = "S", default_value = "0.3", value_parser = non_negative_seconds, allow_hyphen_values = true)]
     knot_max_gap: i64,
     /// Also compute KITTI odometry segment drift (100…800 m of reference path).
     #[arg(long)]
@@ -299,7 +299,9 @@ fn run_eval(args: &EvalArgs) -> Result<(), Failure> {
         (reference, est)
     });
     let (reference, estimate) = (reference?, estimate?);
-    let report = evaluate(&reference, &estimate, &args.options()).map_err(bad_input)?;
+    let report = evaluate(&reference, &estimate, &args.options())
+        .with_context(|| format!("evaluating {} against {}", args.estimate.display(), args.reference.display()))
+        .map_err(bad_input)?;
     let json_to_stdout = args.json.as_deref().is_some_and(|p| p.as_os_str() == "-");
     if !json_to_stdout {
         print!("{}", report.summary());

@@ -13,7 +13,7 @@
 
 use nalgebra::Isometry3;
 use posegauge_shared::se3::{interpolate, isometry_from_pose, pose_from_isometry};
-use posegauge_shared::time::evo_seconds;
+use posegauge_shared::time::ns_to_s;
 use posegauge_shared::{Pose, Trajectory};
 use serde::Serialize;
 
@@ -82,7 +82,7 @@ impl Unmatched {
 }
 
 /// Result of associating two trajectories.
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Clone)]
 pub struct Association {
     /// Matched pairs, in the order evo would list them.
     pub pairs: Vec<MatchedPair>,
@@ -92,6 +92,20 @@ pub struct Association {
     pub unmatched: Unmatched,
     /// True when evo's rule made posegauge walk the reference (the estimate had more poses).
     pub walked_reference: bool,
+    /// The method actually used (`Index` for files without stamps, whatever was asked).
+    pub method: AssociationMethod,
+}
+
+impl Association {
+    fn empty(method: AssociationMethod) -> Self {
+        Self {
+            pairs: Vec::new(),
+            reference_poses: Vec::new(),
+            unmatched: Unmatched::default(),
+            walked_reference: false,
+            method,
+        }
+    }
 }
 
 /// Why association is impossible.
@@ -138,6 +152,7 @@ fn associate_by_index(reference: &Trajectory, est: &Trajectory) -> Result<Associ
         reference_poses: reference.poses.clone(),
         unmatched: Unmatched::default(),
         walked_reference: false,
+        method: AssociationMethod::Index,
     })
 }
 
@@ -172,7 +187,7 @@ fn classify_unmatched(unmatched: &mut Unmatched, ref_stamps: &[i64], t: i64, tol
 }
 
 /// evo's nearest-time association. Its decisions (which stamp is nearer, and whether `|Δt| ≤
-/// max_dt`) are taken in evo's own `f64` arithmetic on seconds ([`evo_seconds`]), because real
+/// max_dt`) are taken in evo's own `f64` arithmetic on seconds ([`ns_to_s`]), because real
 /// data contain exact ties that evo's rounding resolves (fr2_desk_ORB pose 1797 sits exactly
 /// 1.65 ms from two ground-truth poses; evo pairs it with the later one), and posegauge promises
 /// evo's pairs. The offset goes on the longer trajectory's stamps, `+offset` for the estimate and
@@ -184,10 +199,10 @@ fn associate_nearest(
     est_stamps: &[i64],
     opts: &AssociationOptions,
 ) -> Association {
-    let mut out = Association::default();
-    let max_diff = evo_seconds(opts.max_dt_ns);
-    let offset = evo_seconds(opts.t_offset_ns);
-    let seconds = |stamps: &[i64], off: f64| -> Vec<f64> { stamps.iter().map(|&t| evo_seconds(t) + off).collect() };
+    let mut out = Association::empty(AssociationMethod::Nearest);
+    let max_diff = ns_to_s(opts.max_dt_ns);
+    let offset = ns_to_s(opts.t_offset_ns);
+    let seconds = |stamps: &[i64], off: f64| -> Vec<f64> { stamps.iter().map(|&t| ns_to_s(t) + off).collect() };
     let shifted = |t: i64| t.saturating_add(opts.t_offset_ns);
     if est.len() <= reference.len() {
         // evo walks the estimate and searches the reference (shifted by −offset).
@@ -195,7 +210,7 @@ fn associate_nearest(
         out.pairs.reserve(est.len());
         out.reference_poses.reserve(est.len());
         for (i, &t) in est_stamps.iter().enumerate() {
-            match nearest_index(&ref_s, evo_seconds(t), max_diff) {
+            match nearest_index(&ref_s, ns_to_s(t), max_diff) {
                 Some(j) => {
                     out.pairs.push(MatchedPair { stamp_ns: Some(shifted(t)), est_index: i, ref_index: j });
                     out.reference_poses.push(reference.poses[j]);
@@ -209,7 +224,7 @@ fn associate_nearest(
         let est_s = seconds(est_stamps, offset);
         let mut used = vec![false; est.len()];
         for (j, &t) in ref_stamps.iter().enumerate() {
-            if let Some(i) = nearest_index(&est_s, evo_seconds(t), max_diff) {
+            if let Some(i) = nearest_index(&est_s, ns_to_s(t), max_diff) {
                 used[i] = true;
                 out.pairs.push(MatchedPair { stamp_ns: Some(shifted(est_stamps[i])), est_index: i, ref_index: j });
                 out.reference_poses.push(reference.poses[j]);
@@ -236,7 +251,7 @@ fn associate_interpolated(
     est_stamps: &[i64],
     opts: &AssociationOptions,
 ) -> Association {
-    let mut out = Association::default();
+    let mut out = Association::empty(AssociationMethod::Interpolate);
     out.pairs.reserve(est.len());
     out.reference_poses.reserve(est.len());
     for (i, &t) in est_stamps.iter().enumerate() {

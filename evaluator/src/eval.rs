@@ -123,7 +123,7 @@ pub fn evaluate(reference: &Trajectory, est: &Trajectory, opts: &EvalOptions) ->
     Ok(Report {
         schema: SCHEMA,
         association: AssociationSection {
-            method: opts.association.method,
+            method: association.method,
             max_dt_s: ns_to_s(opts.association.max_dt_ns),
             max_gap_s: ns_to_s(opts.association.max_gap_ns),
             t_offset_s: ns_to_s(opts.association.t_offset_ns),

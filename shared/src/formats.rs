@@ -580,9 +580,13 @@ impl<R: BufRead> Iterator for RecordReader<R> {
 }
 
 fn open(path: &Path) -> Result<BufReader<File>, ReadError> {
-    File::open(path)
-        .map(|file| BufReader::with_capacity(READ_BUFFER_BYTES, file))
-        .map_err(|error| ReadError::new(path, None, None, ReadErrorKind::Open { error }))
+    let open_error = |error| ReadError::new(path, None, None, ReadErrorKind::Open { error });
+    let file = File::open(path).map_err(open_error)?;
+    // Linux opens a directory for reading; say so here rather than failing at "line 1".
+    if file.metadata().is_ok_and(|m| m.is_dir()) {
+        return Err(open_error(std::io::Error::new(std::io::ErrorKind::IsADirectory, "is a directory, not a file")));
+    }
+    Ok(BufReader::with_capacity(READ_BUFFER_BYTES, file))
 }
 
 /// Detects the format of the file at `path` from its first data line, see [`detect_format_from`].

@@ -141,13 +141,6 @@ pub fn parse_seconds_ns(token: &str) -> Result<i64, SecondsParseError> {
     i64::try_from(ns).map_err(|_| SecondsParseError::OutOfRange)
 }
 
-/// Nanoseconds as `f64` seconds, for printing and reports only.
-#[inline]
-pub fn ns_to_s(ns: i64) -> f64 {
-    // Split so that large epoch stamps keep their sub-microsecond digits.
-    (ns / NANOS_PER_SEC) as f64 + (ns % NANOS_PER_SEC) as f64 * 1e-9
-}
-
 /// `f64` seconds from a command-line option (`--max-dt 0.01`) as nanoseconds, rounded to nearest.
 /// Returns `None` for non-finite or out-of-range values.
 pub fn s_to_ns(seconds: f64) -> Option<i64> {
@@ -155,13 +148,12 @@ pub fn s_to_ns(seconds: f64) -> Option<i64> {
     (ns.is_finite() && ns.abs() < 9.2e18).then_some(ns as i64)
 }
 
-/// The `f64` seconds nearest to `ns / 10⁹`, correctly rounded (ties to even).
-///
-/// This is the value evo holds for a stamp written in decimal seconds with at most nine decimals
-/// (Python's `float()` rounds the decimal correctly, and that decimal is exactly `ns / 10⁹`).
-/// posegauge uses it where evo's results depend on `f64` arithmetic on stamps: the nearest-stamp
-/// association, whose ties and `max_dt` boundary evo resolves in floating point.
-pub fn evo_seconds(ns: i64) -> f64 {
+/// Nanoseconds as `f64` seconds: the double nearest to `ns / 10⁹`, correctly rounded (ties to
+/// even), so `300_000_000` prints as `0.3`. For printing and reports, and for the one place where
+/// evo's results depend on `f64` arithmetic on stamps (the nearest-stamp association, whose ties
+/// and `max_dt` boundary evo resolves in floating point): this is exactly the value evo holds for a
+/// stamp written with at most nine decimals, since Python's `float()` rounds the decimal correctly.
+pub fn ns_to_s(ns: i64) -> f64 {
     const TWO_POW_53: u64 = 1 << 53;
     let magnitude = ns.unsigned_abs();
     let value = if magnitude < TWO_POW_53 {
@@ -235,25 +227,27 @@ mod tests {
     }
 
     #[test]
-    fn evo_seconds_equal_the_correctly_rounded_decimal() {
+    fn seconds_from_nanoseconds_equal_the_correctly_rounded_decimal() {
         for token in
             ["1311868226.31095", "1311868226.3093", "1403715529.112143517", "0.01", "-0.5", "1e-9", "9000000.123456789"]
         {
             let ns = parse_seconds_ns(token).unwrap();
-            assert_eq!(evo_seconds(ns), token.parse::<f64>().unwrap(), "{token}");
+            assert_eq!(ns_to_s(ns), token.parse::<f64>().unwrap(), "{token}");
         }
         // Exhaustively around one epoch second: every ns maps to the double nearest its decimal.
         let base = 1_311_868_226_000_000_000i64;
         for k in (0..2_000_000).step_by(997) {
             let ns = base + k;
             let text = format!("{}.{:09}", ns / NANOS_PER_SEC, ns % NANOS_PER_SEC);
-            assert_eq!(evo_seconds(ns), text.parse::<f64>().unwrap(), "{text}");
+            assert_eq!(ns_to_s(ns), text.parse::<f64>().unwrap(), "{text}");
         }
     }
 
     #[test]
     fn nanoseconds_print_back_as_seconds() {
         assert_eq!(ns_to_s(1_500_000_000), 1.5);
+        assert_eq!(ns_to_s(300_000_000), 0.3);
+        assert_eq!(ns_to_s(-10_000_000), -0.01);
         assert_eq!(s_to_ns(0.01), Some(10_000_000));
         assert_eq!(s_to_ns(f64::NAN), None);
     }
