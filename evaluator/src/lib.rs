@@ -14,3 +14,4 @@ pub mod relative;
 pub mod report;
 pub mod robustness;
 pub mod stats;
+pub mod validate;

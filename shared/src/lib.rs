@@ -4,16 +4,20 @@
 //! * [`pose`]: `world_from_body` poses with evo-compatible conversions;
 //! * [`se3`]: SO(3)/SE(3) exp, log and interpolation;
 //! * [`spline`]: the cumulative cubic B-spline on SE(3) of the SubT-MRS seed and its derivatives;
-//! * [`trajectory`] and [`formats`]: trajectories and their file readers (TUM, KITTI, EuRoC).
+//! * [`trajectory`] and [`formats`]: trajectories and their file readers (TUM, KITTI, EuRoC);
+//! * [`wire`]: the shared-memory sample types, service names and QoS; [`clock`]: injected clocks.
 //!
-//! Nothing here does I/O except [`formats`]; the math modules allocate nothing.
+//! Only [`formats`] (files), [`wire`] (iceoryx2) and [`clock`] touch the operating system; the
+//! math modules do no I/O and allocate nothing.
 
+pub mod clock;
 pub mod formats;
 pub mod pose;
 pub mod se3;
 pub mod spline;
 pub mod time;
 pub mod trajectory;
+pub mod wire;
 
 pub use pose::Pose;
 pub use trajectory::Trajectory;

@@ -1,0 +1,229 @@
+//! Validation of samples read from shared memory: another process wrote them, so nothing in a
+//! sample is trusted. Each stream has a [`StreamValidator`] that checks the header, every number,
+//! the quaternion, the stamp order and the sequence number, counts what it rejects by reason, and
+//! counts lost samples from sequence gaps (and those sent before the evaluator joined).
+
+use posegauge_shared::Pose;
+use posegauge_shared::trajectory::{QUATERNION_NORM_MIN, QUATERNION_NORM_WARN};
+use posegauge_shared::wire::{POSE_MAGIC, PoseSample, WIRE_VERSION, flags};
+use serde::Serialize;
+
+/// Largest accepted position component, metres: beyond any Earth-bound frame (UTM northings are
+/// below 1e7 m) a coordinate is corrupt, and its square would swamp every sum it enters.
+pub const MAX_POSITION_M: f64 = 1e8;
+/// Largest accepted |stamp|, nanoseconds (±146 years: leaves room for offsets without overflow).
+pub const MAX_STAMP_NS: i64 = 1 << 62;
+
+/// Samples rejected, by reason.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
+pub struct RejectCounts {
+    /// Wrong magic or wire version.
+    pub bad_header: u64,
+    /// Flag bits this version does not define.
+    pub unknown_flags: u64,
+    /// NaN or infinite position or quaternion.
+    pub non_finite: u64,
+    /// Quaternion norm below 1e-6.
+    pub zero_quaternion: u64,
+    /// Position or stamp beyond any plausible value.
+    pub absurd_magnitude: u64,
+    /// Stamp earlier than the previous sample's.
+    pub stamp_decreasing: u64,
+    /// Sequence number already seen (repeated or going backwards).
+    pub sequence_repeated: u64,
+}
+
+impl RejectCounts {
+    /// All rejected samples.
+    pub fn total(&self) -> u64 {
+        self.bad_header
+            + self.unknown_flags
+            + self.non_finite
+            + self.zero_quaternion
+            + self.absurd_magnitude
+            + self.stamp_decreasing
+            + self.sequence_repeated
+    }
+}
+
+/// What to do with a sample.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Verdict {
+    /// A valid pose; `reset` when the producer flagged a new segment.
+    Pose {
+        /// Stamp, nanoseconds.
+        stamp_ns: i64,
+        /// The pose (quaternion normalized exactly as the file readers do).
+        pose: Pose,
+        /// The producer restarted or its clock jumped.
+        reset: bool,
+    },
+    /// The stream ended.
+    EndOfStream,
+    /// Rejected (and counted).
+    Rejected,
+}
+
+/// Per-stream validation state and counts.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct StreamValidator {
+    /// Samples received (valid or not, end of stream excluded).
+    pub received: u64,
+    /// Samples accepted.
+    pub accepted: u64,
+    /// Samples lost: gaps in the sequence after the first sample seen.
+    pub lost: u64,
+    /// Samples sent before the evaluator joined (the first sequence number seen).
+    pub missed_before_join: u64,
+    /// Rejected samples by reason.
+    pub rejected: RejectCounts,
+    /// Accepted quaternions off unit norm by more than 1e-3.
+    pub quaternion_norm_warnings: u64,
+    /// Resets flagged by the producer.
+    pub resets: u64,
+    /// End of stream received.
+    pub ended: bool,
+    #[serde(skip)]
+    expected_sequence: Option<u64>,
+    #[serde(skip)]
+    last_stamp_ns: Option<i64>,
+}
+
+impl StreamValidator {
+    /// Checks one sample and updates the counts.
+    pub fn check(&mut self, s: &PoseSample) -> Verdict {
+        if s.magic != POSE_MAGIC || s.version != WIRE_VERSION {
+            self.received += 1;
+            self.rejected.bad_header += 1;
+            return Verdict::Rejected;
+        }
+        // Sequence first: it also tells how many samples were lost, valid or not.
+        match self.expected_sequence {
+            None => self.missed_before_join = s.sequence,
+            Some(expected) if s.sequence < expected => {
+                self.received += 1;
+                self.rejected.sequence_repeated += 1;
+                return Verdict::Rejected;
+            }
+            Some(expected) => self.lost += s.sequence - expected,
+        }
+        self.expected_sequence = s.sequence.checked_add(1);
+        if s.flags & flags::END_OF_STREAM != 0 {
+            self.ended = true;
+            return Verdict::EndOfStream;
+        }
+        self.received += 1;
+        if s.flags & !flags::KNOWN != 0 {
+            self.rejected.unknown_flags += 1;
+            return Verdict::Rejected;
+        }
+        if !s.position.iter().chain(&s.orientation_xyzw).all(|v| v.is_finite()) {
+            self.rejected.non_finite += 1;
+            return Verdict::Rejected;
+        }
+        if s.position.iter().any(|v| v.abs() > MAX_POSITION_M) || s.stamp_ns.unsigned_abs() > MAX_STAMP_NS as u64 {
+            self.rejected.absurd_magnitude += 1;
+            return Verdict::Rejected;
+        }
+        let [x, y, z, w] = s.orientation_xyzw;
+        // Scaled norm: large components must not overflow to infinity.
+        let scale = x.abs().max(y.abs()).max(z.abs()).max(w.abs());
+        let norm = if scale == 0.0 {
+            0.0
+        } else {
+            let (a, b, c, d) = (x / scale, y / scale, z / scale, w / scale);
+            scale * (a * a + b * b + c * c + d * d).sqrt()
+        };
+        if norm < QUATERNION_NORM_MIN {
+            self.rejected.zero_quaternion += 1;
+            return Verdict::Rejected;
+        }
+        let reset = s.flags & flags::RESET != 0;
+        if reset {
+            self.resets += 1;
+            self.last_stamp_ns = None;
+        }
+        if self.last_stamp_ns.is_some_and(|last| s.stamp_ns < last) {
+            self.rejected.stamp_decreasing += 1;
+            return Verdict::Rejected;
+        }
+        if (norm - 1.0).abs() > QUATERNION_NORM_WARN {
+            self.quaternion_norm_warnings += 1;
+        }
+        self.last_stamp_ns = Some(s.stamp_ns);
+        self.accepted += 1;
+        let q = [x / scale, y / scale, z / scale, w / scale];
+        let pose = Pose::from_translation_quaternion(nalgebra::Vector3::from(s.position), q);
+        Verdict::Pose { stamp_ns: s.stamp_ns, pose, reset }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn good(seq: u64, stamp: i64) -> PoseSample {
+        PoseSample::new(seq, stamp, [1.0, 2.0, 3.0], [0.0, 0.0, 0.0, 1.0])
+    }
+
+    #[test]
+    fn valid_samples_pass_and_sequence_gaps_count_as_lost() {
+        let mut v = StreamValidator::default();
+        assert!(matches!(v.check(&good(5, 10)), Verdict::Pose { stamp_ns: 10, .. }));
+        assert_eq!(v.missed_before_join, 5);
+        assert!(matches!(v.check(&good(6, 20)), Verdict::Pose { .. }));
+        assert!(matches!(v.check(&good(9, 30)), Verdict::Pose { .. }));
+        assert_eq!(v.lost, 2);
+        assert_eq!(v.check(&PoseSample::end_of_stream(12)), Verdict::EndOfStream);
+        assert_eq!(v.lost, 4);
+        assert!(v.ended);
+        assert_eq!((v.received, v.accepted), (3, 3));
+    }
+
+    #[test]
+    fn every_kind_of_bad_sample_is_rejected_under_its_reason() {
+        let mut v = StreamValidator::default();
+        assert!(matches!(v.check(&good(0, 100)), Verdict::Pose { .. }));
+        let mut bad = Vec::new();
+        bad.push(PoseSample { magic: 7, ..good(1, 110) });
+        bad.push(PoseSample { version: WIRE_VERSION + 1, ..good(1, 110) });
+        bad.push(PoseSample { flags: 1 << 20, ..good(1, 110) });
+        bad.push(PoseSample { position: [f64::NAN, 0.0, 0.0], ..good(2, 110) });
+        bad.push(PoseSample { orientation_xyzw: [0.0, f64::INFINITY, 0.0, 1.0], ..good(3, 110) });
+        bad.push(PoseSample { orientation_xyzw: [0.0; 4], ..good(4, 110) });
+        bad.push(PoseSample { position: [1e300, 0.0, 0.0], ..good(5, 110) });
+        bad.push(good(6, 50));
+        bad.push(good(6, 120));
+        for s in &bad {
+            assert_eq!(v.check(s), Verdict::Rejected, "{s:?}");
+        }
+        let r = v.rejected;
+        assert_eq!(
+            (r.bad_header, r.unknown_flags, r.non_finite, r.zero_quaternion, r.absurd_magnitude, r.stamp_decreasing),
+            (2, 1, 2, 1, 1, 1)
+        );
+        assert_eq!(r.sequence_repeated, 1);
+        assert_eq!(r.total(), bad.len() as u64);
+        assert_eq!(v.lost, 0);
+    }
+
+    #[test]
+    fn unnormalized_quaternions_are_normalized_and_counted_and_huge_ones_do_not_overflow() {
+        let mut v = StreamValidator::default();
+        let s = PoseSample { orientation_xyzw: [0.0, 0.0, 0.0, 2.0], ..good(0, 1) };
+        let Verdict::Pose { pose, .. } = v.check(&s) else { panic!("rejected") };
+        assert!((pose.rotation - nalgebra::Matrix3::identity()).norm() < 1e-15);
+        assert_eq!(v.quaternion_norm_warnings, 1);
+        let huge = PoseSample { orientation_xyzw: [1e300, 1e300, 0.0, 0.0], ..good(1, 2) };
+        assert!(matches!(v.check(&huge), Verdict::Pose { .. }));
+    }
+
+    #[test]
+    fn a_reset_restarts_the_stamp_order() {
+        let mut v = StreamValidator::default();
+        assert!(matches!(v.check(&good(0, 1000)), Verdict::Pose { reset: false, .. }));
+        let reset = PoseSample { flags: flags::RESET, ..good(1, 10) };
+        assert!(matches!(v.check(&reset), Verdict::Pose { reset: true, .. }));
+        assert_eq!(v.resets, 1);
+    }
+}

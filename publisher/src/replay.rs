@@ -1,0 +1,368 @@
+//! Replay of two trajectories as one stream in stamp order, paced against absolute deadlines, over
+//! iceoryx2.
+//!
+//! * Order: reference and estimate samples are interleaved by stamp (the reference first on a
+//!   tie), as a recorder would have seen them.
+//! * Pacing: sample `k` is due at `start + (stamp_k − stamp_0)/rate` on the injected [`Clock`]:
+//!   absolute deadlines, so a late sample does not delay the next ones (hardware-in-the-loop).
+//!   [`Pacing::Max`] sends as fast as the transport takes them.
+//! * Delivery: [`Delivery::Lossless`] waits for a subscriber on every stream before the first
+//!   sample and blocks when the evaluator's buffer is full (iceoryx2 `RetryUntilDelivered`);
+//!   [`Delivery::Lossy`] never blocks (`DiscardData`) and the evaluator counts the gaps in the
+//!   sequence numbers. End of stream is an explicit sample; afterwards the publisher stays until
+//!   the evaluator's final metrics snapshot says it has everything (or no evaluator is left).
+
+use iceoryx2::port::update_connections::UpdateConnections as _;
+use iceoryx2::prelude::*;
+use posegauge_shared::Trajectory;
+use posegauge_shared::clock::{Clock, monotonic_now_ns};
+use posegauge_shared::pose::Pose;
+use posegauge_shared::wire::{
+    MetricsSnapshot, PoseSample, Stream, WireError, create_node, events, metrics_channel, metrics_flags, pose_channel,
+};
+use std::time::Duration;
+
+/// How fast samples go out.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Pacing {
+    /// At `rate` × recorded speed (1.0 = real time).
+    Rate(f64),
+    /// As fast as possible.
+    Max,
+}
+
+/// What happens when the evaluator cannot keep up.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Delivery {
+    /// Block the producer (backpressure); wait for the evaluator before the first sample.
+    Lossless,
+    /// Never block; the evaluator counts what it lost.
+    Lossy,
+}
+
+/// Options of a replay.
+#[derive(Debug, Clone)]
+pub struct ReplayOptions {
+    /// Topic.
+    pub topic: String,
+    /// Pacing.
+    pub pacing: Pacing,
+    /// Delivery.
+    pub delivery: Delivery,
+    /// How long a lossless replay waits for an evaluator to connect, nanoseconds.
+    pub connect_timeout_ns: i64,
+    /// How long the publisher stays after end of stream for the evaluator to confirm, nanoseconds.
+    pub linger_ns: i64,
+    /// Notify the evaluator at least every this many samples when not paced (every sample when
+    /// paced): fewer wake-ups at full speed.
+    pub notify_every: u32,
+}
+
+impl ReplayOptions {
+    /// Defaults for `topic`: real time, lossy, 30 s connect timeout, 10 s linger.
+    pub fn new(topic: impl Into<String>) -> Self {
+        Self {
+            topic: topic.into(),
+            pacing: Pacing::Rate(1.0),
+            delivery: Delivery::Lossy,
+            connect_timeout_ns: 30_000_000_000,
+            linger_ns: 10_000_000_000,
+            notify_every: 64,
+        }
+    }
+}
+
+/// What a replay did.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct ReplayReport {
+    /// Reference samples sent.
+    pub reference_sent: u64,
+    /// Estimate samples sent.
+    pub estimate_sent: u64,
+    /// Wall time from the first to the last sample, nanoseconds.
+    pub duration_ns: i64,
+    /// Largest lateness against the pacing deadline, nanoseconds (0 for `Max`).
+    pub max_pacing_error_ns: i64,
+    /// The evaluator confirmed end of stream with its final snapshot.
+    pub confirmed: bool,
+    /// The replay stopped early on SIGINT/SIGTERM.
+    pub interrupted: bool,
+}
+
+/// Why a replay failed.
+#[derive(Debug, thiserror::Error)]
+pub enum ReplayError {
+    /// A trajectory has no stamps.
+    #[error("{0} has no stamps: live replay needs stamps (give KITTI files --kitti-times)")]
+    NoStamps(&'static str),
+    /// Nothing to send.
+    #[error("nothing to replay: give a reference, an estimate or a scenario")]
+    Empty,
+    /// The rate is unusable.
+    #[error("invalid rate {0}: expected a positive, finite factor")]
+    InvalidRate(f64),
+    /// Wire set-up.
+    #[error(transparent)]
+    Wire(#[from] WireError),
+    /// A lossless replay found no evaluator.
+    #[error("no evaluator subscribed to {0} within the connect timeout (lossless replay waits for one)")]
+    NoEvaluator(String),
+    /// A lossless replay lost its evaluator.
+    #[error("the evaluator of {0} went away during a lossless replay")]
+    EvaluatorGone(String),
+    /// iceoryx2 refused a port operation.
+    #[error("{what} on {service}: {detail}")]
+    Port {
+        /// What was attempted.
+        what: &'static str,
+        /// Service.
+        service: String,
+        /// iceoryx2's error.
+        detail: String,
+    },
+}
+
+/// One sample of the merged stream.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Item<'a> {
+    /// Which stream.
+    pub stream: Stream,
+    /// Stamp, nanoseconds.
+    pub stamp_ns: i64,
+    /// Pose.
+    pub pose: &'a Pose,
+}
+
+/// The samples of both trajectories in stamp order, reference first on ties.
+pub fn merged<'a>(
+    reference: Option<&'a Trajectory>,
+    estimate: Option<&'a Trajectory>,
+) -> Result<impl Iterator<Item = Item<'a>> + 'a, ReplayError> {
+    let side = |t: Option<&'a Trajectory>, name: &'static str| -> Result<(&'a [i64], &'a [Pose]), ReplayError> {
+        match t {
+            None => Ok((&[], &[])),
+            Some(t) => Ok((t.stamps_ns.as_deref().ok_or(ReplayError::NoStamps(name))?, &t.poses)),
+        }
+    };
+    let (rs, rp) = side(reference, "the reference")?;
+    let (es, ep) = side(estimate, "the estimate")?;
+    if rs.is_empty() && es.is_empty() {
+        return Err(ReplayError::Empty);
+    }
+    let (mut i, mut j) = (0, 0);
+    Ok(std::iter::from_fn(move || {
+        let take_reference = match (rs.get(i), es.get(j)) {
+            (Some(a), Some(b)) => a <= b,
+            (Some(_), None) => true,
+            (None, Some(_)) => false,
+            (None, None) => return None,
+        };
+        Some(if take_reference {
+            i += 1;
+            Item { stream: Stream::Reference, stamp_ns: rs[i - 1], pose: &rp[i - 1] }
+        } else {
+            j += 1;
+            Item { stream: Stream::Estimate, stamp_ns: es[j - 1], pose: &ep[j - 1] }
+        })
+    }))
+}
+
+fn port_error(what: &'static str, service: &str, e: impl core::fmt::Debug) -> ReplayError {
+    ReplayError::Port { what, service: service.to_string(), detail: format!("{e:?}") }
+}
+
+/// The ports of one stream.
+struct Outlet {
+    stream: Stream,
+    service: String,
+    channel: posegauge_shared::wire::Channel<PoseSample>,
+    publisher: iceoryx2::port::publisher::Publisher<ipc::Service, PoseSample, ()>,
+    notifier: iceoryx2::port::notifier::Notifier<ipc::Service>,
+    sequence: u64,
+    unnotified: u32,
+}
+
+impl Outlet {
+    fn send(&mut self, mut sample: PoseSample) -> Result<(), ReplayError> {
+        sample.sequence = self.sequence;
+        sample.publish_ns = monotonic_now_ns();
+        let loan = self.publisher.loan_uninit().map_err(|e| port_error("loan", &self.service, e))?;
+        loan.write_payload(sample).send().map_err(|e| port_error("send", &self.service, e))?;
+        self.sequence += 1;
+        self.unnotified += 1;
+        Ok(())
+    }
+
+    fn notify(&mut self) {
+        if self.unnotified > 0 {
+            // A failed notification only delays the evaluator's wake-up to its next deadline.
+            let _ = self.notifier.notify_with_custom_event_id(events::DATA);
+            self.unnotified = 0;
+        }
+    }
+
+    fn subscribers(&self) -> usize {
+        self.channel.pubsub.dynamic_config().number_of_subscribers()
+    }
+}
+
+fn quaternion_xyzw(pose: &Pose) -> [f64; 4] {
+    let q = pose.unit_quaternion();
+    [q.i, q.j, q.k, q.w]
+}
+
+/// Replays `reference` and/or `estimate` on `opts.topic`, paced on `clock`.
+pub fn replay(
+    reference: Option<&Trajectory>,
+    estimate: Option<&Trajectory>,
+    opts: &ReplayOptions,
+    clock: &impl Clock,
+) -> Result<ReplayReport, ReplayError> {
+    if let Pacing::Rate(r) = opts.pacing
+        && !(r.is_finite() && r > 0.0)
+    {
+        return Err(ReplayError::InvalidRate(r));
+    }
+    let items = merged(reference, estimate)?;
+    let node = create_node("posegauge-publish")?;
+    let mut outlets = Vec::new();
+    for (stream, present) in [(Stream::Reference, reference.is_some()), (Stream::Estimate, estimate.is_some())] {
+        if !present {
+            continue;
+        }
+        let channel = pose_channel(&node, &opts.topic, stream)?;
+        let service = channel.name.clone();
+        let strategy = match opts.delivery {
+            Delivery::Lossless => BackpressureStrategy::RetryUntilDelivered,
+            Delivery::Lossy => BackpressureStrategy::DiscardData,
+        };
+        let publisher = channel
+            .pubsub
+            .publisher_builder()
+            .backpressure_strategy(strategy)
+            .create()
+            .map_err(|e| port_error("create publisher", &service, e))?;
+        let notifier =
+            channel.event.notifier_builder().create().map_err(|e| port_error("create notifier", &service, e))?;
+        outlets.push(Outlet { stream, service, channel, publisher, notifier, sequence: 0, unnotified: 0 });
+    }
+    // Subscribe to the evaluator's snapshots now, so that its final one cannot be missed.
+    let metrics = metrics_channel(&node, &opts.topic)?;
+    let metrics_sub = metrics
+        .pubsub
+        .subscriber_builder()
+        .create()
+        .map_err(|e| port_error("create metrics subscriber", &metrics.name, e))?;
+
+    let mut report = ReplayReport::default();
+    if opts.delivery == Delivery::Lossless {
+        let deadline = clock.now_ns() + opts.connect_timeout_ns;
+        while let Some(o) = outlets.iter().find(|o| o.subscribers() == 0) {
+            if clock.now_ns() > deadline {
+                return Err(ReplayError::NoEvaluator(o.service.clone()));
+            }
+            if node.wait(Duration::from_millis(5)).is_err() {
+                report.interrupted = true;
+                return Ok(report);
+            }
+        }
+        for o in &outlets {
+            o.publisher.update_connections().map_err(|e| port_error("connect", &o.service, e))?;
+        }
+    }
+
+    let paced = matches!(opts.pacing, Pacing::Rate(_));
+    let notify_every = if paced { 1 } else { opts.notify_every.max(1) };
+    let start_ns = clock.now_ns();
+    let mut first_stamp = None;
+    for (k, item) in items.enumerate() {
+        if let Pacing::Rate(rate) = opts.pacing {
+            let t0 = *first_stamp.get_or_insert(item.stamp_ns);
+            let due = start_ns + ((item.stamp_ns - t0) as f64 / rate) as i64;
+            clock.sleep_until_ns(due);
+            report.max_pacing_error_ns = report.max_pacing_error_ns.max(clock.now_ns() - due);
+        }
+        if k % 1024 == 0 && node.wait(Duration::ZERO).is_err() {
+            report.interrupted = true;
+            break;
+        }
+        let Some(o) = outlets.iter_mut().find(|o| o.stream == item.stream) else { continue };
+        let p = item.pose.translation;
+        o.send(PoseSample::new(0, item.stamp_ns, [p.x, p.y, p.z], quaternion_xyzw(item.pose)))?;
+        if o.unnotified >= notify_every {
+            o.notify();
+        }
+        match item.stream {
+            Stream::Reference => report.reference_sent += 1,
+            Stream::Estimate => report.estimate_sent += 1,
+        }
+        if opts.delivery == Delivery::Lossless && k % 4096 == 4095 && o.subscribers() == 0 {
+            return Err(ReplayError::EvaluatorGone(o.service.clone()));
+        }
+    }
+    report.duration_ns = clock.now_ns() - start_ns;
+    for o in outlets.iter_mut() {
+        let eos = PoseSample::end_of_stream(0);
+        o.send(eos)?;
+        o.notify();
+    }
+    if report.interrupted {
+        return Ok(report);
+    }
+    // Stay until the evaluator confirms, leaves, or the linger time is over.
+    let linger_until = clock.now_ns() + opts.linger_ns;
+    loop {
+        while let Ok(Some(snapshot)) = metrics_sub.receive() {
+            let s: &MetricsSnapshot = &snapshot;
+            if s.flags & metrics_flags::FINAL != 0 {
+                report.confirmed = true;
+            }
+        }
+        if report.confirmed || outlets.iter().all(|o| o.subscribers() == 0) || clock.now_ns() > linger_until {
+            break;
+        }
+        if node.wait(Duration::from_millis(5)).is_err() {
+            report.interrupted = true;
+            break;
+        }
+    }
+    Ok(report)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::{Matrix3, Vector3};
+
+    fn traj(stamps: &[i64]) -> Trajectory {
+        Trajectory {
+            stamps_ns: Some(stamps.to_vec()),
+            poses: stamps.iter().map(|&t| Pose::new(Matrix3::identity(), Vector3::new(t as f64, 0.0, 0.0))).collect(),
+            lines: (1..=stamps.len() as u64).collect(),
+            input: Default::default(),
+        }
+    }
+
+    #[test]
+    fn streams_interleave_in_stamp_order_with_the_reference_first_on_ties() {
+        let r = traj(&[0, 10, 20, 30]);
+        let e = traj(&[5, 10, 25]);
+        let order: Vec<(Stream, i64)> = merged(Some(&r), Some(&e)).unwrap().map(|i| (i.stream, i.stamp_ns)).collect();
+        use Stream::*;
+        assert_eq!(
+            order,
+            vec![
+                (Reference, 0),
+                (Estimate, 5),
+                (Reference, 10),
+                (Estimate, 10),
+                (Reference, 20),
+                (Estimate, 25),
+                (Reference, 30)
+            ]
+        );
+        assert!(matches!(merged(None, None), Err(ReplayError::Empty)));
+        let no_stamps = Trajectory { stamps_ns: None, ..traj(&[1]) };
+        assert!(matches!(merged(Some(&no_stamps), None), Err(ReplayError::NoStamps(_))));
+    }
+}

@@ -1,0 +1,423 @@
+//! What crosses shared memory: the pose sample, the live metrics snapshot, the service names and
+//! the one place where every iceoryx2 service of a topic is opened (so that both sides ask for the
+//! same QoS: iceoryx2 fixes it at creation and refuses an opener that asks for more).
+//!
+//! Every wire type is `#[repr(C)]` and made of plain numbers only, so that every bit pattern is a
+//! valid value: another process wrote it, and the evaluator validates each field before use.
+//! Services of a topic `T`:
+//!
+//! | service | pattern | payload |
+//! |---|---|---|
+//! | `posegauge/T/estimate`, `posegauge/T/reference` | publish-subscribe + event | [`PoseSample`] |
+//! | `posegauge/T/metrics` | publish-subscribe + event | [`MetricsSnapshot`] |
+//!
+//! Each service carries the attribute `posegauge.wire_version`; a peer built with another
+//! [`WIRE_VERSION`] (or another layout) fails to open it with an error naming both versions.
+
+use iceoryx2::port::event_id::EventId;
+use iceoryx2::prelude::*;
+use iceoryx2::service::attribute::{AttributeKey, AttributeValue};
+use iceoryx2::service::port_factory::{event as event_factory, publish_subscribe as pubsub_factory};
+
+/// Version of the wire types; bumped whenever a field, its meaning or the layout changes.
+pub const WIRE_VERSION: u32 = 1;
+/// `"PGPS"`: marks a [`PoseSample`].
+pub const POSE_MAGIC: u32 = 0x5350_4750;
+/// `"PGMS"`: marks a [`MetricsSnapshot`].
+pub const METRICS_MAGIC: u32 = 0x534D_4750;
+/// Attribute key carrying the wire version.
+pub const VERSION_ATTRIBUTE: &str = "posegauge.wire_version";
+
+/// Subscriber buffer of the pose services, samples: what a briefly stalled evaluator can absorb.
+pub const POSE_BUFFER: usize = 1024;
+/// Subscriber buffer of the metrics service.
+pub const METRICS_BUFFER: usize = 8;
+/// Publishers per pose service (one producer, plus one for a restarted producer whose dead
+/// predecessor is not yet cleaned up).
+pub const MAX_PUBLISHERS: usize = 2;
+/// Subscribers per service (the evaluator, a late or restarted evaluator, monitors).
+pub const MAX_SUBSCRIBERS: usize = 4;
+/// Nodes per service.
+pub const MAX_NODES: usize = 8;
+
+/// Bits of [`PoseSample::flags`].
+pub mod flags {
+    /// Last sample of the stream: no pose in it, only the final sequence number.
+    pub const END_OF_STREAM: u32 = 1 << 0;
+    /// The producer restarted or its clock jumped: start a new segment at this sample.
+    pub const RESET: u32 = 1 << 1;
+    /// `confidence` holds a value.
+    pub const HAS_CONFIDENCE: u32 = 1 << 2;
+    /// `stamp_ns` is on this host's `CLOCK_MONOTONIC`, comparable with `publish_ns`.
+    pub const MONOTONIC_STAMP: u32 = 1 << 3;
+    /// Every bit defined in this version.
+    pub const KNOWN: u32 = END_OF_STREAM | RESET | HAS_CONFIDENCE | MONOTONIC_STAMP;
+}
+
+/// Bits of [`MetricsSnapshot::flags`].
+pub mod metrics_flags {
+    /// The evaluator's final snapshot: it has every end of stream and wrote its report.
+    pub const FINAL: u32 = 1 << 0;
+    /// The reference stream ended.
+    pub const REFERENCE_ENDED: u32 = 1 << 1;
+    /// The estimate stream ended.
+    pub const ESTIMATE_ENDED: u32 = 1 << 2;
+}
+
+/// Event ids on the pose event services.
+pub mod events {
+    use super::EventId;
+    /// New samples are waiting.
+    pub const DATA: EventId = EventId::new(1);
+    /// A notifier of the service was dropped (the producer left).
+    pub const NOTIFIER_DROPPED: EventId = EventId::new(2);
+    /// A notifier's process died.
+    pub const NOTIFIER_DEAD: EventId = EventId::new(3);
+}
+
+/// One pose of one stream, as the producer publishes it.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("posegauge::PoseSample")]
+pub struct PoseSample {
+    /// [`POSE_MAGIC`].
+    pub magic: u32,
+    /// [`WIRE_VERSION`] of the producer.
+    pub version: u32,
+    /// [`flags`] bits.
+    pub flags: u32,
+    /// Reserved, zero.
+    pub reserved: u32,
+    /// Per-stream sequence number, from 0 without gaps: the evaluator counts losses from gaps.
+    pub sequence: u64,
+    /// Stamp of the pose on the sensor clock, nanoseconds.
+    pub stamp_ns: i64,
+    /// `CLOCK_MONOTONIC` when the producer sent it, nanoseconds (latency).
+    pub publish_ns: i64,
+    /// Position `p` of `world_from_body`, metres.
+    pub position: [f64; 3],
+    /// Orientation of `world_from_body`, quaternion `x y z w`.
+    pub orientation_xyzw: [f64; 4],
+    /// Estimator confidence, when `HAS_CONFIDENCE` is set.
+    pub confidence: f64,
+}
+
+impl PoseSample {
+    /// A pose sample of this wire version.
+    pub fn new(sequence: u64, stamp_ns: i64, position: [f64; 3], orientation_xyzw: [f64; 4]) -> Self {
+        Self {
+            magic: POSE_MAGIC,
+            version: WIRE_VERSION,
+            flags: 0,
+            reserved: 0,
+            sequence,
+            stamp_ns,
+            publish_ns: 0,
+            position,
+            orientation_xyzw,
+            confidence: f64::NAN,
+        }
+    }
+
+    /// The end-of-stream marker with the next sequence number.
+    pub fn end_of_stream(sequence: u64) -> Self {
+        Self { flags: flags::END_OF_STREAM, ..Self::new(sequence, 0, [0.0; 3], [0.0, 0.0, 0.0, 1.0]) }
+    }
+}
+
+/// The evaluator's live results, published on `posegauge/T/metrics` for onboard monitors.
+/// Unknown values are NaN (floats) or zero (counts).
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("posegauge::MetricsSnapshot")]
+pub struct MetricsSnapshot {
+    /// [`METRICS_MAGIC`].
+    pub magic: u32,
+    /// [`WIRE_VERSION`].
+    pub version: u32,
+    /// [`metrics_flags`] bits.
+    pub flags: u32,
+    /// Reserved, zero.
+    pub reserved: u32,
+    /// Snapshot counter.
+    pub sequence: u64,
+    /// Estimate samples received.
+    pub estimate_received: u64,
+    /// Reference samples received.
+    pub reference_received: u64,
+    /// Estimate samples lost (sequence gaps, before the evaluator joined included).
+    pub estimate_lost: u64,
+    /// Reference samples lost.
+    pub reference_lost: u64,
+    /// Samples rejected by validation, both streams.
+    pub rejected: u64,
+    /// Matched pairs.
+    pub matched: u64,
+    /// `|G|` of the robustness metric.
+    pub reference_knots: u64,
+    /// `|E|` of the robustness metric.
+    pub matched_knots: u64,
+    /// Stamp of the newest estimate sample, nanoseconds.
+    pub last_estimate_stamp_ns: i64,
+    /// ATE RMSE under the current alignment, metres.
+    pub ate_rmse_m: f64,
+    /// RPE translation RMSE, metres.
+    pub rpe_translation_rmse_m: f64,
+    /// RPE rotation RMSE, degrees.
+    pub rpe_rotation_rmse_deg: f64,
+    /// `R_p`.
+    pub r_p: f64,
+    /// `R_r`.
+    pub r_r: f64,
+    /// Transport latency median, nanoseconds (−1 when unknown).
+    pub latency_p50_ns: i64,
+    /// Transport latency 99th percentile, nanoseconds (−1 when unknown).
+    pub latency_p99_ns: i64,
+}
+
+impl Default for MetricsSnapshot {
+    fn default() -> Self {
+        Self {
+            magic: METRICS_MAGIC,
+            version: WIRE_VERSION,
+            flags: 0,
+            reserved: 0,
+            sequence: 0,
+            estimate_received: 0,
+            reference_received: 0,
+            estimate_lost: 0,
+            reference_lost: 0,
+            rejected: 0,
+            matched: 0,
+            reference_knots: 0,
+            matched_knots: 0,
+            last_estimate_stamp_ns: 0,
+            ate_rmse_m: f64::NAN,
+            rpe_translation_rmse_m: f64::NAN,
+            rpe_rotation_rmse_deg: f64::NAN,
+            r_p: f64::NAN,
+            r_r: f64::NAN,
+            latency_p50_ns: -1,
+            latency_p99_ns: -1,
+        }
+    }
+}
+
+/// Which pose stream of a topic.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Stream {
+    /// The pose estimate under test.
+    Estimate,
+    /// The reference (ground truth).
+    Reference,
+}
+
+impl Stream {
+    /// Both streams.
+    pub const BOTH: [Stream; 2] = [Stream::Reference, Stream::Estimate];
+
+    /// Last element of the service name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Stream::Estimate => "estimate",
+            Stream::Reference => "reference",
+        }
+    }
+}
+
+/// Why a topic name or a service cannot be used.
+#[derive(Debug, thiserror::Error)]
+pub enum WireError {
+    /// The topic name is not usable.
+    #[error("invalid topic {topic:?}: {why}")]
+    InvalidTopic {
+        /// The topic given.
+        topic: String,
+        /// What is wrong.
+        why: &'static str,
+    },
+    /// The peer speaks another wire version or layout.
+    #[error(
+        "service {service} speaks posegauge wire version {peer} ({peer_size} B samples); this build speaks version {ours} ({our_size} B): run the same posegauge version on both sides"
+    )]
+    VersionMismatch {
+        /// Service name.
+        service: String,
+        /// The peer's version (`unknown` when not readable).
+        peer: String,
+        /// The peer's payload size (`?` when not readable).
+        peer_size: String,
+        /// Ours.
+        ours: u32,
+        /// Our payload size.
+        our_size: usize,
+    },
+    /// Any other iceoryx2 failure.
+    #[error("{what} {service}: {detail}")]
+    Ipc {
+        /// What was attempted.
+        what: &'static str,
+        /// Service name.
+        service: String,
+        /// iceoryx2's error.
+        detail: String,
+    },
+}
+
+/// Longest topic name: the longest service name (`posegauge/T/reference`) stays within
+/// iceoryx2's 255 bytes.
+pub const MAX_TOPIC_LEN: usize = 255 - "posegauge//reference".len();
+
+/// Checks a topic name: 1 to [`MAX_TOPIC_LEN`] ASCII letters, digits, `_`, `-` or `.`.
+pub fn validate_topic(topic: &str) -> Result<(), WireError> {
+    let invalid = |why| WireError::InvalidTopic { topic: topic.to_string(), why };
+    if topic.is_empty() {
+        return Err(invalid("it is empty"));
+    }
+    if topic.len() > MAX_TOPIC_LEN {
+        return Err(invalid("it is longer than 234 bytes"));
+    }
+    if !topic.bytes().all(|b| b.is_ascii_alphanumeric() || matches!(b, b'_' | b'-' | b'.')) {
+        return Err(invalid("use only ASCII letters, digits, '_', '-' and '.'"));
+    }
+    Ok(())
+}
+
+/// `posegauge/<topic>/<leaf>`.
+pub fn service_name(topic: &str, leaf: &str) -> String {
+    format!("posegauge/{topic}/{leaf}")
+}
+
+/// The publish-subscribe and event services of one stream (or of the metrics) of a topic.
+pub struct Channel<T: core::fmt::Debug + ZeroCopySend + 'static> {
+    /// Service name.
+    pub name: String,
+    /// Publish-subscribe port factory.
+    pub pubsub: pubsub_factory::PortFactory<ipc::Service, T, ()>,
+    /// Event port factory (same name).
+    pub event: event_factory::PortFactory<ipc::Service>,
+}
+
+fn ipc_error(what: &'static str, service: &str, e: impl core::fmt::Debug) -> WireError {
+    WireError::Ipc { what, service: service.to_string(), detail: format!("{e:?}") }
+}
+
+fn version_verifier(service: &str) -> Result<AttributeVerifier, WireError> {
+    let key = AttributeKey::try_from(VERSION_ATTRIBUTE).map_err(|e| ipc_error("attribute key for", service, e))?;
+    let value = AttributeValue::try_from(WIRE_VERSION.to_string().as_str())
+        .map_err(|e| ipc_error("attribute value for", service, e))?;
+    AttributeVerifier::new().require(&key, &value).map_err(|e| ipc_error("attribute for", service, e))
+}
+
+/// Describes the existing service's version and payload size, for a mismatch message.
+fn peer_version(name: &ServiceName) -> (String, String) {
+    let details = ipc::Service::details(name, Config::global_config(), MessagingPattern::PublishSubscribe);
+    let Ok(Some(details)) = details else { return ("unknown".into(), "?".into()) };
+    let config = details.static_details;
+    let mut version = "unknown".to_string();
+    if let Ok(key) = AttributeKey::try_from(VERSION_ATTRIBUTE) {
+        config.attributes().iter_key_values(&key, |v| {
+            version = v.to_string();
+            CallbackProgression::Stop
+        });
+    }
+    let size = config.publish_subscribe().message_type_details().payload.size().to_string();
+    (version, size)
+}
+
+fn open_channel<T: core::fmt::Debug + ZeroCopySend + 'static>(
+    node: &Node<ipc::Service>,
+    name: String,
+    buffer: usize,
+) -> Result<Channel<T>, WireError> {
+    let service: ServiceName = name.as_str().try_into().map_err(|e| ipc_error("service name", &name, e))?;
+    let verifier = version_verifier(&name)?;
+    let pubsub = node
+        .service_builder(&service)
+        .publish_subscribe::<T>()
+        .max_publishers(MAX_PUBLISHERS)
+        .max_subscribers(MAX_SUBSCRIBERS)
+        .max_nodes(MAX_NODES)
+        .subscriber_max_buffer_size(buffer)
+        .history_size(0)
+        // Lossless producers block (RetryUntilDelivered), lossy ones drop the newest
+        // (DiscardData); both need overflow off, and the evaluator counts every gap.
+        .enable_safe_overflow(false)
+        .open_or_create_with_attributes(&verifier)
+        .map_err(|e| {
+            use iceoryx2::service::builder::publish_subscribe::{
+                PublishSubscribeOpenError as O, PublishSubscribeOpenOrCreateError as E,
+            };
+            match e {
+                E::PublishSubscribeOpenError(O::IncompatibleTypes | O::IncompatibleAttributes) => {
+                    let (peer, peer_size) = peer_version(&service);
+                    WireError::VersionMismatch {
+                        service: name.clone(),
+                        peer,
+                        peer_size,
+                        ours: WIRE_VERSION,
+                        our_size: core::mem::size_of::<T>(),
+                    }
+                }
+                other => ipc_error("cannot open the publish-subscribe service", &name, other),
+            }
+        })?;
+    let event = node
+        .service_builder(&service)
+        .event()
+        .max_notifiers(MAX_PUBLISHERS + 2)
+        .max_listeners(MAX_SUBSCRIBERS)
+        .max_nodes(MAX_NODES)
+        .notifier_dropped_event(events::NOTIFIER_DROPPED)
+        .notifier_dead_event(events::NOTIFIER_DEAD)
+        .open_or_create_with_attributes(&verifier)
+        .map_err(|e| ipc_error("cannot open the event service", &name, e))?;
+    Ok(Channel { name, pubsub, event })
+}
+
+/// Opens (or creates) the pose services of `stream` on `topic`.
+pub fn pose_channel(node: &Node<ipc::Service>, topic: &str, stream: Stream) -> Result<Channel<PoseSample>, WireError> {
+    validate_topic(topic)?;
+    open_channel(node, service_name(topic, stream.name()), POSE_BUFFER)
+}
+
+/// Opens (or creates) the metrics services of `topic`.
+pub fn metrics_channel(node: &Node<ipc::Service>, topic: &str) -> Result<Channel<MetricsSnapshot>, WireError> {
+    validate_topic(topic)?;
+    open_channel(node, service_name(topic, "metrics"), METRICS_BUFFER)
+}
+
+/// Creates a node named `name`, with iceoryx2's logging quietened to errors unless `IOX2_LOG_LEVEL`
+/// says otherwise, and with SIGINT/SIGTERM caught so that waits return and ports are released.
+pub fn create_node(name: &str) -> Result<Node<ipc::Service>, WireError> {
+    set_log_level_from_env_or(LogLevel::Error);
+    let node_name = NodeName::new(name).map_err(|e| ipc_error("node name", name, e))?;
+    NodeBuilder::new()
+        .name(&node_name)
+        .signal_handling_mode(SignalHandlingMode::HandleTerminationRequests)
+        .create::<ipc::Service>()
+        .map_err(|e| ipc_error("cannot create the node", name, e))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn topics_are_validated_before_they_become_service_names() {
+        assert!(validate_topic("robot_1.slam-a").is_ok());
+        assert!(validate_topic("").is_err());
+        assert!(validate_topic("a/b").is_err());
+        assert!(validate_topic("ümlaut").is_err());
+        assert!(validate_topic(&"x".repeat(MAX_TOPIC_LEN)).is_ok());
+        assert!(validate_topic(&"x".repeat(MAX_TOPIC_LEN + 1)).is_err());
+        assert!(service_name(&"x".repeat(MAX_TOPIC_LEN), "reference").len() <= 255);
+    }
+
+    #[test]
+    fn wire_types_have_a_fixed_layout() {
+        assert_eq!(core::mem::size_of::<PoseSample>(), 104);
+        assert_eq!(core::mem::align_of::<PoseSample>(), 8);
+        assert_eq!(core::mem::size_of::<MetricsSnapshot>(), 152);
+    }
+}
