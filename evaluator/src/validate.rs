@@ -92,6 +92,10 @@ pub struct StreamValidator {
 impl StreamValidator {
     /// Checks one sample and updates the counts.
     pub fn check(&mut self, s: &PoseSample) -> Verdict {
+        if self.ended {
+            // A producer repeats end of stream until every subscriber has it.
+            return Verdict::EndOfStream;
+        }
         if s.magic != POSE_MAGIC || s.version != WIRE_VERSION {
             self.received += 1;
             self.rejected.bad_header += 1;

@@ -49,7 +49,9 @@ pub struct ReplayOptions {
     pub pacing: Pacing,
     /// Delivery.
     pub delivery: Delivery,
-    /// How long a lossless replay waits for an evaluator to connect, nanoseconds.
+    /// Wait for an evaluator on every stream before the first sample (always so when lossless).
+    pub wait_for_evaluator: bool,
+    /// How long the replay waits for an evaluator to connect, nanoseconds.
     pub connect_timeout_ns: i64,
     /// How long the publisher stays after end of stream for the evaluator to confirm, nanoseconds.
     pub linger_ns: i64,
@@ -65,6 +67,7 @@ impl ReplayOptions {
             topic: topic.into(),
             pacing: Pacing::Rate(1.0),
             delivery: Delivery::Lossy,
+            wait_for_evaluator: false,
             connect_timeout_ns: 30_000_000_000,
             linger_ns: 10_000_000_000,
             notify_every: 64,
@@ -104,8 +107,8 @@ pub enum ReplayError {
     /// Wire set-up.
     #[error(transparent)]
     Wire(#[from] WireError),
-    /// A lossless replay found no evaluator.
-    #[error("no evaluator subscribed to {0} within the connect timeout (lossless replay waits for one)")]
+    /// No evaluator connected in time.
+    #[error("no evaluator subscribed to {0} within the connect timeout")]
     NoEvaluator(String),
     /// A lossless replay lost its evaluator.
     #[error("the evaluator of {0} went away during a lossless replay")]
@@ -183,14 +186,37 @@ struct Outlet {
 }
 
 impl Outlet {
-    fn send(&mut self, mut sample: PoseSample) -> Result<(), ReplayError> {
+    /// Sends with the next sequence number; returns how many subscribers received it.
+    fn send(&mut self, mut sample: PoseSample) -> Result<usize, ReplayError> {
         sample.sequence = self.sequence;
         sample.publish_ns = monotonic_now_ns();
         let loan = self.publisher.loan_uninit().map_err(|e| port_error("loan", &self.service, e))?;
-        loan.write_payload(sample).send().map_err(|e| port_error("send", &self.service, e))?;
+        let delivered = loan.write_payload(sample).send().map_err(|e| port_error("send", &self.service, e))?;
         self.sequence += 1;
         self.unnotified += 1;
-        Ok(())
+        Ok(delivered)
+    }
+
+    /// Sends end of stream until every subscriber has it (a lossy publisher's samples are
+    /// dropped while a buffer is full, and end of stream must not be), or until `deadline_ns`.
+    fn send_end_of_stream(
+        &mut self,
+        node: &Node<ipc::Service>,
+        clock: &impl Clock,
+        deadline_ns: i64,
+    ) -> Result<(), ReplayError> {
+        let sequence = self.sequence;
+        loop {
+            self.sequence = sequence;
+            let delivered = self.send(PoseSample::end_of_stream(0))?;
+            self.notify();
+            if delivered >= self.subscribers()
+                || clock.now_ns() > deadline_ns
+                || node.wait(Duration::from_millis(1)).is_err()
+            {
+                return Ok(());
+            }
+        }
     }
 
     fn notify(&mut self) {
@@ -255,7 +281,7 @@ pub fn replay(
         .map_err(|e| port_error("create metrics subscriber", &metrics.name, e))?;
 
     let mut report = ReplayReport::default();
-    if opts.delivery == Delivery::Lossless {
+    if opts.delivery == Delivery::Lossless || opts.wait_for_evaluator {
         let deadline = clock.now_ns() + opts.connect_timeout_ns;
         while let Some(o) = outlets.iter().find(|o| o.subscribers() == 0) {
             if clock.now_ns() > deadline {
@@ -301,16 +327,15 @@ pub fn replay(
         }
     }
     report.duration_ns = clock.now_ns() - start_ns;
+    let linger_until = clock.now_ns() + opts.linger_ns;
     for o in outlets.iter_mut() {
-        let eos = PoseSample::end_of_stream(0);
-        o.send(eos)?;
         o.notify();
+        o.send_end_of_stream(&node, clock, linger_until)?;
     }
     if report.interrupted {
         return Ok(report);
     }
     // Stay until the evaluator confirms, leaves, or the linger time is over.
-    let linger_until = clock.now_ns() + opts.linger_ns;
     loop {
         while let Ok(Some(snapshot)) = metrics_sub.receive() {
             let s: &MetricsSnapshot = &snapshot;

@@ -32,9 +32,9 @@ pub const VERSION_ATTRIBUTE: &str = "posegauge.wire_version";
 pub const POSE_BUFFER: usize = 1024;
 /// Subscriber buffer of the metrics service.
 pub const METRICS_BUFFER: usize = 8;
-/// Publishers per pose service (one producer, plus one for a restarted producer whose dead
-/// predecessor is not yet cleaned up).
-pub const MAX_PUBLISHERS: usize = 2;
+/// Publishers per pose service (the producer, a restarted producer whose dead predecessor is not
+/// yet cleaned up, and room for a second source).
+pub const MAX_PUBLISHERS: usize = 4;
 /// Subscribers per service (the evaluator, a late or restarted evaluator, monitors).
 pub const MAX_SUBSCRIBERS: usize = 4;
 /// Nodes per service.
