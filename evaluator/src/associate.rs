@@ -156,11 +156,36 @@ fn associate_by_index(reference: &Trajectory, est: &Trajectory) -> Result<Associ
     })
 }
 
+/// Which of the two candidates of one nearest-stamp decision evo picks.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum NearestSide {
+    /// The last stamp `≤ t` (or, past the end, the one before the last).
+    Lower,
+    /// The first stamp `> t` (or, past the end, the last stamp).
+    Upper,
+}
+
+/// evo's decision for one stamp `t` between its two candidates, from `diff_lower = t − lower`
+/// (`∞` when there is no lower candidate) and `diff_upper = upper − t`, in `f64` seconds: the
+/// upper one wins only when strictly nearer, a tie goes to the lower one, and a candidate more
+/// than `max_diff` away is never taken. Shared by [`nearest_index`] (batch) and the stream
+/// ([`crate::stream`]), so both take the same decisions bit for bit.
+#[inline]
+pub fn nearest_side(diff_lower: f64, diff_upper: f64, max_diff: f64) -> Option<NearestSide> {
+    if diff_upper <= max_diff && diff_upper < diff_lower {
+        Some(NearestSide::Upper)
+    } else if diff_lower <= max_diff && diff_lower <= diff_upper {
+        Some(NearestSide::Lower)
+    } else {
+        None
+    }
+}
+
 /// evo 1.38's `matching_time_indices` for one stamp: the index in the sorted `stamps` (seconds as
 /// `f64`, the offset already added) of the stamp nearest `t`, or `None` when it is more than
 /// `max_diff` away. The candidates are the last stamp `≤ t` and the first stamp `> t`; the later
 /// one wins only when strictly nearer (the earlier one wins a tie, and of several equal stamps
-/// `≤ t` the last is used).
+/// `≤ t` the last is used); see [`nearest_side`].
 pub fn nearest_index(stamps: &[f64], t: f64, max_diff: f64) -> Option<usize> {
     let (&first, &last) = (stamps.first()?, stamps.last()?);
     if t < first - max_diff || t > last + max_diff {
@@ -169,21 +194,24 @@ pub fn nearest_index(stamps: &[f64], t: f64, max_diff: f64) -> Option<usize> {
     let upper = stamps.partition_point(|&s| s <= t).min(stamps.len() - 1);
     let diff_upper = stamps[upper] - t;
     let diff_lower = if upper > 0 { t - stamps[upper - 1] } else { f64::INFINITY };
-    if diff_upper <= max_diff && diff_upper < diff_lower {
-        Some(upper)
-    } else if diff_lower <= max_diff && diff_lower <= diff_upper {
-        Some(upper - 1)
-    } else {
-        None
+    match nearest_side(diff_lower, diff_upper, max_diff)? {
+        NearestSide::Upper => Some(upper),
+        NearestSide::Lower => Some(upper - 1),
+    }
+}
+
+/// Counts one unmatched estimate pose (stamp `t` with the offset added) by reason, given the
+/// first and last reference stamps (`None` without reference poses) and the tolerance `tol`.
+pub fn classify_unmatched_stamp(unmatched: &mut Unmatched, first: Option<i64>, last: Option<i64>, t: i64, tol: i64) {
+    match (first, last) {
+        (Some(first), _) if t < first.saturating_sub(tol) => unmatched.before_reference += 1,
+        (_, Some(last)) if t > last.saturating_add(tol) => unmatched.after_reference += 1,
+        _ => unmatched.reference_gap += 1,
     }
 }
 
 fn classify_unmatched(unmatched: &mut Unmatched, ref_stamps: &[i64], t: i64, tol: i64) {
-    match (ref_stamps.first(), ref_stamps.last()) {
-        (Some(&first), _) if t < first.saturating_sub(tol) => unmatched.before_reference += 1,
-        (_, Some(&last)) if t > last.saturating_add(tol) => unmatched.after_reference += 1,
-        _ => unmatched.reference_gap += 1,
-    }
+    classify_unmatched_stamp(unmatched, ref_stamps.first().copied(), ref_stamps.last().copied(), t, tol);
 }
 
 /// evo's nearest-time association. Its decisions (which stamp is nearer, and whether `|Δt| ≤
@@ -301,10 +329,16 @@ pub fn interpolate_at(stamps: &[i64], poses: &[Pose], t: i64, max_gap_ns: i64) -
     }
     // Of several samples with the lower bracket's stamp, the first is used.
     let lower = stamps[..k].partition_point(|&s| s < t0);
+    Ok((lower, interpolate_pose(&poses[lower], t0, &poses[k], t1, t)))
+}
+
+/// The pose at `t` between `p0` (stamp `t0`) and `p1` (stamp `t1 > t0`): position lerp and
+/// rotation slerp at `s = (t − t0)/(t1 − t0)` (what [`interpolate_at`] does inside a bracket).
+pub fn interpolate_pose(p0: &Pose, t0: i64, p1: &Pose, t1: i64, t: i64) -> Pose {
     let s = (t - t0) as f64 / (t1 - t0) as f64;
-    let a: Isometry3<f64> = isometry_from_pose(&poses[lower]);
-    let b: Isometry3<f64> = isometry_from_pose(&poses[k]);
-    Ok((lower, pose_from_isometry(&interpolate(&a, &b, s))))
+    let a: Isometry3<f64> = isometry_from_pose(p0);
+    let b: Isometry3<f64> = isometry_from_pose(p1);
+    pose_from_isometry(&interpolate(&a, &b, s))
 }
 
 #[cfg(test)]

@@ -142,6 +142,7 @@ pub fn evaluate(reference: &Trajectory, est: &Trajectory, opts: &EvalOptions) ->
         robustness,
         motion,
         input: InputSection::of(reference, est),
+        stream: None,
     })
 }
 

@@ -73,23 +73,43 @@ impl DeltaUnit {
     }
 }
 
+/// Checks the delta of `opts` as [`pairs_from_delta`] does (positive and finite; whole frames;
+/// at most a half turn for angles), without choosing any pair.
+pub fn check_delta(opts: &PairOptions) -> Result<(), PairError> {
+    let unit = opts.unit.name();
+    let invalid = |why| PairError::InvalidDelta { delta: opts.delta, unit, why };
+    if !(opts.delta.is_finite() && opts.delta > 0.0) {
+        return Err(invalid("it must be a positive number"));
+    }
+    match opts.unit {
+        DeltaUnit::Frames if opts.delta.fract() != 0.0 || opts.delta > u32::MAX as f64 => {
+            Err(invalid("frames must be a whole number"))
+        }
+        DeltaUnit::Degrees if opts.delta > 180.0 => Err(invalid("a rotation angle is at most 180 degrees (π radians)")),
+        DeltaUnit::Radians if opts.delta > std::f64::consts::PI => {
+            Err(invalid("a rotation angle is at most 180 degrees (π radians)"))
+        }
+        _ => Ok(()),
+    }
+}
+
+/// The seconds-mode window of a delta in seconds: `(delta_ns, max_ns)`, a pair `(i, j)` being the
+/// first `j` with `tⱼ − tᵢ ≥ delta_ns`, kept when `tⱼ − tᵢ ≤ max_ns = delta_ns·(1 + 0.1)`.
+pub fn seconds_window_ns(delta_s: f64) -> (i64, i64) {
+    let delta_ns = (delta_s * 1e9).round() as i64;
+    (delta_ns, delta_ns + (delta_ns as f64 * DELTA_REL_TOL).round() as i64)
+}
+
 /// Index pairs `(i, j)` for RPE over `poses` (and their `stamps_ns` for seconds).
 pub fn pairs_from_delta(
     poses: &[Pose],
     stamps_ns: Option<&[i64]>,
     opts: &PairOptions,
 ) -> Result<Vec<(usize, usize)>, PairError> {
-    let unit = opts.unit.name();
-    let invalid = |why| PairError::InvalidDelta { delta: opts.delta, unit, why };
-    if !(opts.delta.is_finite() && opts.delta > 0.0) {
-        return Err(invalid("it must be a positive number"));
-    }
+    check_delta(opts)?;
     let n = poses.len();
     Ok(match opts.unit {
         DeltaUnit::Frames => {
-            if opts.delta.fract() != 0.0 || opts.delta > u32::MAX as f64 {
-                return Err(invalid("frames must be a whole number"));
-            }
             let d = opts.delta as usize;
             if opts.all_pairs {
                 (0..n.saturating_sub(d)).map(|i| (i, i + d)).collect()
@@ -100,18 +120,12 @@ pub fn pairs_from_delta(
         }
         DeltaUnit::Meters => pairs_by_path(poses, opts.delta, opts.all_pairs),
         DeltaUnit::Degrees | DeltaUnit::Radians => {
-            let degrees = opts.unit == DeltaUnit::Degrees;
-            let bound = if degrees { 180.0 } else { std::f64::consts::PI };
-            if opts.delta > bound {
-                return Err(invalid("a rotation angle is at most 180 degrees (π radians)"));
-            }
-            let delta = if degrees { opts.delta.to_radians() } else { opts.delta };
+            let delta = if opts.unit == DeltaUnit::Degrees { opts.delta.to_radians() } else { opts.delta };
             pairs_by_angle(poses, delta, opts.all_pairs)
         }
         DeltaUnit::Seconds => {
             let stamps = stamps_ns.ok_or(PairError::NoStamps)?;
-            let delta_ns = (opts.delta * 1e9).round() as i64;
-            pairs_by_time(stamps, delta_ns, opts.all_pairs)
+            pairs_by_time(stamps, seconds_window_ns(opts.delta), opts.all_pairs)
         }
     })
 }
@@ -198,8 +212,7 @@ fn pairs_by_angle(poses: &[Pose], delta_rad: f64, all_pairs: bool) -> Vec<(usize
     }
 }
 
-fn pairs_by_time(stamps: &[i64], delta_ns: i64, all_pairs: bool) -> Vec<(usize, usize)> {
-    let max_ns = delta_ns + (delta_ns as f64 * DELTA_REL_TOL).round() as i64;
+fn pairs_by_time(stamps: &[i64], (delta_ns, max_ns): (i64, i64), all_pairs: bool) -> Vec<(usize, usize)> {
     let next = |i: usize| {
         let target = stamps[i].saturating_add(delta_ns);
         let j = i + 1 + stamps[i + 1..].partition_point(|&t| t < target);

@@ -8,6 +8,7 @@ use crate::eval::RobustnessAlign;
 use crate::relative::DeltaUnit;
 use crate::robustness::{AngularFrame, Thresholds};
 use crate::stats::ErrorStats;
+use crate::validate::StreamValidator;
 use posegauge_shared::Trajectory;
 use posegauge_shared::spline::SplineKind;
 use serde::Serialize;
@@ -39,6 +40,180 @@ pub struct Report {
     pub motion: Option<MotionSection>,
     /// What the readers counted.
     pub input: InputSection,
+    /// Streaming bookkeeping and which statistics are exact (`null` for `posegauge eval`).
+    pub stream: Option<StreamSection>,
+}
+
+/// A count per stream.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
+pub struct PerStream {
+    /// Reference stream.
+    pub reference: u64,
+    /// Estimate stream.
+    pub estimate: u64,
+}
+
+/// Estimate samples the stream could not match, by reason (the batch reasons, then the stream's
+/// own: samples it had to give up because a bounded buffer overflowed).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
+pub struct StreamUnmatched {
+    /// Before the reference span.
+    pub before_reference: u64,
+    /// After the reference span.
+    pub after_reference: u64,
+    /// No reference pose within max-dt (nearest) or a bracket wider than max-gap (interpolate).
+    pub reference_gap: u64,
+    /// The reference pose it needed had already left the reference window (the reference ran
+    /// ahead of the estimate by more than the window).
+    pub lost_to_reference_window: u64,
+    /// Dropped, oldest first, because the estimate ran ahead of the reference by more than the
+    /// pending buffer.
+    pub dropped_pending_overflow: u64,
+}
+
+/// Samples and decisions lost to bounded buffers, by buffer.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
+pub struct StreamOverflow {
+    /// Reference samples pushed out of the full reference window (harmless unless
+    /// `unmatched_by_reason.lost_to_reference_window` is non-zero).
+    pub reference_window: u64,
+    /// Estimate samples dropped from the full pending buffer.
+    pub estimate_pending: u64,
+    /// Knot states decided early because their stream's knot queue was full (each may have
+    /// moved a knot between `|E|` and `|G| − |E|` or the unverifiable count).
+    pub knot_queue: PerStream,
+    /// RPE start poses pushed out of the RPE window before their pair was decided (all-pairs
+    /// modes; each would have given at most one pair).
+    pub rpe_starts_lost_to_window: u64,
+    /// RPE pairs of a scaled alignment whose translation error was taken under the running
+    /// scale instead of the final one (the scaled-pair buffer was full).
+    pub rpe_scaled_pairs_online: u64,
+}
+
+/// Capacities of the stream's bounded buffers (compile-time constants of `stream`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct StreamCapacities {
+    /// Reference samples kept for association.
+    pub reference_window: u64,
+    /// Estimate samples waiting for a later reference sample.
+    pub estimate_pending: u64,
+    /// Matched pairs kept for all-pairs RPE.
+    pub rpe_window: u64,
+    /// RPE pairs kept for the final scale of sim3/scale alignments.
+    pub rpe_scaled_pairs: u64,
+    /// Knot states waiting for the other stream, per stream.
+    pub knot_queue: u64,
+    /// Pairs between re-solves of the running (online) alignment.
+    pub align_refresh_pairs: u64,
+    /// Relative width of the log-binned histograms (medians, percentiles): a binned value is
+    /// within half of it of the truth.
+    pub histogram_relative_bin_width: f64,
+}
+
+/// How the live evaluator waited for samples.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum WaitMode {
+    /// Sleep until notified (no CPU while idle).
+    Event,
+    /// Busy-poll (lowest latency; keep it on its own core).
+    Spin,
+}
+
+/// Why a live stream ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum EndReason {
+    /// Both streams sent end of stream.
+    EndOfStream,
+    /// SIGINT or SIGTERM.
+    Interrupted,
+    /// A producer vanished (died or left) without end of stream.
+    PublisherDied,
+    /// Nothing arrived within the idle timeout.
+    IdleTimeout,
+}
+
+/// A latency distribution in brief, nanoseconds.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct LatencySummary {
+    /// Median.
+    pub p50: u64,
+    /// 99th percentile.
+    pub p99: u64,
+    /// Largest.
+    pub max: u64,
+    /// Samples recorded.
+    pub count: u64,
+}
+
+/// The transport side of a live report (`stream.transport`).
+#[derive(Debug, Clone, Serialize)]
+pub struct TransportSection {
+    /// Topic.
+    pub topic: String,
+    /// Waiting mode.
+    pub wait: WaitMode,
+    /// Both streams delivered their end of stream (nothing was cut off).
+    pub complete: bool,
+    /// Why the stream ended.
+    pub end_reason: EndReason,
+    /// Reference stream: received, lost, missed before join, rejected by reason.
+    pub reference: StreamValidator,
+    /// Estimate stream.
+    pub estimate: StreamValidator,
+    /// Wall time from the first sample to the end, seconds.
+    pub duration_s: f64,
+    /// Transport latency (publish → receive).
+    pub transport_latency_ns: LatencySummary,
+}
+
+/// What the streaming engine did and how exact each statistic is (METRICS.md section 7).
+#[derive(Debug, Clone, Serialize)]
+pub struct StreamSection {
+    /// Transport counts (`null` until the live evaluator sets them).
+    pub transport: Option<TransportSection>,
+    /// Which trajectory the association walked: always `estimate` (see `walk_note`).
+    pub walked: &'static str,
+    /// When walking the estimate can differ from the batch rule.
+    pub walk_note: &'static str,
+    /// Samples received per stream (including ignored ones).
+    pub received: PerStream,
+    /// Samples ignored: stamp earlier than the previous sample of the same stream without a
+    /// reset, or pushed after the stream's end without a reset.
+    pub ignored: PerStream,
+    /// Consecutive samples with equal stamps (kept for APE/RPE, the first used for the spline).
+    pub duplicate_stamps: PerStream,
+    /// Matched pairs.
+    pub matched: u64,
+    /// Unmatched estimate samples by reason.
+    pub unmatched_by_reason: StreamUnmatched,
+    /// Estimate samples decided early, with the reference received so far, because a stream
+    /// was reset.
+    pub decided_at_reset: u64,
+    /// Largest number of estimate samples waiting at once.
+    pub max_pending_estimates: u64,
+    /// Largest number of reference samples held at once.
+    pub max_reference_window: u64,
+    /// Losses to bounded buffers.
+    pub overflow: StreamOverflow,
+    /// The RPE delta spans more matched pairs than the RPE window holds (all-pairs frames), so
+    /// pairs could not be formed (`overflow.rpe_starts_lost_to_window` counts them).
+    pub rpe_delta_exceeds_window: bool,
+    /// Knot states dropped because their knot index went backwards (after a reset).
+    pub knots_out_of_order: PerStream,
+    /// Resets (new segments) per stream.
+    pub resets: PerStream,
+    /// Buffer capacities.
+    pub capacities: StreamCapacities,
+    /// Statistics equal to the batch values (METRICS.md section 7 tolerances).
+    pub exact: Vec<&'static str>,
+    /// Statistics under the running (online) alignment or scale.
+    pub online: Vec<&'static str>,
+    /// Statistics from bounded histograms or grid counters.
+    pub binned: Vec<&'static str>,
+    /// What could not be computed, and deliberate differences from batch that apply here.
+    pub notes: Vec<String>,
 }
 
 /// Association counts.
@@ -352,6 +527,22 @@ impl Report {
                     t.max_speed_m_per_s.map_or("-".into(), |v| format!("{v:.3}")),
                     t.max_angular_rate_deg_per_s.map_or("-".into(), |v| format!("{v:.1}"))
                 );
+            }
+        }
+        if let Some(st) = &self.stream {
+            let lost =
+                st.unmatched_by_reason.lost_to_reference_window + st.unmatched_by_reason.dropped_pending_overflow;
+            let _ = writeln!(
+                o,
+                "stream       {} reference / {} estimate samples received, {} resets, {} estimate samples lost to buffers, {} RPE starts lost to the window",
+                st.received.reference,
+                st.received.estimate,
+                st.resets.reference + st.resets.estimate,
+                lost,
+                st.overflow.rpe_starts_lost_to_window
+            );
+            for note in &st.notes {
+                let _ = writeln!(o, "             {note}");
             }
         }
         for (name, c) in [("reference", &self.input.reference), ("estimate", &self.input.estimate)] {

@@ -260,24 +260,47 @@ pub struct Thresholds {
 impl Thresholds {
     /// The thresholds `start, start+step, … ≤ end`.
     pub fn values(&self) -> impl Iterator<Item = f64> + '_ {
-        let n = ((self.end - self.start) / self.step + 1e-9).floor().max(-1.0) as i64 + 1;
-        (0..n.max(0)).map(move |k| self.start + k as f64 * self.step)
+        (0..self.count()).map(move |k| self.at(k))
     }
+
+    /// How many thresholds [`Thresholds::values`] yields.
+    pub fn count(&self) -> usize {
+        let n = ((self.end - self.start) / self.step + 1e-9).floor().max(-1.0) as i64 + 1;
+        n.max(0) as usize
+    }
+
+    /// The `k`-th threshold, `start + k·step` (the same expression as [`Thresholds::values`]).
+    #[inline]
+    pub fn at(&self, k: usize) -> f64 {
+        self.start + k as f64 * self.step
+    }
+}
+
+/// `F = 2m/(|E|+|G|)` from the count `m = #{k ∈ E : d_k ≤ τ}`, `|E|` and `|G|` (0 when both are 0).
+#[inline]
+pub fn f_score_of_count(m: u64, matched_samples: u64, reference_samples: u64) -> f64 {
+    let denom = (matched_samples + reference_samples) as f64;
+    if denom == 0.0 { 0.0 } else { 2.0 * m as f64 / denom }
 }
 
 /// `F(τ) = 2·#{d ≤ τ}/(|E|+|G|)` for sorted errors `d`.
 pub fn f_score(sorted: &[f64], reference_samples: u64, tau: f64) -> f64 {
-    let m = sorted.partition_point(|&d| d <= tau) as f64;
-    let denom = (sorted.len() as u64 + reference_samples) as f64;
-    if denom == 0.0 { 0.0 } else { 2.0 * m / denom }
+    f_score_of_count(sorted.partition_point(|&d| d <= tau) as u64, sorted.len() as u64, reference_samples)
 }
 
 /// `Σ_τ F(τ)·(e^{−κ·max(0, τ−step/2)} − e^{−κ(τ+step/2)})`, the authors' discrete AUC.
 pub fn discrete_auc(sorted: &[f64], reference_samples: u64, kappa: f64, th: &Thresholds) -> f64 {
+    discrete_auc_with(kappa, th, |_, tau| f_score(sorted, reference_samples, tau))
+}
+
+/// The discrete AUC of [`discrete_auc`] with `F` given by `f_at(k, τ_k)` for the `k`-th threshold
+/// (the stream's threshold counters), summed in the same order.
+pub fn discrete_auc_with(kappa: f64, th: &Thresholds, mut f_at: impl FnMut(usize, f64) -> f64) -> f64 {
     th.values()
-        .map(|tau| {
+        .enumerate()
+        .map(|(k, tau)| {
             let band = (-kappa * (tau - th.step / 2.0).max(0.0)).exp() - (-kappa * (tau + th.step / 2.0)).exp();
-            f_score(sorted, reference_samples, tau) * band
+            f_at(k, tau) * band
         })
         .sum()
 }

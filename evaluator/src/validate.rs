@@ -188,16 +188,17 @@ mod tests {
     fn every_kind_of_bad_sample_is_rejected_under_its_reason() {
         let mut v = StreamValidator::default();
         assert!(matches!(v.check(&good(0, 100)), Verdict::Pose { .. }));
-        let mut bad = Vec::new();
-        bad.push(PoseSample { magic: 7, ..good(1, 110) });
-        bad.push(PoseSample { version: WIRE_VERSION + 1, ..good(1, 110) });
-        bad.push(PoseSample { flags: 1 << 20, ..good(1, 110) });
-        bad.push(PoseSample { position: [f64::NAN, 0.0, 0.0], ..good(2, 110) });
-        bad.push(PoseSample { orientation_xyzw: [0.0, f64::INFINITY, 0.0, 1.0], ..good(3, 110) });
-        bad.push(PoseSample { orientation_xyzw: [0.0; 4], ..good(4, 110) });
-        bad.push(PoseSample { position: [1e300, 0.0, 0.0], ..good(5, 110) });
-        bad.push(good(6, 50));
-        bad.push(good(6, 120));
+        let bad = [
+            PoseSample { magic: 7, ..good(1, 110) },
+            PoseSample { version: WIRE_VERSION + 1, ..good(1, 110) },
+            PoseSample { flags: 1 << 20, ..good(1, 110) },
+            PoseSample { position: [f64::NAN, 0.0, 0.0], ..good(2, 110) },
+            PoseSample { orientation_xyzw: [0.0, f64::INFINITY, 0.0, 1.0], ..good(3, 110) },
+            PoseSample { orientation_xyzw: [0.0; 4], ..good(4, 110) },
+            PoseSample { position: [1e300, 0.0, 0.0], ..good(5, 110) },
+            good(6, 50),
+            good(6, 120),
+        ];
         for s in &bad {
             assert_eq!(v.check(s), Verdict::Rejected, "{s:?}");
         }
