@@ -10,7 +10,9 @@ use std::fmt::Write as _;
 use std::io::Write as _;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
-use std::time::Instant;
+
+mod support;
+use support::measure;
 
 /// SplitMix64: a tiny deterministic generator for the noise of the estimate.
 struct SplitMix(u64);
@@ -59,23 +61,6 @@ fn write_pair(dir: &Path, n: usize) -> std::io::Result<(PathBuf, PathBuf)> {
     r.flush()?;
     e.flush()?;
     Ok((ref_path, est_path))
-}
-
-/// Wall time (s) and peak resident memory (MiB) of one child process, from `wait4`.
-fn measure(cmd: &mut Command) -> Option<(f64, f64)> {
-    let start = Instant::now();
-    let child = cmd.stdout(Stdio::null()).stderr(Stdio::piped()).spawn().ok()?;
-    let pid = child.id() as libc::pid_t;
-    let mut status = 0;
-    // SAFETY: `rusage` is plain data that wait4 fills; `pid` is our own child, not yet reaped.
-    let mut usage: libc::rusage = unsafe { std::mem::zeroed() };
-    let rc = unsafe { libc::wait4(pid, &mut status, 0, &mut usage) };
-    let wall = start.elapsed().as_secs_f64();
-    if rc != pid || !libc::WIFEXITED(status) || libc::WEXITSTATUS(status) != 0 {
-        eprintln!("command failed: {cmd:?} (status {status})");
-        return None;
-    }
-    Some((wall, usage.ru_maxrss as f64 / 1024.0))
 }
 
 fn main() {

@@ -7,13 +7,20 @@ use clap::{Args, Parser, Subcommand, ValueEnum};
 use posegauge_evaluator::align::AlignMethod;
 use posegauge_evaluator::associate::{AssociationMethod, AssociationOptions};
 use posegauge_evaluator::eval::{EvalOptions, RobustnessAlign, evaluate};
+use posegauge_evaluator::live::{ListenError, ListenOptions, listen};
 use posegauge_evaluator::relative::{DeltaUnit, PairOptions};
+use posegauge_evaluator::report::{EndReason, WaitMode};
 use posegauge_evaluator::robustness::{AngularFrame, RobustnessOptions, Thresholds};
+use posegauge_publisher::replay::{Delivery, Pacing, ReplayError, ReplayOptions, replay};
+use posegauge_publisher::scenario::{ScenarioConfig, ScenarioName, generate};
+use posegauge_shared::Trajectory;
+use posegauge_shared::clock::MonotonicClock;
 use posegauge_shared::formats::{Format, ReadOptions, read_trajectory};
 use posegauge_shared::spline::SplineKind;
 use posegauge_shared::time::parse_seconds_ns;
+use posegauge_shared::wire::validate_topic;
 use std::io::Write as _;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 #[derive(Parser, Debug)]
@@ -31,6 +38,12 @@ struct Cli {
 enum Command {
     /// Evaluate an estimate against a reference trajectory read from files.
     Eval(EvalArgs),
+    /// Publish poses (files or a built-in scenario) to a live evaluator over shared memory.
+    Publish(PublishArgs),
+    /// Evaluate live: receive poses over shared memory and update every metric as they arrive.
+    Listen(ListenArgs),
+    /// Run a live evaluation of a built-in scenario: an evaluator and a publisher process.
+    Demo(DemoArgs),
 }
 
 #[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
@@ -127,15 +140,9 @@ fn thresholds(s: &str) -> Result<Thresholds, String> {
     Ok(Thresholds { start, end, step })
 }
 
-#[derive(Args, Debug)]
-#[command(after_help = "Exit status: 0 success, 2 bad usage or bad input, 1 other failure.")]
-struct EvalArgs {
-    /// Reference (ground-truth) trajectory file.
-    #[arg(long = "ref", value_name = "REF")]
-    reference: PathBuf,
-    /// Estimated trajectory file.
-    #[arg(long = "est", value_name = "EST")]
-    estimate: PathBuf,
+/// How trajectory files are read (shared by `eval` and `publish`).
+#[derive(Args, Debug, Clone)]
+struct InputArgs {
     /// Format of both files (auto: decided by content).
     #[arg(long, value_enum, default_value = "auto")]
     format: FormatArg,
@@ -151,6 +158,36 @@ struct EvalArgs {
     /// Accept files whose stamps are not in order by sorting them first.
     #[arg(long)]
     sort: bool,
+}
+
+impl InputArgs {
+    fn read(&self, path: &Path, format: Option<FormatArg>) -> Result<Trajectory, Failure> {
+        let opts = ReadOptions {
+            format: format.unwrap_or(self.format).format(),
+            kitti_times: self.kitti_times.clone(),
+            sort: self.sort,
+        };
+        read_trajectory(path, &opts).map_err(bad_input)
+    }
+
+    /// Reads the two files on two threads (they are independent).
+    fn read_pair(
+        &self,
+        reference: Option<&Path>,
+        estimate: Option<&Path>,
+    ) -> Result<(Option<Trajectory>, Option<Trajectory>), Failure> {
+        std::thread::scope(|s| {
+            let est = s.spawn(|| estimate.map(|p| self.read(p, self.est_format)).transpose());
+            let reference = reference.map(|p| self.read(p, self.ref_format)).transpose();
+            let est = est.join().unwrap_or_else(|_| Err(other(anyhow::anyhow!("the estimate reader panicked"))));
+            Ok((reference?, est?))
+        })
+    }
+}
+
+/// Every metric option (shared by `eval` and `listen`).
+#[derive(Args, Debug, Clone)]
+struct MetricArgs {
     /// Time association.
     #[arg(long = "associate", value_enum, default_value = "nearest")]
     associate: AssociateArg,
@@ -205,12 +242,27 @@ struct EvalArgs {
     /// Also compute rpg_trajectory_evaluation sub-trajectory errors (10…50 % of the path).
     #[arg(long)]
     rpg: bool,
+}
+
+#[derive(Args, Debug)]
+#[command(after_help = "Exit status: 0 success, 2 bad usage or bad input, 1 other failure.")]
+struct EvalArgs {
+    /// Reference (ground-truth) trajectory file.
+    #[arg(long = "ref", value_name = "REF")]
+    reference: PathBuf,
+    /// Estimated trajectory file.
+    #[arg(long = "est", value_name = "EST")]
+    estimate: PathBuf,
+    #[command(flatten)]
+    input: InputArgs,
+    #[command(flatten)]
+    metrics: MetricArgs,
     /// Write the JSON report to FILE (`-` for stdout, which then gets no summary).
     #[arg(long, value_name = "FILE|-")]
     json: Option<PathBuf>,
 }
 
-impl EvalArgs {
+impl MetricArgs {
     fn options(&self) -> EvalOptions {
         EvalOptions {
             association: AssociationOptions {
@@ -268,6 +320,122 @@ impl EvalArgs {
     }
 }
 
+fn topic(s: &str) -> Result<String, String> {
+    validate_topic(s).map(|()| s.to_string()).map_err(|e| e.to_string())
+}
+
+fn scenario_name(s: &str) -> Result<ScenarioName, String> {
+    s.parse::<ScenarioName>().map_err(|e| {
+        let names: Vec<&str> = ScenarioName::ALL.iter().map(|n| n.name()).collect();
+        format!("{e}; expected one of {}", names.join(", "))
+    })
+}
+
+fn positive_factor(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(v) if v.is_finite() && v > 0.0 => Ok(v),
+        _ => Err("expected a positive factor such as 1.0 (real time) or 10".into()),
+    }
+}
+
+/// A built-in scenario (shared by `publish` and `demo`).
+#[derive(Args, Debug, Clone)]
+struct ScenarioArgs {
+    /// Built-in synthetic scenario: corridor, multi-floor, drone, dropout or smoke.
+    #[arg(long, value_name = "NAME", value_parser = scenario_name)]
+    scenario: Option<ScenarioName>,
+    /// Scenario duration, seconds.
+    #[arg(long, value_name = "S", default_value = "60", value_parser = positive_seconds, allow_hyphen_values = true)]
+    duration: i64,
+    /// Scenario noise seed (the same seed gives the same trajectories).
+    #[arg(long, value_name = "N", default_value = "1")]
+    seed: u64,
+}
+
+#[derive(Args, Debug)]
+#[command(
+    group(clap::ArgGroup::new("source").required(true).multiple(true).args(["reference", "estimate", "scenario"])),
+    after_help = "Exit status: 0 success, 2 bad usage or bad input, 3 a lossless replay lost its evaluator, 1 other failure."
+)]
+struct PublishArgs {
+    /// Topic: the services are posegauge/TOPIC/{reference,estimate,metrics}.
+    #[arg(long, value_parser = topic)]
+    topic: String,
+    /// Reference (ground-truth) trajectory file to replay.
+    #[arg(long = "ref", value_name = "REF", conflicts_with = "scenario")]
+    reference: Option<PathBuf>,
+    /// Estimated trajectory file to replay.
+    #[arg(long = "est", value_name = "EST", conflicts_with = "scenario")]
+    estimate: Option<PathBuf>,
+    #[command(flatten)]
+    input: InputArgs,
+    #[command(flatten)]
+    scenario: ScenarioArgs,
+    /// Replay speed as a factor of recorded time (1.0 = real time, against absolute deadlines).
+    #[arg(long, value_name = "X", default_value = "1.0", value_parser = positive_factor, conflicts_with = "max")]
+    rate: f64,
+    /// Send as fast as possible.
+    #[arg(long)]
+    max: bool,
+    /// Wait for the evaluator and block instead of dropping samples (backpressure).
+    #[arg(long)]
+    lossless: bool,
+    /// Wait for an evaluator before the first sample, then never block (lossy).
+    #[arg(long)]
+    wait_for_evaluator: bool,
+    /// How long a lossless replay waits for an evaluator, seconds.
+    #[arg(long, value_name = "S", default_value = "30", value_parser = positive_seconds)]
+    connect_timeout: i64,
+    /// How long to stay after end of stream for the evaluator to confirm, seconds.
+    #[arg(long, value_name = "S", default_value = "10", value_parser = non_negative_seconds)]
+    linger: i64,
+}
+
+#[derive(ValueEnum, Clone, Copy, Debug)]
+enum WaitArg {
+    Event,
+    Spin,
+}
+
+#[derive(Args, Debug)]
+#[command(
+    after_help = "Exit status: 0 both streams ended, 3 a publisher vanished or nothing arrived within --idle-timeout (the report says what was received), 130 interrupted, 2 bad usage, 1 other failure."
+)]
+struct ListenArgs {
+    /// Topic: the services are posegauge/TOPIC/{reference,estimate,metrics}.
+    #[arg(long, value_parser = topic)]
+    topic: String,
+    #[command(flatten)]
+    metrics: MetricArgs,
+    /// Sleep until notified (event, no CPU while idle) or busy-poll (spin, lowest latency).
+    #[arg(long, value_enum, default_value = "event")]
+    wait: WaitArg,
+    /// Write the final JSON report to FILE (`-` for stdout, which then gets no summary).
+    #[arg(long, value_name = "FILE|-")]
+    json: Option<PathBuf>,
+    /// No status line on stderr.
+    #[arg(long)]
+    quiet: bool,
+    /// Give up when nothing arrives for this long, seconds.
+    #[arg(long, value_name = "S", value_parser = positive_seconds)]
+    idle_timeout: Option<i64>,
+    /// Busy-wait this many microseconds per sample: simulates a slow evaluator (tests lossy delivery).
+    #[arg(long, value_name = "US", default_value = "0")]
+    simulate_load_us: u32,
+}
+
+#[derive(Args, Debug)]
+struct DemoArgs {
+    #[command(flatten)]
+    scenario: ScenarioArgs,
+    /// Replay speed (1.0 = real time).
+    #[arg(long, value_name = "X", default_value = "5", value_parser = positive_factor)]
+    rate: f64,
+    /// Also write the final JSON report to FILE.
+    #[arg(long, value_name = "FILE")]
+    json: Option<PathBuf>,
+}
+
 /// A failure with its exit status.
 struct Failure {
     status: u8,
@@ -282,24 +450,23 @@ fn other(error: impl Into<anyhow::Error>) -> Failure {
     Failure { status: 1, error: error.into() }
 }
 
+fn write_json(report: &posegauge_evaluator::report::Report, path: &Path) -> Result<(), Failure> {
+    let text = serde_json::to_string_pretty(report).map_err(other)?;
+    if path.as_os_str() == "-" {
+        writeln!(std::io::stdout().lock(), "{text}").map_err(other)
+    } else {
+        std::fs::write(path, text + "\n")
+            .with_context(|| format!("writing the report to {}", path.display()))
+            .map_err(other)
+    }
+}
+
 fn run_eval(args: &EvalArgs) -> Result<(), Failure> {
-    let read = |path: &PathBuf, f: Option<FormatArg>| {
-        let opts = ReadOptions {
-            format: f.unwrap_or(args.format).format(),
-            kitti_times: args.kitti_times.clone(),
-            sort: args.sort,
-        };
-        read_trajectory(path, &opts).map_err(bad_input)
+    let (reference, estimate) = args.input.read_pair(Some(&args.reference), Some(&args.estimate))?;
+    let (Some(reference), Some(estimate)) = (reference, estimate) else {
+        return Err(other(anyhow::anyhow!("both files were read but one is missing")));
     };
-    // The two files are independent: read them on two threads.
-    let (reference, estimate) = std::thread::scope(|s| {
-        let est = s.spawn(|| read(&args.estimate, args.est_format));
-        let reference = read(&args.reference, args.ref_format);
-        let est = est.join().unwrap_or_else(|_| Err(other(anyhow::anyhow!("the estimate reader panicked"))));
-        (reference, est)
-    });
-    let (reference, estimate) = (reference?, estimate?);
-    let report = evaluate(&reference, &estimate, &args.options())
+    let report = evaluate(&reference, &estimate, &args.metrics.options())
         .with_context(|| format!("evaluating {} against {}", args.estimate.display(), args.reference.display()))
         .map_err(bad_input)?;
     let json_to_stdout = args.json.as_deref().is_some_and(|p| p.as_os_str() == "-");
@@ -307,26 +474,118 @@ fn run_eval(args: &EvalArgs) -> Result<(), Failure> {
         print!("{}", report.summary());
     }
     if let Some(path) = &args.json {
-        let text = serde_json::to_string_pretty(&report).map_err(other)?;
-        if json_to_stdout {
-            let mut out = std::io::stdout().lock();
-            writeln!(out, "{text}").map_err(other)?;
-        } else {
-            std::fs::write(path, text + "\n")
-                .with_context(|| format!("writing the report to {}", path.display()))
-                .map_err(other)?;
-        }
+        write_json(&report, path)?;
     }
     Ok(())
+}
+
+fn run_publish(args: &PublishArgs) -> Result<(), Failure> {
+    let (reference, estimate) = match args.scenario.scenario {
+        Some(name) => {
+            let cfg = ScenarioConfig::new(name, args.scenario.duration, args.scenario.seed);
+            let s = generate(&cfg).map_err(bad_input)?;
+            (Some(s.reference), Some(s.estimate))
+        }
+        None => args.input.read_pair(args.reference.as_deref(), args.estimate.as_deref())?,
+    };
+    let mut opts = ReplayOptions::new(args.topic.clone());
+    opts.pacing = if args.max { Pacing::Max } else { Pacing::Rate(args.rate) };
+    opts.delivery = if args.lossless { Delivery::Lossless } else { Delivery::Lossy };
+    opts.wait_for_evaluator = args.wait_for_evaluator;
+    opts.connect_timeout_ns = args.connect_timeout;
+    opts.linger_ns = args.linger;
+    let report = replay(reference.as_ref(), estimate.as_ref(), &opts, &MonotonicClock).map_err(|e| match e {
+        ReplayError::NoStamps(_) | ReplayError::Empty | ReplayError::InvalidRate(_) => bad_input(e),
+        ReplayError::EvaluatorGone(_) | ReplayError::NoEvaluator(_) => Failure { status: 3, error: e.into() },
+        other_error => other(other_error),
+    })?;
+    eprintln!(
+        "published {} reference and {} estimate poses in {:.3} s{}{}",
+        report.reference_sent,
+        report.estimate_sent,
+        report.duration_ns as f64 * 1e-9,
+        if report.confirmed { ", evaluator confirmed end of stream" } else { "" },
+        if report.interrupted { " (interrupted)" } else { "" }
+    );
+    Ok(())
+}
+
+fn run_listen(args: &ListenArgs) -> Result<ExitCode, Failure> {
+    let mut opts = ListenOptions::new(args.topic.clone(), args.metrics.options());
+    opts.wait = match args.wait {
+        WaitArg::Event => WaitMode::Event,
+        WaitArg::Spin => WaitMode::Spin,
+    };
+    opts.status = !args.quiet;
+    opts.idle_timeout_ns = args.idle_timeout;
+    opts.simulate_load_ns = i64::from(args.simulate_load_us) * 1000;
+    opts.json = args.json.clone();
+    let outcome = listen(&opts).map_err(|e| match e {
+        ListenError::Config(_) => bad_input(e),
+        other_error => other(other_error),
+    })?;
+    let json_to_stdout = args.json.as_deref().is_some_and(|p| p.as_os_str() == "-");
+    if !json_to_stdout {
+        print!("{}", outcome.report.summary());
+    }
+    Ok(match outcome.transport.end_reason {
+        EndReason::EndOfStream => ExitCode::SUCCESS,
+        EndReason::PublisherDied | EndReason::IdleTimeout => ExitCode::from(3),
+        EndReason::Interrupted => ExitCode::from(130),
+    })
+}
+
+fn run_demo(args: &DemoArgs) -> Result<ExitCode, Failure> {
+    let exe = std::env::current_exe().context("locating the posegauge executable").map_err(other)?;
+    let name = args.scenario.scenario.unwrap_or(ScenarioName::Corridor);
+    let topic = format!("demo-{}", std::process::id());
+    let json = args.json.clone();
+    println!(
+        "posegauge demo: scenario {} ({}), {} s at {}x real time, topic {topic}",
+        name.name(),
+        name.description(),
+        args.scenario.duration as f64 * 1e-9,
+        args.rate
+    );
+    println!("starting an evaluator and a publisher process over iceoryx2 shared memory...");
+    let mut listen = std::process::Command::new(&exe);
+    listen.args(["listen", "--topic", &topic, "--idle-timeout", "30"]);
+    if let Some(path) = &json {
+        listen.arg("--json").arg(path);
+    }
+    let mut listener = listen.spawn().context("starting the evaluator process").map_err(other)?;
+    let publisher = std::process::Command::new(&exe)
+        .args(["publish", "--topic", &topic, "--lossless", "--scenario", name.name()])
+        .args(["--duration", &format!("{}", args.scenario.duration as f64 * 1e-9)])
+        .args(["--seed", &args.scenario.seed.to_string(), "--rate", &args.rate.to_string()])
+        .status();
+    let publisher_ok = publisher.as_ref().is_ok_and(|s| s.success());
+    if !publisher_ok {
+        let _ = listener.kill();
+    }
+    let listener_status = listener.wait().context("waiting for the evaluator").map_err(other)?;
+    match publisher {
+        Ok(s) if s.success() => {}
+        Ok(s) => return Err(other(anyhow::anyhow!("the publisher process failed ({s})"))),
+        Err(e) => return Err(other(anyhow::Error::new(e).context("starting the publisher process"))),
+    }
+    Ok(match listener_status.code() {
+        Some(0) => ExitCode::SUCCESS,
+        Some(code) => ExitCode::from(code.clamp(1, 255) as u8),
+        None => ExitCode::FAILURE,
+    })
 }
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match &cli.command {
-        Command::Eval(args) => run_eval(args),
+        Command::Eval(args) => run_eval(args).map(|()| ExitCode::SUCCESS),
+        Command::Publish(args) => run_publish(args).map(|()| ExitCode::SUCCESS),
+        Command::Listen(args) => run_listen(args),
+        Command::Demo(args) => run_demo(args),
     };
     match result {
-        Ok(()) => ExitCode::SUCCESS,
+        Ok(code) => code,
         Err(f) => {
             eprintln!("posegauge: error: {:#}", f.error);
             ExitCode::from(f.status)

@@ -4,14 +4,18 @@
 //! Data path: two [`posegauge_shared::Trajectory`] → [`associate`] (matched pairs) →
 //! [`align`] (Umeyama from sufficient statistics) → [`relative`] (APE/RPE errors) and
 //! [`drift`] → [`stats`]; in parallel, each trajectory → [`robustness`] (knots → spline window →
-//! accumulator). [`eval::evaluate`] runs the whole batch into a [`report::Report`].
+//! accumulator). [`eval::evaluate`] runs the whole batch into a [`report::Report`];
+//! [`stream::StreamEngine`] computes the same metrics one sample at a time in bounded memory
+//! (the live evaluator), into the same report with its `stream` section.
 
 pub mod align;
 pub mod associate;
 pub mod drift;
 pub mod eval;
+pub mod live;
 pub mod relative;
 pub mod report;
 pub mod robustness;
 pub mod stats;
+pub mod stream;
 pub mod validate;

@@ -197,6 +197,33 @@ impl Outlet {
         Ok(delivered)
     }
 
+    /// Sends until every subscriber has the sample. iceoryx2's `RetryUntilDelivered` blocks
+    /// only on a connection both sides have attached; until the evaluator's subscriber attaches
+    /// (on its next receive), a full buffer drops the sample, so the drop is detected from the
+    /// delivery count and the same sample (same sequence number) is sent again.
+    fn send_lossless(&mut self, sample: PoseSample, node: &Node<ipc::Service>) -> Result<(), ReplayError> {
+        let sequence = self.sequence;
+        let mut waits = 0u32;
+        loop {
+            self.sequence = sequence;
+            let delivered = self.send(sample)?;
+            let subscribers = self.subscribers();
+            if delivered >= subscribers && subscribers > 0 {
+                return Ok(());
+            }
+            if subscribers == 0 {
+                return Err(ReplayError::EvaluatorGone(self.service.clone()));
+            }
+            // Wake the evaluator so that it attaches and drains, then back off briefly.
+            self.notify();
+            waits += 1;
+            if waits % 1000 == 0 && node.wait(Duration::ZERO).is_err() {
+                return Ok(());
+            }
+            std::thread::sleep(Duration::from_micros(20));
+        }
+    }
+
     /// Sends end of stream until every subscriber has it (a lossy publisher's samples are
     /// dropped while a buffer is full, and end of stream must not be), or until `deadline_ns`.
     fn send_end_of_stream(
@@ -314,7 +341,13 @@ pub fn replay(
         }
         let Some(o) = outlets.iter_mut().find(|o| o.stream == item.stream) else { continue };
         let p = item.pose.translation;
-        o.send(PoseSample::new(0, item.stamp_ns, [p.x, p.y, p.z], quaternion_xyzw(item.pose)))?;
+        let sample = PoseSample::new(0, item.stamp_ns, [p.x, p.y, p.z], quaternion_xyzw(item.pose));
+        match opts.delivery {
+            Delivery::Lossy => {
+                o.send(sample)?;
+            }
+            Delivery::Lossless => o.send_lossless(sample, &node)?,
+        }
         if o.unnotified >= notify_every {
             o.notify();
         }

@@ -1,0 +1,453 @@
+//! The live evaluator behind `posegauge listen`: two iceoryx2 subscribers (reference and
+//! estimate), every sample validated and fed to the [`StreamEngine`], a reporter thread that prints
+//! the status line and publishes [`MetricsSnapshot`]s, and the final report at end of stream.
+//!
+//! Hot path (per sample): receive → [`StreamValidator::check`] → engine push → latency record.
+//! Nothing on it allocates or prints; everything that is not per sample (status line, snapshot
+//! publishing, JSON) happens on the reporter thread or after the stream, fed through a bounded
+//! crossbeam channel that the hot path never blocks on.
+//!
+//! Waiting: [`WaitMode::Event`] sleeps on a WaitSet until the producer's event notification (no
+//! CPU while idle); [`WaitMode::Spin`] busy-polls the subscribers for the lowest latency.
+
+use crate::eval::EvalOptions;
+use crate::report::{EndReason, LatencySummary, Report, TransportSection, WaitMode};
+use crate::stream::{LiveMetrics, StreamEngine, StreamKind};
+use crate::validate::{StreamValidator, Verdict};
+use crossbeam_channel::{Receiver, TrySendError};
+use iceoryx2::port::update_connections::UpdateConnections as _;
+use iceoryx2::prelude::*;
+use iceoryx2::waitset::WaitSetRunResult;
+use posegauge_shared::clock::monotonic_now_ns;
+use posegauge_shared::wire::{
+    MetricsSnapshot, PoseSample, Stream, WireError, create_node, metrics_channel, metrics_flags, pose_channel,
+};
+use std::io::Write as _;
+use std::path::PathBuf;
+use std::time::Duration;
+
+/// Options of `posegauge listen`.
+#[derive(Debug, Clone)]
+pub struct ListenOptions {
+    /// Topic.
+    pub topic: String,
+    /// Waiting.
+    pub wait: WaitMode,
+    /// Metric options (as `posegauge eval`).
+    pub eval: EvalOptions,
+    /// Print the status line on stderr about once a second.
+    pub status: bool,
+    /// Give up when no sample arrives for this long, nanoseconds (`None`: wait for ever).
+    pub idle_timeout_ns: Option<i64>,
+    /// Busy-wait this long per sample, nanoseconds: simulates a slow evaluator (testing lossy
+    /// delivery). 0 in normal use.
+    pub simulate_load_ns: i64,
+    /// Write the JSON report here before confirming end of stream to the producer.
+    pub json: Option<PathBuf>,
+}
+
+impl ListenOptions {
+    /// Defaults for `topic`: event waiting, status line on, no timeout.
+    pub fn new(topic: impl Into<String>, eval: EvalOptions) -> Self {
+        Self {
+            topic: topic.into(),
+            wait: WaitMode::Event,
+            eval,
+            status: true,
+            idle_timeout_ns: None,
+            simulate_load_ns: 0,
+            json: None,
+        }
+    }
+}
+
+/// The outcome of a live evaluation.
+#[derive(Debug, Clone)]
+pub struct ListenOutcome {
+    /// The final report (eval's schema, `stream` section filled).
+    pub report: Report,
+    /// Transport counts.
+    pub transport: TransportSection,
+}
+
+/// Why the live evaluator could not run.
+#[derive(Debug, thiserror::Error)]
+pub enum ListenError {
+    /// Wire set-up.
+    #[error(transparent)]
+    Wire(#[from] WireError),
+    /// The metric options cannot run on a stream.
+    #[error(transparent)]
+    Config(#[from] crate::stream::StreamConfigError),
+    /// iceoryx2 refused an operation.
+    #[error("{what}: {detail}")]
+    Ipc {
+        /// What was attempted.
+        what: &'static str,
+        /// iceoryx2's error.
+        detail: String,
+    },
+    /// The report could not be written.
+    #[error("writing the report to {path}: {source}")]
+    Write {
+        /// Path.
+        path: PathBuf,
+        /// Cause.
+        source: std::io::Error,
+    },
+}
+
+fn ipc(what: &'static str, e: impl core::fmt::Debug) -> ListenError {
+    ListenError::Ipc { what, detail: format!("{e:?}") }
+}
+
+/// What the hot path tells the reporter thread.
+#[derive(Debug, Clone, Copy)]
+struct Status {
+    metrics: LiveMetrics,
+    reference: StreamValidator,
+    estimate: StreamValidator,
+    latency_p50_ns: i64,
+    latency_p99_ns: i64,
+    last_estimate_stamp_ns: i64,
+    flags: u32,
+}
+
+enum ReporterMessage {
+    Status(Status),
+    Final(Status),
+}
+
+const STATUS_PERIOD_NS: i64 = 1_000_000_000;
+const SNAPSHOT_PERIOD_NS: i64 = 100_000_000;
+const MAX_LATENCY_NS: u64 = 60_000_000_000;
+
+fn fmt_opt(v: Option<f64>, digits: usize) -> String {
+    v.map_or("-".to_string(), |v| format!("{v:.digits$}"))
+}
+
+fn snapshot_of(s: &Status, sequence: u64) -> MetricsSnapshot {
+    let m = &s.metrics;
+    MetricsSnapshot {
+        flags: s.flags,
+        sequence,
+        estimate_received: s.estimate.received,
+        reference_received: s.reference.received,
+        estimate_lost: s.estimate.lost + s.estimate.missed_before_join,
+        reference_lost: s.reference.lost + s.reference.missed_before_join,
+        rejected: s.estimate.rejected.total() + s.reference.rejected.total(),
+        matched: m.matched,
+        reference_knots: m.reference_knots,
+        matched_knots: m.matched_knots,
+        last_estimate_stamp_ns: s.last_estimate_stamp_ns,
+        ate_rmse_m: m.ate_rmse_m.unwrap_or(f64::NAN),
+        rpe_translation_rmse_m: m.rpe_translation_rmse_m.unwrap_or(f64::NAN),
+        rpe_rotation_rmse_deg: m.rpe_rotation_rmse_deg.unwrap_or(f64::NAN),
+        r_p: m.r_p.unwrap_or(f64::NAN),
+        r_r: m.r_r.unwrap_or(f64::NAN),
+        latency_p50_ns: s.latency_p50_ns,
+        latency_p99_ns: s.latency_p99_ns,
+        ..MetricsSnapshot::default()
+    }
+}
+
+/// The reporter thread: prints the status line and publishes snapshots; never on the hot path.
+fn reporter(topic: String, rx: Receiver<ReporterMessage>, print: bool) -> Result<(), ListenError> {
+    let node = create_node("posegauge-listen-reporter")?;
+    let channel = metrics_channel(&node, &topic)?;
+    let publisher = channel.pubsub.publisher_builder().create().map_err(|e| ipc("create metrics publisher", e))?;
+    let notifier = channel.event.notifier_builder().create().map_err(|e| ipc("create metrics notifier", e))?;
+    let mut sequence = 0u64;
+    let mut last_print = i64::MIN;
+    let mut publish = |s: &Status| {
+        let _ = publisher.update_connections();
+        if let Ok(loan) = publisher.loan_uninit() {
+            let _ = loan.write_payload(snapshot_of(s, sequence)).send();
+            let _ = notifier.notify();
+        }
+        sequence += 1;
+    };
+    let line = |s: &Status| {
+        let m = &s.metrics;
+        format!(
+            "poses ref {} est {}  lost {}  rejected {}  matched {}  ATE {} m  R_p {}  R_r {}  latency p50 {} us p99 {} us",
+            s.reference.accepted,
+            s.estimate.accepted,
+            s.estimate.lost + s.reference.lost + s.estimate.missed_before_join + s.reference.missed_before_join,
+            s.estimate.rejected.total() + s.reference.rejected.total(),
+            m.matched,
+            fmt_opt(m.ate_rmse_m, 4),
+            fmt_opt(m.r_p, 4),
+            fmt_opt(m.r_r, 4),
+            fmt_opt((s.latency_p50_ns >= 0).then_some(s.latency_p50_ns as f64 / 1e3), 1),
+            fmt_opt((s.latency_p99_ns >= 0).then_some(s.latency_p99_ns as f64 / 1e3), 1),
+        )
+    };
+    for message in rx.iter() {
+        match message {
+            ReporterMessage::Status(s) => {
+                publish(&s);
+                let now = monotonic_now_ns();
+                if print && now - last_print >= STATUS_PERIOD_NS {
+                    last_print = now;
+                    let _ = writeln!(std::io::stderr().lock(), "{}", line(&s));
+                }
+            }
+            ReporterMessage::Final(s) => {
+                if print {
+                    let _ = writeln!(std::io::stderr().lock(), "{}", line(&s));
+                }
+                // Give a subscriber that is still connecting a moment to see the final snapshot.
+                for _ in 0..3 {
+                    publish(&s);
+                    std::thread::sleep(Duration::from_millis(2));
+                }
+                break;
+            }
+        }
+    }
+    Ok(())
+}
+
+/// One subscribed stream.
+struct Inlet {
+    kind: StreamKind,
+    channel: posegauge_shared::wire::Channel<PoseSample>,
+    subscriber: iceoryx2::port::subscriber::Subscriber<ipc::Service, PoseSample, ()>,
+    validator: StreamValidator,
+    seen_publisher: bool,
+}
+
+type Listener = iceoryx2::port::listener::Listener<ipc::Service>;
+
+/// The subscriber side of one stream, and its listener (kept apart: the WaitSet borrows it).
+fn open_inlet(node: &Node<ipc::Service>, topic: &str, stream: Stream) -> Result<(Inlet, Listener), ListenError> {
+    let channel = pose_channel(node, topic, stream)?;
+    let subscriber = channel.pubsub.subscriber_builder().create().map_err(|e| ipc("create subscriber", e))?;
+    let listener = channel.event.listener_builder().create().map_err(|e| ipc("create listener", e))?;
+    let kind = match stream {
+        Stream::Reference => StreamKind::Reference,
+        Stream::Estimate => StreamKind::Estimate,
+    };
+    Ok((Inlet { kind, channel, subscriber, validator: StreamValidator::default(), seen_publisher: false }, listener))
+}
+
+/// Runs the live evaluation on `opts.topic` until both streams end (or a producer dies, a signal
+/// arrives, or the idle timeout passes).
+pub fn listen(opts: &ListenOptions) -> Result<ListenOutcome, ListenError> {
+    let mut engine = StreamEngine::new(&opts.eval)?;
+    let node = create_node("posegauge-listen")?;
+    let (reference, reference_listener) = open_inlet(&node, &opts.topic, Stream::Reference)?;
+    let (estimate, estimate_listener) = open_inlet(&node, &opts.topic, Stream::Estimate)?;
+    let mut inlets = [reference, estimate];
+    let listeners = [reference_listener, estimate_listener];
+    let (tx, rx) = crossbeam_channel::bounded::<ReporterMessage>(8);
+    let topic = opts.topic.clone();
+    let print = opts.status;
+    let reporter = std::thread::Builder::new()
+        .name("posegauge-reporter".into())
+        .spawn(move || reporter(topic, rx, print))
+        .map_err(|e| ipc("start the reporter thread", e))?;
+
+    let waitset = WaitSetBuilder::new()
+        .signal_handling_mode(SignalHandlingMode::HandleTerminationRequests)
+        .create::<ipc::Service>()
+        .map_err(|e| ipc("create the waitset", e))?;
+    let _guards = match opts.wait {
+        WaitMode::Event => Some((
+            waitset.attach_notification(&listeners[0]).map_err(|e| ipc("attach listener", e))?,
+            waitset.attach_notification(&listeners[1]).map_err(|e| ipc("attach listener", e))?,
+            waitset
+                .attach_interval(Duration::from_nanos(SNAPSHOT_PERIOD_NS as u64))
+                .map_err(|e| ipc("attach tick", e))?,
+        )),
+        WaitMode::Spin => None,
+    };
+
+    let mut latency = hdrhistogram::Histogram::<u64>::new_with_bounds(1, MAX_LATENCY_NS, 3)
+        .map_err(|e| ipc("create the latency histogram", e))?;
+    let mut first_sample_ns: Option<i64> = None;
+    let mut last_activity_ns = monotonic_now_ns();
+    let mut next_tick_ns = last_activity_ns;
+    let mut last_estimate_stamp_ns = 0;
+    let mut spins: u32 = 0;
+    let mut held: [Option<(PoseSample, i64)>; 2] = [None, None];
+    let end_reason = loop {
+        match opts.wait {
+            WaitMode::Event => {
+                let result = waitset.wait_and_process_once_with_timeout(
+                    |_| CallbackProgression::Continue,
+                    Duration::from_nanos(SNAPSHOT_PERIOD_NS as u64),
+                );
+                for listener in &listeners {
+                    let _ = listener.try_wait(|_| {});
+                }
+                match result {
+                    Ok(WaitSetRunResult::TerminationRequest | WaitSetRunResult::Interrupt) => {
+                        break EndReason::Interrupted;
+                    }
+                    Ok(_) => {}
+                    Err(e) => return Err(ipc("wait", e)),
+                }
+            }
+            WaitMode::Spin => {
+                spins = spins.wrapping_add(1);
+                if spins % 4096 == 0 && node.wait(Duration::ZERO).is_err() {
+                    break EndReason::Interrupted;
+                }
+            }
+        }
+        // Drain both subscribers merged by stamp, one sample held per stream: the producer sends
+        // in stamp order, so this hands the engine (nearly) the recorded order however the two
+        // buffers filled; draining one buffer first would put one stream up to a buffer ahead.
+        let mut received_any = false;
+        loop {
+            for (slot, inlet) in held.iter_mut().zip(inlets.iter()) {
+                if slot.is_none() {
+                    match inlet.subscriber.receive() {
+                        Ok(Some(sample)) => *slot = Some((*sample, monotonic_now_ns())),
+                        Ok(None) => {}
+                        Err(e) => return Err(ipc("receive", e)),
+                    }
+                }
+            }
+            let order_key = |s: &PoseSample| {
+                if s.flags & posegauge_shared::wire::flags::END_OF_STREAM != 0 { i64::MAX } else { s.stamp_ns }
+            };
+            let k = match (&held[0], &held[1]) {
+                (None, None) => break,
+                (Some(_), None) => 0,
+                (None, Some(_)) => 1,
+                (Some((a, _)), Some((b, _))) => usize::from(order_key(b) < order_key(a)),
+            };
+            let Some((s, received_ns)) = held[k].take() else { break };
+            received_any = true;
+            if s.publish_ns > 0 && received_ns >= s.publish_ns {
+                latency.saturating_record((received_ns - s.publish_ns) as u64);
+            }
+            let inlet = &mut inlets[k];
+            let was_ended = inlet.validator.ended;
+            match inlet.validator.check(&s) {
+                Verdict::Pose { stamp_ns, pose, reset } => {
+                    if reset {
+                        engine.reset(inlet.kind);
+                    }
+                    match inlet.kind {
+                        StreamKind::Reference => engine.push_reference(stamp_ns, &pose),
+                        StreamKind::Estimate => {
+                            last_estimate_stamp_ns = stamp_ns;
+                            engine.push_estimate(stamp_ns, &pose)
+                        }
+                    }
+                }
+                Verdict::EndOfStream if !was_ended => match inlet.kind {
+                    StreamKind::Reference => engine.end_reference(),
+                    StreamKind::Estimate => engine.end_estimate(),
+                },
+                Verdict::EndOfStream | Verdict::Rejected => {}
+            }
+            if opts.simulate_load_ns > 0 {
+                let until = monotonic_now_ns() + opts.simulate_load_ns;
+                while monotonic_now_ns() < until {
+                    std::hint::spin_loop();
+                }
+            }
+        }
+        let now = monotonic_now_ns();
+        if received_any {
+            first_sample_ns.get_or_insert(now);
+            last_activity_ns = now;
+        }
+        if inlets.iter().all(|i| i.validator.ended) {
+            break EndReason::EndOfStream;
+        }
+        if now >= next_tick_ns {
+            next_tick_ns = now + SNAPSHOT_PERIOD_NS;
+            let status = Status {
+                metrics: engine.snapshot(),
+                reference: inlets[0].validator,
+                estimate: inlets[1].validator,
+                latency_p50_ns: if latency.is_empty() { -1 } else { latency.value_at_quantile(0.5) as i64 },
+                latency_p99_ns: if latency.is_empty() { -1 } else { latency.value_at_quantile(0.99) as i64 },
+                last_estimate_stamp_ns,
+                flags: 0,
+            };
+            // Never block the hot path: a full channel drops this status, the next one follows.
+            if let Err(TrySendError::Disconnected(_)) = tx.try_send(ReporterMessage::Status(status)) {
+                break EndReason::Interrupted;
+            }
+            // A producer that vanished without end of stream: its stale resources are removed
+            // and the stream is over.
+            let _ = node.try_cleanup_dead_nodes();
+            let mut died = false;
+            for inlet in inlets.iter_mut() {
+                let publishers = inlet.channel.pubsub.dynamic_config().number_of_publishers();
+                if publishers > 0 {
+                    inlet.seen_publisher = true;
+                } else if inlet.seen_publisher && !inlet.validator.ended {
+                    died = true;
+                }
+            }
+            if died {
+                // Drain what is still in the buffers first: the loop comes back once more.
+                if !received_any {
+                    break EndReason::PublisherDied;
+                }
+            }
+            if let Some(timeout) = opts.idle_timeout_ns
+                && now - last_activity_ns > timeout
+            {
+                break EndReason::IdleTimeout;
+            }
+        }
+    };
+    let end_ns = monotonic_now_ns();
+    let live = engine.snapshot();
+    let report_final = engine.finish();
+    let transport = TransportSection {
+        topic: opts.topic.clone(),
+        wait: opts.wait,
+        complete: end_reason == EndReason::EndOfStream,
+        end_reason,
+        reference: inlets[0].validator,
+        estimate: inlets[1].validator,
+        duration_s: first_sample_ns.map_or(0.0, |t| (end_ns - t) as f64 * 1e-9),
+        transport_latency_ns: LatencySummary {
+            p50: if latency.is_empty() { 0 } else { latency.value_at_quantile(0.5) },
+            p99: if latency.is_empty() { 0 } else { latency.value_at_quantile(0.99) },
+            max: latency.max(),
+            count: latency.len(),
+        },
+    };
+    let mut report = report_final;
+    if let Some(stream) = report.stream.as_mut() {
+        stream.transport = Some(transport.clone());
+    }
+    if let Some(path) = &opts.json {
+        let text = serde_json::to_string_pretty(&report).map_err(|e| ipc("serialize the report", e))?;
+        let write = if path.as_os_str() == "-" {
+            writeln!(std::io::stdout().lock(), "{text}")
+        } else {
+            std::fs::write(path, text + "\n")
+        };
+        write.map_err(|source| ListenError::Write { path: path.clone(), source })?;
+    }
+    let final_status = Status {
+        metrics: live,
+        reference: inlets[0].validator,
+        estimate: inlets[1].validator,
+        latency_p50_ns: transport.transport_latency_ns.p50 as i64,
+        latency_p99_ns: transport.transport_latency_ns.p99 as i64,
+        last_estimate_stamp_ns,
+        flags: metrics_flags::FINAL
+            | if inlets[0].validator.ended { metrics_flags::REFERENCE_ENDED } else { 0 }
+            | if inlets[1].validator.ended { metrics_flags::ESTIMATE_ENDED } else { 0 },
+    };
+    let _ = tx.send(ReporterMessage::Final(final_status));
+    drop(tx);
+    match reporter.join() {
+        Ok(result) => result?,
+        Err(panic) => std::panic::resume_unwind(panic),
+    }
+    Ok(ListenOutcome { report, transport })
+}

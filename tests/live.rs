@@ -1,0 +1,223 @@
+//! End to end over real processes and real iceoryx2 shared memory: `posegauge publish` replays a
+//! pair of files as fast as possible without loss, `posegauge listen` evaluates it live, and its
+//! final report equals `posegauge eval` on the same files per METRICS.md section 7.
+
+mod common;
+
+use common::{Scratch, posegauge, rel, shared_data, unique_topic, wait_or_kill};
+use serde_json::Value;
+use std::path::Path;
+use std::process::Stdio;
+use std::time::Duration;
+
+const HANG_GUARD: Duration = Duration::from_secs(300);
+
+fn json(path: &Path) -> Value {
+    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    serde_json::from_str(&text).expect("report JSON")
+}
+
+fn num(v: &Value, path: &str) -> f64 {
+    path.split('.')
+        .fold(v, |v, k| &v[k])
+        .as_f64()
+        .unwrap_or_else(|| panic!("{path} is not a number in {}", &v.to_string()[..200.min(v.to_string().len())]))
+}
+
+/// Runs eval and the live pair on the same files; returns (batch, live) reports.
+fn batch_and_live(name: &str, reference: &Path, estimate: &Path, extra: &[&str]) -> (Value, Value) {
+    let scratch = Scratch::new(name);
+    let (batch_json, live_json) = (scratch.path("batch.json"), scratch.path("live.json"));
+    let status = posegauge()
+        .arg("eval")
+        .arg("--ref")
+        .arg(reference)
+        .arg("--est")
+        .arg(estimate)
+        .args(extra)
+        .arg("--json")
+        .arg(&batch_json)
+        .stdout(Stdio::null())
+        .status()
+        .expect("eval");
+    assert!(status.success(), "{name}: eval failed");
+    let topic = unique_topic(name);
+    let mut listener = posegauge()
+        .args(["listen", "--topic", &topic, "--quiet", "--idle-timeout", "60"])
+        .args(extra.iter().filter(|a| !a.starts_with("--kitti-times") && !a.ends_with("times.txt")))
+        .arg("--json")
+        .arg(&live_json)
+        .stdout(Stdio::null())
+        .spawn()
+        .expect("listen");
+    let mut publisher = posegauge()
+        .args(["publish", "--topic", &topic, "--max", "--lossless"])
+        .arg("--ref")
+        .arg(reference)
+        .arg("--est")
+        .arg(estimate)
+        .args(extra.iter().filter(|a| a.starts_with("--kitti-times") || a.ends_with("times.txt")))
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("publish");
+    let p = wait_or_kill(&mut publisher, HANG_GUARD);
+    let l = wait_or_kill(&mut listener, HANG_GUARD);
+    assert!(p.is_some_and(|s| s.success()), "{name}: publisher {p:?}");
+    assert!(l.is_some_and(|s| s.success()), "{name}: listener {l:?}");
+    (json(&batch_json), json(&live_json))
+}
+
+fn assert_same(name: &str, batch: &Value, live: &Value, loose_rotation: bool) {
+    let exact_counts = [
+        "association.matched",
+        "ape.translation_m.count",
+        "rpe.translation_m.count",
+        "robustness.reference_samples",
+        "robustness.matched_samples",
+    ];
+    for key in exact_counts {
+        assert_eq!(num(batch, key), num(live, key), "{name}: {key}");
+    }
+    for key in ["robustness.r_p", "robustness.r_r"] {
+        assert!(
+            (num(batch, key) - num(live, key)).abs() <= 1e-12,
+            "{name}: {key} {} vs {}",
+            num(batch, key),
+            num(live, key)
+        );
+    }
+    let mut rel_keys = vec!["ape.translation_m.rmse", "ape.translation_m.sse", "alignment.scale"];
+    for i in 0..3 {
+        rel_keys.push(["alignment.translation.0", "alignment.translation.1", "alignment.translation.2"][i]);
+    }
+    let rpe_keys = ["rmse", "mean", "std", "min", "max"];
+    for key in rel_keys {
+        let (a, b) = (lookup(batch, key), lookup(live, key));
+        assert!(rel(b, a) <= 1e-9 || (a - b).abs() < 1e-12, "{name}: {key} {a} vs {b}");
+    }
+    for row in 0..3 {
+        for col in 0..3 {
+            let (a, b) =
+                (batch["alignment"]["rotation"][row][col].as_f64(), live["alignment"]["rotation"][row][col].as_f64());
+            let (a, b) = (a.expect("rotation"), b.expect("rotation"));
+            assert!((a - b).abs() <= 1e-9, "{name}: rotation[{row}][{col}] {a} vs {b}");
+        }
+    }
+    // The wire carries unit quaternions. KITTI rows are orthonormal only to ~1e-7, and the
+    // batch uses them as given (as evo does) while the stream gets their nearest rotation, so
+    // on KITTI the rotation-dependent RPE statistics agree to 1e-6 absolute (m, deg) instead of
+    // 1e-9 relative.
+    for part in ["translation_m", "rotation_deg"] {
+        for stat in rpe_keys {
+            let key = format!("rpe.{part}.{stat}");
+            let (a, b) = (num(batch, &key), num(live, &key));
+            let ok = if loose_rotation { (a - b).abs() <= 1e-6 } else { rel(b, a) <= 1e-9 || (a - b).abs() < 1e-12 };
+            assert!(ok, "{name}: {key} {a} vs {b} (rel {:.1e})", rel(b, a));
+        }
+    }
+}
+
+fn lookup(v: &Value, path: &str) -> f64 {
+    path.split('.')
+        .fold(v, |v, k| match k.parse::<usize>() {
+            Ok(i) => &v[i],
+            Err(_) => &v[k],
+        })
+        .as_f64()
+        .unwrap_or_else(|| panic!("{path} missing"))
+}
+
+#[test]
+fn every_real_pair_replayed_live_gives_the_batch_report() {
+    let Some(data) = shared_data() else { return };
+    let evo = data.join("evo");
+    let rpg = data.join("rpg_trajectory_evaluation/results/euroc_vislam_mono/laptop");
+    let mut pairs: Vec<(String, std::path::PathBuf, std::path::PathBuf, Vec<String>)> = Vec::new();
+    let fr1 = evo.join("freiburg1_xyz-groundtruth.txt");
+    for est in ["rgbdslam", "rgbdslam_drift", "rgbdslam_drift_short", "ORB_kf_mono"] {
+        pairs.push((format!("fr1_{est}"), fr1.clone(), evo.join(format!("freiburg1_xyz-{est}.txt")), vec![]));
+    }
+    pairs.push(("fr2_desk_ORB".into(), evo.join("fr2_desk_groundtruth.txt"), evo.join("fr2_desk_ORB.txt"), vec![]));
+    pairs.push((
+        "fr2_desk_ORB_kf_mono".into(),
+        evo.join("fr2_desk_groundtruth.txt"),
+        evo.join("fr2_desk_ORB_kf_mono.txt"),
+        vec!["--align".into(), "sim3".into()],
+    ));
+    pairs.push(("V102_euroc".into(), evo.join("V102_groundtruth.csv"), evo.join("V102.txt"), vec![]));
+    for seq in ["MH_04", "V1_02"] {
+        let gt = rpg.join(format!("vislam_rp/laptop_vislam_rp_{seq}/stamped_groundtruth.txt"));
+        for k in 0..10 {
+            pairs.push((
+                format!("rp_{seq}_{k}"),
+                gt.clone(),
+                rpg.join(format!("vislam_rp/laptop_vislam_rp_{seq}/stamped_traj_estimate{k}.txt")),
+                vec![],
+            ));
+            pairs.push((
+                format!("ba_{seq}_{k}"),
+                gt.clone(),
+                rpg.join(format!("vislam_ba/laptop_vislam_ba_{seq}/stamped_ba_estimate{k}.txt")),
+                vec![],
+            ));
+        }
+    }
+    let times = evo.join("KITTI_00_gt_times.txt").display().to_string();
+    for est in ["ORB", "SPTAM"] {
+        pairs.push((
+            format!("kitti_{est}"),
+            evo.join("KITTI_00_gt.txt"),
+            evo.join(format!("KITTI_00_{est}.txt")),
+            vec!["--kitti-times".into(), times.clone()],
+        ));
+    }
+    assert_eq!(pairs.len(), 49, "every real pair with stamps");
+    for (name, reference, estimate, extra) in &pairs {
+        let extra: Vec<&str> = extra.iter().map(String::as_str).collect();
+        let (batch, live) = batch_and_live(name, reference, estimate, &extra);
+        assert_same(name, &batch, &live, name.starts_with("kitti"));
+        assert_eq!(live["stream"]["transport"]["complete"], Value::Bool(true), "{name}");
+        assert_eq!(num(&live, "stream.transport.estimate.lost"), 0.0, "{name}: lossless replay lost samples");
+    }
+}
+
+/// `published N reference and M estimate poses` from the publisher's stderr.
+fn sent_counts(stderr: &str) -> (f64, f64) {
+    let words: Vec<&str> = stderr.split_whitespace().collect();
+    let at = words.iter().position(|w| *w == "published").expect("publisher summary");
+    (words[at + 1].parse().expect("reference count"), words[at + 4].parse().expect("estimate count"))
+}
+
+#[test]
+fn a_lossy_replay_against_a_slow_evaluator_counts_exactly_what_it_lost() {
+    let scratch = Scratch::new("lossy");
+    let live_json = scratch.path("live.json");
+    let topic = unique_topic("lossy");
+    let mut listener = posegauge()
+        .args(["listen", "--topic", &topic, "--quiet", "--idle-timeout", "30", "--simulate-load-us", "20"])
+        .arg("--json")
+        .arg(&live_json)
+        .stdout(Stdio::null())
+        .spawn()
+        .expect("listen");
+    let publisher = posegauge()
+        .args(["publish", "--topic", &topic, "--max", "--wait-for-evaluator", "--scenario", "corridor"])
+        .args(["--duration", "120", "--seed", "3"])
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("publish");
+    let out = publisher.wait_with_output().expect("publisher output");
+    assert!(out.status.success(), "publisher: {}", String::from_utf8_lossy(&out.stderr));
+    let l = wait_or_kill(&mut listener, HANG_GUARD);
+    assert!(l.is_some_and(|s| s.success()), "listener {l:?}");
+    let (sent_ref, sent_est) = sent_counts(&String::from_utf8_lossy(&out.stderr));
+    let live = json(&live_json);
+    for (stream, sent) in [("reference", sent_ref), ("estimate", sent_est)] {
+        let t = &live["stream"]["transport"][stream];
+        let received = num(t, "received");
+        let lost = num(t, "lost") + num(t, "missed_before_join");
+        assert_eq!(received + lost, sent, "{stream}: received {received} + lost {lost} != sent {sent}");
+    }
+    assert!(num(&live["stream"]["transport"]["reference"], "lost") > 0.0, "the slow evaluator lost nothing: no test");
+    assert_eq!(live["stream"]["transport"]["complete"], Value::Bool(true));
+}
