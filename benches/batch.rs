@@ -94,7 +94,7 @@ fn main() {
         best = Some(best.map_or(run, |b: (f64, f64)| if run.0 < b.0 { run } else { b }));
     }
     let Some((pg_s, pg_mib)) = best else { return };
-    println!("posegauge eval (APE+RPE+drift+robustness+motion): {pg_s:.3} s, peak RSS {pg_mib:.0} MiB (best of 3)");
+    println!("posegauge eval (APE+RPE+robustness+motion): {pg_s:.3} s, peak RSS {pg_mib:.0} MiB (best of 3)");
     if std::env::var_os("POSEGAUGE_BENCH_SKIP_EVO").is_some() {
         return;
     }
@@ -116,7 +116,7 @@ fn main() {
         println!("evo_ape -a: {ape_s:.3} s, peak RSS {ape_mib:.0} MiB");
         println!("evo_rpe --delta 1 --delta_unit f -a: {rpe_s:.3} s, peak RSS {rpe_mib:.0} MiB");
         println!(
-            "ratio evo (ape + rpe) / posegauge (everything): {:.1}x time, {:.2}x peak memory",
+            "ratio evo (ape + rpe) / posegauge (ape + rpe + robustness + motion): {:.1}x time, {:.2}x peak memory",
             evo_s / pg_s,
             ape_mib.max(rpe_mib) / pg_mib
         );
