@@ -1,0 +1,340 @@
+//! `posegauge bench`: how close the full pipeline comes to the transport's own limit, measured in
+//! one run on this machine.
+//!
+//! 1. **bare**: a publisher process sends `PoseSample`s at a fixed rate through the same iceoryx2
+//!    services and QoS posegauge uses, and a subscriber process records publish → receive latency;
+//!    nothing else happens.
+//! 2. **pipeline**: `posegauge publish` → `posegauge listen` with every metric on, at the same
+//!    sample rate; the latency is the evaluator's `end_to_end` series (publish → every metric
+//!    updated).
+//!
+//! Both run busy-polling (`spin`) and event-driven (`event`). Then a lossless replay at full speed
+//! gives the sustained throughput. With `--pin`, subscribers and evaluators run on core 1 and
+//! producers on core 0 (`taskset`), as IPC-NOTES.md recommends for spinning.
+
+use anyhow::{Context as _, bail};
+use iceoryx2::prelude::*;
+use iceoryx2::waitset::WaitSetRunResult;
+use posegauge_shared::clock::{Clock, MonotonicClock, monotonic_now_ns};
+use posegauge_shared::wire::{PoseSample, Stream, create_node, events, flags, pose_channel};
+use serde::Serialize;
+use serde_json::Value;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::Duration;
+
+/// Latency percentiles of one run, nanoseconds.
+#[derive(Debug, Clone, Copy, Default, Serialize)]
+pub struct Percentiles {
+    /// Median.
+    pub p50_ns: u64,
+    /// 99th percentile.
+    pub p99_ns: u64,
+    /// 99.9th percentile.
+    pub p999_ns: u64,
+    /// Samples.
+    pub count: u64,
+}
+
+/// Role of a bench peer process.
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum PeerRole {
+    /// Sends samples at a fixed rate.
+    BarePub,
+    /// Receives them and records latency.
+    BareSub,
+}
+
+/// Waiting of a bench peer.
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum PeerWait {
+    /// Busy-poll.
+    Spin,
+    /// Sleep on a WaitSet until notified.
+    Event,
+}
+
+impl PeerWait {
+    fn name(self) -> &'static str {
+        match self {
+            PeerWait::Spin => "spin",
+            PeerWait::Event => "event",
+        }
+    }
+}
+
+const MAX_LATENCY_NS: u64 = 10_000_000_000;
+
+/// The bare subscriber: receives until end of stream, records publish → receive latency, and
+/// writes its percentiles as JSON to `out`.
+pub fn bare_subscriber(topic: &str, wait: PeerWait, out: &Path) -> anyhow::Result<()> {
+    let node = create_node("posegauge-bench-sub")?;
+    let channel = pose_channel(&node, topic, Stream::Estimate)?;
+    let subscriber = channel.pubsub.subscriber_builder().create().map_err(|e| anyhow::anyhow!("{e:?}"))?;
+    let listener = channel.event.listener_builder().create().map_err(|e| anyhow::anyhow!("{e:?}"))?;
+    let waitset = WaitSetBuilder::new().create::<ipc::Service>().map_err(|e| anyhow::anyhow!("{e:?}"))?;
+    let _guard = waitset.attach_notification(&listener).map_err(|e| anyhow::anyhow!("{e:?}"))?;
+    let mut histogram = hdrhistogram::Histogram::<u64>::new_with_bounds(1, MAX_LATENCY_NS, 3)?;
+    let mut done = false;
+    let mut spins = 0u32;
+    while !done {
+        if wait == PeerWait::Event {
+            match waitset
+                .wait_and_process_once_with_timeout(|_| CallbackProgression::Continue, Duration::from_millis(100))
+            {
+                Ok(WaitSetRunResult::TerminationRequest | WaitSetRunResult::Interrupt) => break,
+                Ok(_) => {}
+                Err(e) => bail!("wait: {e:?}"),
+            }
+            let _ = listener.try_wait(|_| {});
+        } else {
+            spins = spins.wrapping_add(1);
+            if spins % 65536 == 0 && node.wait(Duration::ZERO).is_err() {
+                break;
+            }
+        }
+        while let Some(sample) = subscriber.receive().map_err(|e| anyhow::anyhow!("{e:?}"))? {
+            let now = monotonic_now_ns();
+            if sample.flags & flags::END_OF_STREAM != 0 {
+                done = true;
+                break;
+            }
+            if now >= sample.publish_ns {
+                histogram.saturating_record((now - sample.publish_ns) as u64);
+            }
+        }
+    }
+    let p = Percentiles {
+        p50_ns: histogram.value_at_quantile(0.5),
+        p99_ns: histogram.value_at_quantile(0.99),
+        p999_ns: histogram.value_at_quantile(0.999),
+        count: histogram.len(),
+    };
+    std::fs::write(out, serde_json::to_string(&p)?).with_context(|| format!("writing {}", out.display()))?;
+    Ok(())
+}
+
+/// The bare publisher: waits for a subscriber, sends `samples` samples at `rate_hz` against
+/// absolute deadlines (notifying each one), then end of stream.
+pub fn bare_publisher(topic: &str, samples: u64, rate_hz: f64) -> anyhow::Result<()> {
+    let node = create_node("posegauge-bench-pub")?;
+    let channel = pose_channel(&node, topic, Stream::Estimate)?;
+    let publisher = channel
+        .pubsub
+        .publisher_builder()
+        .backpressure_strategy(BackpressureStrategy::RetryUntilDelivered)
+        .create()
+        .map_err(|e| anyhow::anyhow!("{e:?}"))?;
+    let notifier = channel.event.notifier_builder().create().map_err(|e| anyhow::anyhow!("{e:?}"))?;
+    let clock = MonotonicClock;
+    let deadline = clock.now_ns() + 30_000_000_000;
+    while channel.pubsub.dynamic_config().number_of_subscribers() == 0 {
+        if clock.now_ns() > deadline || node.wait(Duration::from_millis(1)).is_err() {
+            bail!("no bench subscriber connected");
+        }
+    }
+    // Let the subscriber attach its side of the connection before timing starts.
+    std::thread::sleep(Duration::from_millis(100));
+    let period_ns = (1e9 / rate_hz) as i64;
+    let start = clock.now_ns();
+    for k in 0..samples {
+        clock.sleep_until_ns(start + k as i64 * period_ns);
+        let mut sample = PoseSample::new(k, k as i64 * period_ns, [k as f64, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0]);
+        sample.publish_ns = monotonic_now_ns();
+        let loan = publisher.loan_uninit().map_err(|e| anyhow::anyhow!("{e:?}"))?;
+        loan.write_payload(sample).send().map_err(|e| anyhow::anyhow!("{e:?}"))?;
+        let _ = notifier.notify_with_custom_event_id(events::DATA);
+    }
+    let loan = publisher.loan_uninit().map_err(|e| anyhow::anyhow!("{e:?}"))?;
+    loan.write_payload(PoseSample::end_of_stream(samples)).send().map_err(|e| anyhow::anyhow!("{e:?}"))?;
+    let _ = notifier.notify_with_custom_event_id(events::DATA);
+    // Stay until the subscriber has drained (it leaves after end of stream).
+    let linger = clock.now_ns() + 5_000_000_000;
+    while channel.pubsub.dynamic_config().number_of_subscribers() > 0 && clock.now_ns() < linger {
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    Ok(())
+}
+
+/// Options of `posegauge bench`.
+#[derive(Debug, Clone)]
+pub struct BenchOptions {
+    /// Samples per latency run.
+    pub samples: u64,
+    /// Sample rate of the latency runs, Hz.
+    pub rate_hz: f64,
+    /// Pin consumers to core 1 and producers to core 0.
+    pub pin: bool,
+    /// Where to write the JSON result.
+    pub json: Option<PathBuf>,
+}
+
+fn command(exe: &Path, pin: Option<u32>) -> Command {
+    match pin {
+        Some(cpu) => {
+            let mut c = Command::new("taskset");
+            c.arg("-c").arg(cpu.to_string()).arg(exe);
+            c
+        }
+        None => Command::new(exe),
+    }
+}
+
+fn wait_success(mut child: Child, what: &str) -> anyhow::Result<()> {
+    let status = child.wait().with_context(|| format!("waiting for {what}"))?;
+    if !status.success() {
+        bail!("{what} failed ({status})");
+    }
+    Ok(())
+}
+
+fn scratch() -> anyhow::Result<PathBuf> {
+    let dir = std::env::temp_dir().join(format!("posegauge-bench-{}", std::process::id()));
+    std::fs::create_dir_all(&dir)?;
+    Ok(dir)
+}
+
+fn bare_run(exe: &Path, opts: &BenchOptions, wait: PeerWait, dir: &Path) -> anyhow::Result<Percentiles> {
+    let topic = format!("bench-bare-{}-{}", std::process::id(), wait.name());
+    let out = dir.join(format!("bare-{}.json", wait.name()));
+    let sub = command(exe, opts.pin.then_some(1))
+        .args(["bench-peer", "--role", "bare-sub", "--topic", &topic, "--wait", wait.name()])
+        .arg("--out")
+        .arg(&out)
+        .spawn()
+        .context("starting the bare subscriber")?;
+    let publisher = command(exe, opts.pin.then_some(0))
+        .args(["bench-peer", "--role", "bare-pub", "--topic", &topic, "--wait", wait.name()])
+        .args(["--samples", &opts.samples.to_string(), "--rate", &opts.rate_hz.to_string()])
+        .spawn()
+        .context("starting the bare publisher")?;
+    wait_success(publisher, "the bare publisher")?;
+    wait_success(sub, "the bare subscriber")?;
+    let v: Value = serde_json::from_str(&std::fs::read_to_string(&out)?)?;
+    Ok(Percentiles {
+        p50_ns: v["p50_ns"].as_u64().unwrap_or(0),
+        p99_ns: v["p99_ns"].as_u64().unwrap_or(0),
+        p999_ns: v["p999_ns"].as_u64().unwrap_or(0),
+        count: v["count"].as_u64().unwrap_or(0),
+    })
+}
+
+/// The scenario the pipeline runs: 200 Hz reference + 20 Hz estimate = 220 samples per scenario
+/// second.
+const SCENARIO_SAMPLES_PER_S: f64 = 220.0;
+
+fn listen_report(
+    exe: &Path,
+    opts: &BenchOptions,
+    wait: PeerWait,
+    dir: &Path,
+    publish_args: &[String],
+    name: &str,
+) -> anyhow::Result<Value> {
+    let topic = format!("bench-pipe-{}-{name}", std::process::id());
+    let out = dir.join(format!("pipeline-{name}.json"));
+    let listener = command(exe, opts.pin.then_some(1))
+        .args(["listen", "--topic", &topic, "--quiet", "--wait", wait.name(), "--idle-timeout", "60"])
+        .arg("--json")
+        .arg(&out)
+        .stdout(Stdio::null())
+        .spawn()
+        .context("starting the evaluator")?;
+    let publisher = command(exe, opts.pin.then_some(0))
+        .args(["publish", "--topic", &topic, "--lossless"])
+        .args(publish_args)
+        .stderr(Stdio::null())
+        .spawn()
+        .context("starting the publisher")?;
+    wait_success(publisher, "the publisher")?;
+    wait_success(listener, "the evaluator")?;
+    Ok(serde_json::from_str(&std::fs::read_to_string(&out)?)?)
+}
+
+fn series(report: &Value, name: &str) -> Percentiles {
+    let s = &report["timing"][name];
+    Percentiles {
+        p50_ns: s["p50"].as_u64().unwrap_or(0),
+        p99_ns: s["p99"].as_u64().unwrap_or(0),
+        p999_ns: s["p999"].as_u64().unwrap_or(0),
+        count: s["count"].as_u64().unwrap_or(0),
+    }
+}
+
+/// Runs the whole benchmark, prints it, and returns the JSON result.
+pub fn run(opts: &BenchOptions) -> anyhow::Result<Value> {
+    let exe = std::env::current_exe().context("locating the posegauge executable")?;
+    if opts.pin && Command::new("taskset").arg("--version").stdout(Stdio::null()).status().is_err() {
+        bail!("--pin needs taskset (util-linux)");
+    }
+    let dir = scratch()?;
+    let duration_s = opts.samples as f64 / SCENARIO_SAMPLES_PER_S;
+    let rate_factor = opts.rate_hz / SCENARIO_SAMPLES_PER_S;
+    let paced: Vec<String> = ["--scenario", "corridor", "--seed", "1"]
+        .iter()
+        .map(|s| s.to_string())
+        .chain(["--duration".into(), format!("{duration_s}"), "--rate".into(), format!("{rate_factor}")])
+        .collect();
+    println!(
+        "posegauge bench: {} samples at {} Hz per latency run{}",
+        opts.samples,
+        opts.rate_hz,
+        if opts.pin { ", consumers pinned to core 1, producers to core 0" } else { ", unpinned" }
+    );
+    let mut result = serde_json::json!({});
+    let mut engine = None;
+    for wait in [PeerWait::Spin, PeerWait::Event] {
+        let bare = bare_run(&exe, opts, wait, &dir)?;
+        let report = listen_report(&exe, opts, wait, &dir, &paced, wait.name())?;
+        let pipeline = series(&report, "end_to_end");
+        if wait == PeerWait::Event {
+            engine = Some(series(&report, "compute"));
+        }
+        let ratio = |a: u64, b: u64| if b == 0 { f64::NAN } else { a as f64 / b as f64 };
+        println!(
+            "  {:<5} bare     p50 {:>8.2} us  p99 {:>8.2} us  p99.9 {:>8.2} us  (n = {})",
+            wait.name(),
+            bare.p50_ns as f64 / 1e3,
+            bare.p99_ns as f64 / 1e3,
+            bare.p999_ns as f64 / 1e3,
+            bare.count
+        );
+        println!(
+            "  {:<5} pipeline p50 {:>8.2} us  p99 {:>8.2} us  p99.9 {:>8.2} us  (n = {})  ratio p50 {:.2}  p99 {:.2}",
+            wait.name(),
+            pipeline.p50_ns as f64 / 1e3,
+            pipeline.p99_ns as f64 / 1e3,
+            pipeline.p999_ns as f64 / 1e3,
+            pipeline.count,
+            ratio(pipeline.p50_ns, bare.p50_ns),
+            ratio(pipeline.p99_ns, bare.p99_ns)
+        );
+        let w = wait.name();
+        result["bare"][w] = serde_json::to_value(bare)?;
+        result["pipeline"][w] = serde_json::to_value(pipeline)?;
+        result["ratio"][format!("{w}_p50")] = serde_json::json!(ratio(pipeline.p50_ns, bare.p50_ns));
+        result["ratio"][format!("{w}_p99")] = serde_json::json!(ratio(pipeline.p99_ns, bare.p99_ns));
+    }
+    let engine = engine.unwrap_or_default();
+    result["engine"]["update_ns"] = serde_json::json!({ "p50": engine.p50_ns, "p99": engine.p99_ns });
+    println!("  engine update (receive -> every metric updated): p50 {} ns  p99 {} ns", engine.p50_ns, engine.p99_ns);
+    // Throughput: a lossless replay as fast as possible.
+    let flat_out: Vec<String> = ["--scenario", "corridor", "--seed", "1", "--duration", "2000", "--max"]
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
+    let report = listen_report(&exe, opts, PeerWait::Event, &dir, &flat_out, "throughput")?;
+    let t = &report["stream"]["transport"];
+    let received =
+        t["reference"]["received"].as_f64().unwrap_or(0.0) + t["estimate"]["received"].as_f64().unwrap_or(0.0);
+    let seconds = t["duration_s"].as_f64().unwrap_or(f64::NAN);
+    let throughput = received / seconds;
+    result["throughput"]["lossless_poses_per_s"] = serde_json::json!(throughput);
+    println!("  lossless throughput: {throughput:.0} poses/s ({received} poses in {seconds:.3} s)");
+    let _ = std::fs::remove_dir_all(&dir);
+    if let Some(path) = &opts.json {
+        std::fs::write(path, serde_json::to_string_pretty(&result)? + "\n")
+            .with_context(|| format!("writing {}", path.display()))?;
+    }
+    Ok(result)
+}
