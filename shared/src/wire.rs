@@ -325,10 +325,22 @@ fn peer_version(name: &ServiceName) -> (String, String) {
     (version, size)
 }
 
+/// Delivery when a subscriber's buffer is full.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Overflow {
+    /// Nothing is overwritten: the publisher blocks or drops (its backpressure strategy), and
+    /// the evaluator counts gaps. For poses.
+    Off,
+    /// The oldest sample is overwritten: latest-value semantics, so a monitor that reads slowly
+    /// (or not at all) can never block the evaluator. For metrics snapshots.
+    OverwriteOldest,
+}
+
 fn open_channel<T: core::fmt::Debug + ZeroCopySend + 'static>(
     node: &Node<ipc::Service>,
     name: String,
     buffer: usize,
+    overflow: Overflow,
 ) -> Result<Channel<T>, WireError> {
     let service: ServiceName = name.as_str().try_into().map_err(|e| ipc_error("service name", &name, e))?;
     let verifier = version_verifier(&name)?;
@@ -340,9 +352,9 @@ fn open_channel<T: core::fmt::Debug + ZeroCopySend + 'static>(
         .max_nodes(MAX_NODES)
         .subscriber_max_buffer_size(buffer)
         .history_size(0)
-        // Lossless producers block (RetryUntilDelivered), lossy ones drop the newest
+        // Poses: lossless producers block (RetryUntilDelivered), lossy ones drop the newest
         // (DiscardData); both need overflow off, and the evaluator counts every gap.
-        .enable_safe_overflow(false)
+        .enable_safe_overflow(overflow == Overflow::OverwriteOldest)
         .open_or_create_with_attributes(&verifier)
         .map_err(|e| {
             use iceoryx2::service::builder::publish_subscribe::{
@@ -378,13 +390,13 @@ fn open_channel<T: core::fmt::Debug + ZeroCopySend + 'static>(
 /// Opens (or creates) the pose services of `stream` on `topic`.
 pub fn pose_channel(node: &Node<ipc::Service>, topic: &str, stream: Stream) -> Result<Channel<PoseSample>, WireError> {
     validate_topic(topic)?;
-    open_channel(node, service_name(topic, stream.name()), POSE_BUFFER)
+    open_channel(node, service_name(topic, stream.name()), POSE_BUFFER, Overflow::Off)
 }
 
 /// Opens (or creates) the metrics services of `topic`.
 pub fn metrics_channel(node: &Node<ipc::Service>, topic: &str) -> Result<Channel<MetricsSnapshot>, WireError> {
     validate_topic(topic)?;
-    open_channel(node, service_name(topic, "metrics"), METRICS_BUFFER)
+    open_channel(node, service_name(topic, "metrics"), METRICS_BUFFER, Overflow::OverwriteOldest)
 }
 
 /// Creates a node named `name`, with iceoryx2's logging quietened to errors unless `IOX2_LOG_LEVEL`
