@@ -97,6 +97,7 @@ fn every_evo_reference_row_is_reproduced_to_1e9_relative() {
     };
     let mut failures = Vec::new();
     let mut checked = 0;
+    let mut worst = (0.0f64, String::new());
     for row in &rows {
         let reference = load(&row.reference);
         let estimate = load(&row.estimate);
@@ -127,6 +128,9 @@ fn every_evo_reference_row_is_reproduced_to_1e9_relative() {
             failures.push(format!("{} {}: count {} vs evo {}", row.pair, row.variant, stats.count, row.n_pairs));
         }
         for ((name, a), b) in names.iter().zip(ours).zip(row.stats) {
+            if common::rel(a, b) > worst.0 {
+                worst = (common::rel(a, b), format!("{} {} {name}", row.pair, row.variant));
+            }
             if common::rel(a, b) > TOLERANCE {
                 failures.push(format!(
                     "{} {}: {name} {a:.17e} vs evo {b:.17e} (rel {:.1e})",
@@ -144,5 +148,5 @@ fn every_evo_reference_row_is_reproduced_to_1e9_relative() {
         checked += 1;
     }
     assert!(failures.is_empty(), "{} of {checked} rows differ from evo:\n{}", failures.len(), failures.join("\n"));
-    eprintln!("{checked} evo rows reproduced within {TOLERANCE:e} relative");
+    eprintln!("{checked} evo rows reproduced within {TOLERANCE:e} relative; worst {:.1e} ({})", worst.0, worst.1);
 }
