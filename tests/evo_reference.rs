@@ -4,10 +4,8 @@
 mod common;
 
 use posegauge_evaluator::align::AlignMethod;
-use posegauge_evaluator::associate::AssociationOptions;
-use posegauge_evaluator::eval::{EvalOptions, RobustnessAlign, evaluate};
+use posegauge_evaluator::eval::{EvalOptions, evaluate};
 use posegauge_evaluator::relative::{DeltaUnit, PairOptions};
-use posegauge_evaluator::robustness::RobustnessOptions;
 use posegauge_evaluator::stats::ErrorStats;
 use posegauge_shared::formats::{ReadOptions, read_trajectory};
 use std::collections::BTreeMap;
@@ -103,16 +101,9 @@ fn every_evo_reference_row_is_reproduced_to_1e9_relative() {
         let estimate = load(&row.estimate);
         let v = variant(&row.args);
         let opts = EvalOptions {
-            association: AssociationOptions::default(),
             align: v.align,
-            n_to_align: None,
             rpe: v.rpe.unwrap_or(PairOptions { delta: 1.0, unit: DeltaUnit::Frames, all_pairs: false }),
-            pairs_from_reference: false,
-            robustness: RobustnessOptions::default(),
-            robustness_align: RobustnessAlign::None,
-            thresholds: None,
-            kitti: false,
-            rpg: false,
+            ..EvalOptions::default()
         };
         let report =
             evaluate(&reference, &estimate, &opts).unwrap_or_else(|e| panic!("{} {}: {e}", row.pair, row.variant));

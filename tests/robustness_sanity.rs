@@ -11,9 +11,7 @@
 //! `Pose::IDENTITY.translation` and rotations from `se3::so3_exp` (see [`v3!`]).
 
 use posegauge_evaluator::align::AlignMethod;
-use posegauge_evaluator::associate::AssociationOptions;
 use posegauge_evaluator::eval::{EvalOptions, RobustnessAlign, evaluate};
-use posegauge_evaluator::relative::{DeltaUnit, PairOptions};
 use posegauge_evaluator::report::{Report, RobustnessSection};
 use posegauge_evaluator::robustness::{
     AngularFrame, KnotSampler, RobustnessOptions, Thresholds, discrete_auc, f_score, knot_states,
@@ -107,18 +105,7 @@ fn offset(p: [f64; 3], s: f64) -> [f64; 3] {
 }
 
 fn options(robustness: RobustnessOptions) -> EvalOptions {
-    EvalOptions {
-        association: AssociationOptions::default(),
-        align: AlignMethod::None,
-        n_to_align: None,
-        rpe: PairOptions { delta: 1.0, unit: DeltaUnit::Frames, all_pairs: false },
-        pairs_from_reference: false,
-        robustness,
-        robustness_align: RobustnessAlign::None,
-        thresholds: None,
-        kitti: false,
-        rpg: false,
-    }
+    EvalOptions { align: AlignMethod::None, robustness, ..EvalOptions::default() }
 }
 
 fn robustness_options(spline: SplineKind, angular_frame: AngularFrame) -> RobustnessOptions {

@@ -4,7 +4,7 @@
 use crate::align::{AlignError, AlignMethod, Alignment, UmeyamaSums, origin_alignment};
 use crate::associate::{AssociateError, Association, AssociationOptions, Unmatched, associate};
 use crate::drift::{KittiDrift, RpgLength, kitti_drift, rpg_relative_errors};
-use crate::relative::{PairError, PairOptions, ape_errors, pairs_from_delta, rpe_errors};
+use crate::relative::{DeltaUnit, PairError, PairOptions, ape_errors, pairs_from_delta, rpe_errors};
 use crate::report::*;
 use crate::robustness::{
     KnotState, RobustnessAccumulator, RobustnessOptions, Thresholds, discrete_auc, f_score, knot_states,
@@ -49,6 +49,25 @@ pub struct EvalOptions {
     pub kitti: bool,
     /// Compute rpg sub-trajectory relative errors (10…50 % of the path).
     pub rpg: bool,
+}
+
+impl Default for EvalOptions {
+    /// evo's defaults (`--associate nearest --max-dt 0.01 --align se3 --delta 1 --delta-unit
+    /// frames`) and METRICS.md's robustness defaults; no drift metrics.
+    fn default() -> Self {
+        Self {
+            association: AssociationOptions::default(),
+            align: AlignMethod::Se3,
+            n_to_align: None,
+            rpe: PairOptions { delta: 1.0, unit: DeltaUnit::Frames, all_pairs: false },
+            pairs_from_reference: false,
+            robustness: RobustnessOptions::default(),
+            robustness_align: RobustnessAlign::None,
+            thresholds: None,
+            kitti: false,
+            rpg: false,
+        }
+    }
 }
 
 /// Why an evaluation cannot produce a report.

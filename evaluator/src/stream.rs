@@ -2210,25 +2210,13 @@ mod tests {
     use crate::associate::AssociationOptions;
     use crate::eval::evaluate;
     use crate::relative::PairOptions;
-    use crate::robustness::RobustnessOptions;
     use nalgebra::UnitQuaternion;
     use posegauge_shared::Trajectory;
 
     const MS: i64 = 1_000_000;
 
     fn options() -> EvalOptions {
-        EvalOptions {
-            association: AssociationOptions::default(),
-            align: AlignMethod::Se3,
-            n_to_align: None,
-            rpe: PairOptions { delta: 1.0, unit: DeltaUnit::Frames, all_pairs: false },
-            pairs_from_reference: false,
-            robustness: RobustnessOptions::default(),
-            robustness_align: RobustnessAlign::None,
-            thresholds: None,
-            kitti: false,
-            rpg: false,
-        }
+        EvalOptions::default()
     }
 
     /// A helix with a turning, rolling body at time `t` (s), optionally perturbed by `noise`.

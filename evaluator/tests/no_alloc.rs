@@ -10,7 +10,7 @@ use posegauge_evaluator::align::AlignMethod;
 use posegauge_evaluator::associate::{AssociationMethod, AssociationOptions};
 use posegauge_evaluator::eval::{EvalOptions, RobustnessAlign};
 use posegauge_evaluator::relative::{DeltaUnit, PairOptions};
-use posegauge_evaluator::robustness::{RobustnessOptions, Thresholds};
+use posegauge_evaluator::robustness::Thresholds;
 use posegauge_evaluator::stream::StreamEngine;
 use posegauge_shared::Pose;
 use std::alloc::{GlobalAlloc, Layout, System};
@@ -144,18 +144,7 @@ fn measure(opts: &EvalOptions) -> ([u64; 3], u64) {
 
 #[test]
 fn the_per_sample_path_and_the_snapshot_allocate_nothing_after_warm_up() {
-    let every_metric = EvalOptions {
-        association: AssociationOptions::default(),
-        align: AlignMethod::Se3,
-        n_to_align: None,
-        rpe: PairOptions { delta: 1.0, unit: DeltaUnit::Frames, all_pairs: false },
-        pairs_from_reference: false,
-        robustness: RobustnessOptions::default(),
-        robustness_align: RobustnessAlign::None,
-        thresholds: None,
-        kitti: false,
-        rpg: false,
-    };
+    let every_metric = EvalOptions::default();
     // The other paths: interpolation, sim3 (the scaled-pair buffer overflows during the measured
     // part), all-pairs seconds (the RPE window), robustness origin, discrete thresholds.
     let other_paths = EvalOptions {

@@ -10,7 +10,6 @@ use posegauge_evaluator::associate::AssociationOptions;
 use posegauge_evaluator::eval::{EvalOptions, RobustnessAlign, evaluate};
 use posegauge_evaluator::relative::{DeltaUnit, PairOptions};
 use posegauge_evaluator::report::Report;
-use posegauge_evaluator::robustness::RobustnessOptions;
 use posegauge_evaluator::stats::ErrorStats;
 use posegauge_evaluator::stream::{APE_DEFERRED_PAIRS, StreamEngine};
 use posegauge_shared::Trajectory;
@@ -104,18 +103,7 @@ fn read(path: &Path, times: Option<&PathBuf>) -> Trajectory {
 
 /// The options of `posegauge eval` by default (se3, nearest 10 ms, RPE 1 frame, robustness on).
 fn default_options() -> EvalOptions {
-    EvalOptions {
-        association: AssociationOptions::default(),
-        align: AlignMethod::Se3,
-        n_to_align: None,
-        rpe: PairOptions { delta: 1.0, unit: DeltaUnit::Frames, all_pairs: false },
-        pairs_from_reference: false,
-        robustness: RobustnessOptions::default(),
-        robustness_align: RobustnessAlign::None,
-        thresholds: None,
-        kitti: false,
-        rpg: false,
-    }
+    EvalOptions::default()
 }
 
 /// When each stream's samples are delivered: `stamp − lead`, never earlier than the previous
