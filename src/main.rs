@@ -2,6 +2,8 @@
 //!
 //! Exit status: 0 success; 2 bad usage or bad input (with the message); 1 any other failure.
 
+mod bench;
+
 use anyhow::Context as _;
 use clap::{Args, Parser, Subcommand, ValueEnum};
 use posegauge_evaluator::align::AlignMethod;
@@ -17,7 +19,7 @@ use posegauge_shared::Trajectory;
 use posegauge_shared::clock::MonotonicClock;
 use posegauge_shared::formats::{Format, ReadOptions, read_trajectory};
 use posegauge_shared::spline::SplineKind;
-use posegauge_shared::time::parse_seconds_ns;
+use posegauge_shared::time::{ns_to_s, parse_seconds_ns};
 use posegauge_shared::wire::validate_topic;
 use std::io::Write as _;
 use std::path::{Path, PathBuf};
@@ -44,6 +46,43 @@ enum Command {
     Listen(ListenArgs),
     /// Run a live evaluation of a built-in scenario: an evaluator and a publisher process.
     Demo(DemoArgs),
+    /// Measure the pipeline's latency against bare iceoryx2, side by side, and its throughput.
+    Bench(BenchArgs),
+    /// One side of `posegauge bench`'s bare iceoryx2 measurement (started by `bench`).
+    #[command(hide = true)]
+    BenchPeer(BenchPeerArgs),
+}
+
+#[derive(Args, Debug)]
+struct BenchArgs {
+    /// Samples per latency run.
+    #[arg(long, value_name = "N", default_value = "20000", value_parser = clap::value_parser!(u64).range(100..=100_000_000))]
+    samples: u64,
+    /// Sample rate of the latency runs, Hz.
+    #[arg(long, value_name = "HZ", default_value = "1000", value_parser = positive_factor)]
+    rate: f64,
+    /// Pin the consumers to core 1 and the producers to core 0 (taskset).
+    #[arg(long)]
+    pin: bool,
+    /// Write the results as JSON to FILE.
+    #[arg(long, value_name = "FILE")]
+    json: Option<PathBuf>,
+}
+
+#[derive(Args, Debug)]
+struct BenchPeerArgs {
+    #[arg(long, value_enum)]
+    role: bench::PeerRole,
+    #[arg(long, value_parser = topic)]
+    topic: String,
+    #[arg(long, value_enum, default_value = "spin")]
+    wait: bench::PeerWait,
+    #[arg(long, default_value = "1000")]
+    samples: u64,
+    #[arg(long, default_value = "1000", value_parser = positive_factor)]
+    rate: f64,
+    #[arg(long)]
+    out: Option<PathBuf>,
 }
 
 #[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
@@ -389,6 +428,19 @@ struct PublishArgs {
     /// How long to stay after end of stream for the evaluator to confirm, seconds.
     #[arg(long, value_name = "S", default_value = "10", value_parser = non_negative_seconds)]
     linger: i64,
+    #[command(flatten)]
+    timing: TimingArgs,
+}
+
+/// Timing files (shared by `publish` and `listen`).
+#[derive(Args, Debug, Clone)]
+struct TimingArgs {
+    /// Write each latency histogram as an HdrHistogram percentile distribution, DIR/SERIES.hgrm (values in µs).
+    #[arg(long, value_name = "DIR")]
+    hgrm: Option<PathBuf>,
+    /// Write an HdrHistogram interval log (one tagged histogram per series per second, compressed V2).
+    #[arg(long, value_name = "FILE")]
+    hlog: Option<PathBuf>,
 }
 
 #[derive(ValueEnum, Clone, Copy, Debug)]
@@ -422,6 +474,8 @@ struct ListenArgs {
     /// Busy-wait this many microseconds per sample: simulates a slow evaluator (tests lossy delivery).
     #[arg(long, value_name = "US", default_value = "0")]
     simulate_load_us: u32,
+    #[command(flatten)]
+    timing: TimingArgs,
 }
 
 #[derive(Args, Debug)]
@@ -494,16 +548,25 @@ fn run_publish(args: &PublishArgs) -> Result<(), Failure> {
     opts.wait_for_evaluator = args.wait_for_evaluator;
     opts.connect_timeout_ns = args.connect_timeout;
     opts.linger_ns = args.linger;
+    opts.hgrm = args.timing.hgrm.clone();
+    opts.hlog = args.timing.hlog.clone();
     let report = replay(reference.as_ref(), estimate.as_ref(), &opts, &MonotonicClock).map_err(|e| match e {
         ReplayError::NoStamps(_) | ReplayError::Empty | ReplayError::InvalidRate(_) => bad_input(e),
         ReplayError::EvaluatorGone(_) | ReplayError::NoEvaluator(_) => Failure { status: 3, error: e.into() },
         other_error => other(other_error),
     })?;
+    let us = |v: Option<u64>| v.map_or("-".to_string(), |v| format!("{:.1}", v as f64 / 1e3));
+    let p = &report.pacing_error;
     eprintln!(
-        "published {} reference and {} estimate poses in {:.3} s{}{}",
+        "published {} reference and {} estimate poses in {:.3} s{}{}{}",
         report.reference_sent,
         report.estimate_sent,
         report.duration_ns as f64 * 1e-9,
+        if p.count > 0 {
+            format!(", pacing error p50 {} us p99 {} us max {} us", us(p.p50), us(p.p99), us(p.max))
+        } else {
+            String::new()
+        },
         if report.confirmed { ", evaluator confirmed end of stream" } else { "" },
         if report.interrupted { " (interrupted)" } else { "" }
     );
@@ -520,6 +583,8 @@ fn run_listen(args: &ListenArgs) -> Result<ExitCode, Failure> {
     opts.idle_timeout_ns = args.idle_timeout;
     opts.simulate_load_ns = i64::from(args.simulate_load_us) * 1000;
     opts.json = args.json.clone();
+    opts.hgrm = args.timing.hgrm.clone();
+    opts.hlog = args.timing.hlog.clone();
     let outcome = listen(&opts).map_err(|e| match e {
         ListenError::Config(_) => bad_input(e),
         other_error => other(other_error),
@@ -544,7 +609,7 @@ fn run_demo(args: &DemoArgs) -> Result<ExitCode, Failure> {
         "posegauge demo: scenario {} ({}), {} s at {}x real time, topic {topic}",
         name.name(),
         name.description(),
-        args.scenario.duration as f64 * 1e-9,
+        ns_to_s(args.scenario.duration),
         args.rate
     );
     println!("starting an evaluator and a publisher process over iceoryx2 shared memory...");
@@ -556,7 +621,7 @@ fn run_demo(args: &DemoArgs) -> Result<ExitCode, Failure> {
     let mut listener = listen.spawn().context("starting the evaluator process").map_err(other)?;
     let publisher = std::process::Command::new(&exe)
         .args(["publish", "--topic", &topic, "--lossless", "--scenario", name.name()])
-        .args(["--duration", &format!("{}", args.scenario.duration as f64 * 1e-9)])
+        .args(["--duration", &ns_to_s(args.scenario.duration).to_string()])
         .args(["--seed", &args.scenario.seed.to_string(), "--rate", &args.rate.to_string()])
         .status();
     let publisher_ok = publisher.as_ref().is_ok_and(|s| s.success());
@@ -583,6 +648,23 @@ fn main() -> ExitCode {
         Command::Publish(args) => run_publish(args).map(|()| ExitCode::SUCCESS),
         Command::Listen(args) => run_listen(args),
         Command::Demo(args) => run_demo(args),
+        Command::Bench(args) => bench::run(&bench::BenchOptions {
+            samples: args.samples,
+            rate_hz: args.rate,
+            pin: args.pin,
+            json: args.json.clone(),
+        })
+        .map(|_| ExitCode::SUCCESS)
+        .map_err(other),
+        Command::BenchPeer(args) => match args.role {
+            bench::PeerRole::BarePub => bench::bare_publisher(&args.topic, args.samples, args.rate),
+            bench::PeerRole::BareSub => match &args.out {
+                Some(out) => bench::bare_subscriber(&args.topic, args.wait, out),
+                None => Err(anyhow::anyhow!("--out is required for the bare subscriber")),
+            },
+        }
+        .map(|()| ExitCode::SUCCESS)
+        .map_err(other),
     };
     match result {
         Ok(code) => code,

@@ -6,7 +6,8 @@
 //! [`drift`] → [`stats`]; in parallel, each trajectory → [`robustness`] (knots → spline window →
 //! accumulator). [`eval::evaluate`] runs the whole batch into a [`report::Report`];
 //! [`stream::StreamEngine`] computes the same metrics one sample at a time in bounded memory
-//! (the live evaluator), into the same report with its `stream` section.
+//! (the live evaluator), into the same report with its `stream` section; [`live`] runs it on
+//! iceoryx2 subscribers and [`timing`] records where every microsecond goes (the `timing` section).
 
 pub mod align;
 pub mod associate;
@@ -18,4 +19,5 @@ pub mod report;
 pub mod robustness;
 pub mod stats;
 pub mod stream;
+pub mod timing;
 pub mod validate;

@@ -2,10 +2,12 @@
 //! estimate), every sample validated and fed to the [`StreamEngine`], a reporter thread that prints
 //! the status line and publishes [`MetricsSnapshot`]s, and the final report at end of stream.
 //!
-//! Hot path (per sample): receive → [`StreamValidator::check`] → engine push → latency record.
+//! Hot path (per sample): receive → [`StreamValidator::check`] → engine push → timing record
+//! ([`ListenTiming`]: transport, compute, end-to-end, estimator and inter-arrival histograms).
 //! Nothing on it allocates or prints; everything that is not per sample (status line, snapshot
-//! publishing, JSON) happens on the reporter thread or after the stream, fed through a bounded
-//! crossbeam channel that the hot path never blocks on.
+//! publishing, JSON, the interval log's encoding and writing) happens on the reporter or log
+//! thread or after the stream, fed through bounded crossbeam channels that the hot path never
+//! blocks on.
 //!
 //! Waiting: [`WaitMode::Event`] sleeps on a WaitSet until the producer's event notification (no
 //! CPU while idle); [`WaitMode::Spin`] busy-polls the subscribers for the lowest latency.
@@ -13,12 +15,14 @@
 use crate::eval::EvalOptions;
 use crate::report::{EndReason, LatencySummary, Report, TransportSection, WaitMode};
 use crate::stream::{LiveMetrics, StreamEngine, StreamKind};
+use crate::timing::ListenTiming;
 use crate::validate::{StreamValidator, Verdict};
 use crossbeam_channel::{Receiver, TrySendError};
 use iceoryx2::port::update_connections::UpdateConnections as _;
 use iceoryx2::prelude::*;
 use iceoryx2::waitset::WaitSetRunResult;
 use posegauge_shared::clock::monotonic_now_ns;
+use posegauge_shared::timing::TimingWriteError;
 use posegauge_shared::wire::{
     MetricsSnapshot, PoseSample, Stream, WireError, create_node, metrics_channel, metrics_flags, pose_channel,
 };
@@ -44,6 +48,10 @@ pub struct ListenOptions {
     pub simulate_load_ns: i64,
     /// Write the JSON report here before confirming end of stream to the producer.
     pub json: Option<PathBuf>,
+    /// Write one HdrHistogram percentile distribution per timing series, `DIR/<name>.hgrm`.
+    pub hgrm: Option<PathBuf>,
+    /// Write an HdrHistogram interval log of every timing series (one interval a second).
+    pub hlog: Option<PathBuf>,
 }
 
 impl ListenOptions {
@@ -57,6 +65,8 @@ impl ListenOptions {
             idle_timeout_ns: None,
             simulate_load_ns: 0,
             json: None,
+            hgrm: None,
+            hlog: None,
         }
     }
 }
@@ -87,6 +97,9 @@ pub enum ListenError {
         /// iceoryx2's error.
         detail: String,
     },
+    /// A timing file (`--hgrm`, `--hlog`) could not be written.
+    #[error(transparent)]
+    Timing(#[from] TimingWriteError),
     /// The report could not be written.
     #[error("writing the report to {path}: {source}")]
     Write {
@@ -109,8 +122,31 @@ struct Status {
     estimate: StreamValidator,
     latency_p50_ns: i64,
     latency_p99_ns: i64,
+    end_to_end_p99_ns: i64,
     last_estimate_stamp_ns: i64,
     flags: u32,
+}
+
+impl Status {
+    fn of(
+        metrics: LiveMetrics,
+        inlets: &[Inlet; 2],
+        timing: &ListenTiming,
+        last_estimate_stamp_ns: i64,
+        flags: u32,
+    ) -> Self {
+        let ns = |v: Option<u64>| v.map_or(-1, |v| v.min(i64::MAX as u64) as i64);
+        Status {
+            metrics,
+            reference: inlets[0].validator,
+            estimate: inlets[1].validator,
+            latency_p50_ns: ns(timing.transport_quantile_ns(0.5)),
+            latency_p99_ns: ns(timing.transport_quantile_ns(0.99)),
+            end_to_end_p99_ns: ns(timing.end_to_end_quantile_ns(0.99)),
+            last_estimate_stamp_ns,
+            flags,
+        }
+    }
 }
 
 enum ReporterMessage {
@@ -120,7 +156,6 @@ enum ReporterMessage {
 
 const STATUS_PERIOD_NS: i64 = 1_000_000_000;
 const SNAPSHOT_PERIOD_NS: i64 = 100_000_000;
-const MAX_LATENCY_NS: u64 = 60_000_000_000;
 
 fn fmt_opt(v: Option<f64>, digits: usize) -> String {
     v.map_or("-".to_string(), |v| format!("{v:.digits$}"))
@@ -158,7 +193,7 @@ fn reporter(topic: String, rx: Receiver<ReporterMessage>, print: bool) -> Result
     let publisher = channel.pubsub.publisher_builder().create().map_err(|e| ipc("create metrics publisher", e))?;
     let notifier = channel.event.notifier_builder().create().map_err(|e| ipc("create metrics notifier", e))?;
     let mut sequence = 0u64;
-    let mut last_print = i64::MIN;
+    let mut last_print: Option<i64> = None;
     let mut publish = |s: &Status| {
         let _ = publisher.update_connections();
         if let Ok(loan) = publisher.loan_uninit() {
@@ -170,7 +205,7 @@ fn reporter(topic: String, rx: Receiver<ReporterMessage>, print: bool) -> Result
     let line = |s: &Status| {
         let m = &s.metrics;
         format!(
-            "poses ref {} est {}  lost {}  rejected {}  matched {}  ATE {} m  R_p {}  R_r {}  latency p50 {} us p99 {} us",
+            "poses ref {} est {}  lost {}  rejected {}  matched {}  ATE {} m  R_p {}  R_r {}  latency p50 {} us p99 {} us  end-to-end p99 {} us",
             s.reference.accepted,
             s.estimate.accepted,
             s.estimate.lost + s.reference.lost + s.estimate.missed_before_join + s.reference.missed_before_join,
@@ -181,6 +216,7 @@ fn reporter(topic: String, rx: Receiver<ReporterMessage>, print: bool) -> Result
             fmt_opt(m.r_r, 4),
             fmt_opt((s.latency_p50_ns >= 0).then_some(s.latency_p50_ns as f64 / 1e3), 1),
             fmt_opt((s.latency_p99_ns >= 0).then_some(s.latency_p99_ns as f64 / 1e3), 1),
+            fmt_opt((s.end_to_end_p99_ns >= 0).then_some(s.end_to_end_p99_ns as f64 / 1e3), 1),
         )
     };
     for message in rx.iter() {
@@ -188,8 +224,8 @@ fn reporter(topic: String, rx: Receiver<ReporterMessage>, print: bool) -> Result
             ReporterMessage::Status(s) => {
                 publish(&s);
                 let now = monotonic_now_ns();
-                if print && now - last_print >= STATUS_PERIOD_NS {
-                    last_print = now;
+                if print && last_print.is_none_or(|t| now - t >= STATUS_PERIOD_NS) {
+                    last_print = Some(now);
                     let _ = writeln!(std::io::stderr().lock(), "{}", line(&s));
                 }
             }
@@ -236,6 +272,12 @@ fn open_inlet(node: &Node<ipc::Service>, topic: &str, stream: Stream) -> Result<
 /// arrives, or the idle timeout passes).
 pub fn listen(opts: &ListenOptions) -> Result<ListenOutcome, ListenError> {
     let mut engine = StreamEngine::new(&opts.eval)?;
+    if let Some(dir) = &opts.hgrm {
+        // Fail now rather than after the stream.
+        std::fs::create_dir_all(dir).map_err(|source| TimingWriteError::Io { path: dir.clone(), source })?;
+    }
+    // Every histogram is allocated (and its pages touched) here, before the first sample.
+    let mut timing = ListenTiming::new(opts.hlog.as_deref(), monotonic_now_ns())?;
     let node = create_node("posegauge-listen")?;
     let (reference, reference_listener) = open_inlet(&node, &opts.topic, Stream::Reference)?;
     let (estimate, estimate_listener) = open_inlet(&node, &opts.topic, Stream::Estimate)?;
@@ -264,8 +306,6 @@ pub fn listen(opts: &ListenOptions) -> Result<ListenOutcome, ListenError> {
         WaitMode::Spin => None,
     };
 
-    let mut latency = hdrhistogram::Histogram::<u64>::new_with_bounds(1, MAX_LATENCY_NS, 3)
-        .map_err(|e| ipc("create the latency histogram", e))?;
     let mut first_sample_ns: Option<i64> = None;
     let mut last_activity_ns = monotonic_now_ns();
     let mut next_tick_ns = last_activity_ns;
@@ -322,12 +362,13 @@ pub fn listen(opts: &ListenOptions) -> Result<ListenOutcome, ListenError> {
             };
             let Some((s, received_ns)) = held[k].take() else { break };
             received_any = true;
-            if s.publish_ns > 0 && received_ns >= s.publish_ns {
-                latency.saturating_record((received_ns - s.publish_ns) as u64);
-            }
             let inlet = &mut inlets[k];
             let was_ended = inlet.validator.ended;
-            match inlet.validator.check(&s) {
+            let verdict = inlet.validator.check(&s);
+            if !matches!(verdict, Verdict::EndOfStream) {
+                timing.record_received(&s, received_ns);
+            }
+            match verdict {
                 Verdict::Pose { stamp_ns, pose, reset } => {
                     if reset {
                         engine.reset(inlet.kind);
@@ -339,18 +380,17 @@ pub fn listen(opts: &ListenOptions) -> Result<ListenOutcome, ListenError> {
                             engine.push_estimate(stamp_ns, &pose)
                         }
                     }
+                    simulate_load(opts.simulate_load_ns);
+                    timing.record_updated(k, &s, reset, received_ns, monotonic_now_ns());
                 }
-                Verdict::EndOfStream if !was_ended => match inlet.kind {
-                    StreamKind::Reference => engine.end_reference(),
-                    StreamKind::Estimate => engine.end_estimate(),
-                },
-                Verdict::EndOfStream | Verdict::Rejected => {}
-            }
-            if opts.simulate_load_ns > 0 {
-                let until = monotonic_now_ns() + opts.simulate_load_ns;
-                while monotonic_now_ns() < until {
-                    std::hint::spin_loop();
+                Verdict::EndOfStream if !was_ended => {
+                    match inlet.kind {
+                        StreamKind::Reference => engine.end_reference(),
+                        StreamKind::Estimate => engine.end_estimate(),
+                    }
+                    simulate_load(opts.simulate_load_ns);
                 }
+                Verdict::EndOfStream | Verdict::Rejected => simulate_load(opts.simulate_load_ns),
             }
         }
         let now = monotonic_now_ns();
@@ -363,15 +403,8 @@ pub fn listen(opts: &ListenOptions) -> Result<ListenOutcome, ListenError> {
         }
         if now >= next_tick_ns {
             next_tick_ns = now + SNAPSHOT_PERIOD_NS;
-            let status = Status {
-                metrics: engine.snapshot(),
-                reference: inlets[0].validator,
-                estimate: inlets[1].validator,
-                latency_p50_ns: if latency.is_empty() { -1 } else { latency.value_at_quantile(0.5) as i64 },
-                latency_p99_ns: if latency.is_empty() { -1 } else { latency.value_at_quantile(0.99) as i64 },
-                last_estimate_stamp_ns,
-                flags: 0,
-            };
+            timing.tick(now);
+            let status = Status::of(engine.snapshot(), &inlets, &timing, last_estimate_stamp_ns, 0);
             // Never block the hot path: a full channel drops this status, the next one follows.
             if let Err(TrySendError::Disconnected(_)) = tx.try_send(ReporterMessage::Status(status)) {
                 break EndReason::Interrupted;
@@ -404,6 +437,12 @@ pub fn listen(opts: &ListenOptions) -> Result<ListenOutcome, ListenError> {
     let end_ns = monotonic_now_ns();
     let live = engine.snapshot();
     let report_final = engine.finish();
+    // The files are written before the report; a failure is returned once the report is out.
+    let timing_written = timing.finish(end_ns, opts.hgrm.as_deref());
+    let timing_section = timing.section();
+    let t = &timing_section.transport;
+    let transport_latency_ns =
+        LatencySummary { p50: t.p50.unwrap_or(0), p99: t.p99.unwrap_or(0), max: t.max.unwrap_or(0), count: t.count };
     let transport = TransportSection {
         topic: opts.topic.clone(),
         wait: opts.wait,
@@ -412,12 +451,8 @@ pub fn listen(opts: &ListenOptions) -> Result<ListenOutcome, ListenError> {
         reference: inlets[0].validator,
         estimate: inlets[1].validator,
         duration_s: first_sample_ns.map_or(0.0, |t| (end_ns - t) as f64 * 1e-9),
-        transport_latency_ns: LatencySummary {
-            p50: if latency.is_empty() { 0 } else { latency.value_at_quantile(0.5) },
-            p99: if latency.is_empty() { 0 } else { latency.value_at_quantile(0.99) },
-            max: latency.max(),
-            count: latency.len(),
-        },
+        transport_latency_ns,
+        timing: Some(timing_section),
     };
     let mut report = report_final;
     if let Some(stream) = report.stream.as_mut() {
@@ -432,22 +467,32 @@ pub fn listen(opts: &ListenOptions) -> Result<ListenOutcome, ListenError> {
         };
         write.map_err(|source| ListenError::Write { path: path.clone(), source })?;
     }
-    let final_status = Status {
-        metrics: live,
-        reference: inlets[0].validator,
-        estimate: inlets[1].validator,
-        latency_p50_ns: transport.transport_latency_ns.p50 as i64,
-        latency_p99_ns: transport.transport_latency_ns.p99 as i64,
+    let final_status = Status::of(
+        live,
+        &inlets,
+        &timing,
         last_estimate_stamp_ns,
-        flags: metrics_flags::FINAL
+        metrics_flags::FINAL
             | if inlets[0].validator.ended { metrics_flags::REFERENCE_ENDED } else { 0 }
             | if inlets[1].validator.ended { metrics_flags::ESTIMATE_ENDED } else { 0 },
-    };
+    );
     let _ = tx.send(ReporterMessage::Final(final_status));
     drop(tx);
     match reporter.join() {
         Ok(result) => result?,
         Err(panic) => std::panic::resume_unwind(panic),
     }
+    timing_written?;
     Ok(ListenOutcome { report, transport })
+}
+
+/// Busy-waits `ns` (`--simulate-load-us`), 0 in normal use.
+#[inline]
+fn simulate_load(ns: i64) {
+    if ns > 0 {
+        let until = monotonic_now_ns() + ns;
+        while monotonic_now_ns() < until {
+            std::hint::spin_loop();
+        }
+    }
 }

@@ -11,6 +11,7 @@ use crate::stats::ErrorStats;
 use crate::validate::StreamValidator;
 use posegauge_shared::Trajectory;
 use posegauge_shared::spline::SplineKind;
+use posegauge_shared::timing::SeriesSummary;
 use serde::Serialize;
 use std::fmt::Write as _;
 
@@ -18,7 +19,10 @@ use std::fmt::Write as _;
 pub const SCHEMA: &str = "posegauge.report/1";
 
 /// The whole report.
-#[derive(Debug, Clone, Serialize)]
+///
+/// Serialized with every field below in this order, then `timing` (the live evaluator's latency
+/// histograms, [`Report::timing`]; `null` for `posegauge eval`).
+#[derive(Debug, Clone)]
 pub struct Report {
     /// Always [`SCHEMA`].
     pub schema: &'static str,
@@ -42,6 +46,140 @@ pub struct Report {
     pub input: InputSection,
     /// Streaming bookkeeping and which statistics are exact (`null` for `posegauge eval`).
     pub stream: Option<StreamSection>,
+}
+
+impl Report {
+    /// The live evaluator's latency histograms in brief (`None` for `posegauge eval`).
+    pub fn timing(&self) -> Option<&TimingSection> {
+        self.stream.as_ref()?.transport.as_ref()?.timing.as_ref()
+    }
+}
+
+// Written out instead of derived so that `timing` is a top-level key, `null` in a batch report,
+// although only the live evaluator (in `stream.transport`) holds it: the report's constructors
+// stay as they are. The destructuring is exhaustive: a new field does not compile until it is
+// serialized here.
+impl Serialize for Report {
+    fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        use serde::ser::SerializeStruct as _;
+        let Report { schema, association, alignment, ape, rpe, kitti, rpg, robustness, motion, input, stream } = self;
+        let mut out = serializer.serialize_struct("Report", 12)?;
+        out.serialize_field("schema", schema)?;
+        out.serialize_field("association", association)?;
+        out.serialize_field("alignment", alignment)?;
+        out.serialize_field("ape", ape)?;
+        out.serialize_field("rpe", rpe)?;
+        out.serialize_field("kitti", kitti)?;
+        out.serialize_field("rpg", rpg)?;
+        out.serialize_field("robustness", robustness)?;
+        out.serialize_field("motion", motion)?;
+        out.serialize_field("input", input)?;
+        out.serialize_field("stream", stream)?;
+        out.serialize_field("timing", &self.timing())?;
+        out.end()
+    }
+}
+
+/// One latency distribution of the live report (`timing.<name>`), nanoseconds. The percentiles,
+/// `max` and `mean` are `null` when nothing was recorded; every value is HdrHistogram's, to within
+/// 0.1 % (3 significant digits, range 1 ns … 60 s).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SeriesStats {
+    /// Always `ns`.
+    pub unit: &'static str,
+    /// From which instant to which.
+    pub measures: &'static str,
+    /// Median.
+    pub p50: Option<u64>,
+    /// 90th percentile.
+    pub p90: Option<u64>,
+    /// 99th percentile.
+    pub p99: Option<u64>,
+    /// 99.9th percentile.
+    pub p999: Option<u64>,
+    /// Largest.
+    pub max: Option<u64>,
+    /// Mean.
+    pub mean: Option<f64>,
+    /// Values recorded (synthetic ones included, see `synthetic`).
+    pub count: u64,
+    /// Samples that gave no value (no usable publish time, or a time before the previous one).
+    pub skipped: u64,
+    /// Values above 60 s, recorded as 60 s.
+    pub saturated: u64,
+    /// Values added for coordinated omission (only series that correct for it).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub synthetic: Option<u64>,
+    /// The two clocks can be compared (only `estimator`): some sample carried a stamp on this
+    /// host's monotonic clock.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub comparable: Option<bool>,
+    /// Samples whose stamp is not on the monotonic clock (only `estimator`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub not_comparable: Option<u64>,
+    /// How to read this series, when it needs saying.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub note: Option<String>,
+}
+
+impl SeriesStats {
+    /// From a series' summary; `measures` says from which instant to which.
+    pub fn of(s: &SeriesSummary, measures: &'static str) -> Self {
+        Self {
+            unit: "ns",
+            measures,
+            p50: s.p50,
+            p90: s.p90,
+            p99: s.p99,
+            p999: s.p999,
+            max: s.max,
+            mean: s.mean,
+            count: s.count,
+            skipped: s.skipped,
+            saturated: s.saturated,
+            synthetic: None,
+            comparable: None,
+            not_comparable: None,
+            note: None,
+        }
+    }
+}
+
+/// The live evaluator's latency distributions (`timing`), each recorded per sample.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct TimingSection {
+    /// Publish → received by the evaluator (both on this host's `CLOCK_MONOTONIC`), every
+    /// received sample of both streams.
+    pub transport: SeriesStats,
+    /// Received → every metric updated, every accepted pose.
+    pub compute: SeriesStats,
+    /// Publish → every metric updated, every accepted pose.
+    pub end_to_end: SeriesStats,
+    /// Sensor stamp → publish, estimate poses stamped on the monotonic clock
+    /// (`flags::MONOTONIC_STAMP`); otherwise "clocks not comparable".
+    pub estimator: SeriesStats,
+    /// Receive → receive of consecutive accepted poses of the same stream, both streams, corrected
+    /// for coordinated omission.
+    pub inter_arrival: SeriesStats,
+    /// `inter_arrival` of the reference stream alone.
+    pub inter_arrival_reference: SeriesStats,
+    /// `inter_arrival` of the estimate stream alone.
+    pub inter_arrival_estimate: SeriesStats,
+}
+
+impl TimingSection {
+    /// Every series with its name, in report order.
+    pub fn series(&self) -> [(&'static str, &SeriesStats); 7] {
+        [
+            ("transport", &self.transport),
+            ("compute", &self.compute),
+            ("end_to_end", &self.end_to_end),
+            ("estimator", &self.estimator),
+            ("inter_arrival", &self.inter_arrival),
+            ("inter_arrival_reference", &self.inter_arrival_reference),
+            ("inter_arrival_estimate", &self.inter_arrival_estimate),
+        ]
+    }
 }
 
 /// A count per stream.
@@ -164,8 +302,11 @@ pub struct TransportSection {
     pub estimate: StreamValidator,
     /// Wall time from the first sample to the end, seconds.
     pub duration_s: f64,
-    /// Transport latency (publish → receive).
+    /// Transport latency (publish → receive): `timing.transport` in brief.
     pub transport_latency_ns: LatencySummary,
+    /// The latency distributions; serialized at the top level of the report as `timing`.
+    #[serde(skip)]
+    pub timing: Option<TimingSection>,
 }
 
 /// What the streaming engine did and how exact each statistic is (METRICS.md section 7).
@@ -431,6 +572,35 @@ fn stats_line(out: &mut String, name: &str, unit: &str, s: &Option<ErrorStats>) 
     }
 }
 
+fn us(v: Option<u64>) -> String {
+    v.map_or("-".to_string(), |v| format!("{:.1}", v as f64 / 1e3))
+}
+
+fn timing_lines(out: &mut String, t: &TimingSection) {
+    for (i, (name, s)) in t.series().into_iter().enumerate() {
+        let head = if i == 0 { "timing" } else { "" };
+        if s.comparable == Some(false) {
+            let _ = writeln!(
+                out,
+                "{head:<12} {name:<23} clocks not comparable ({} samples)",
+                s.not_comparable.unwrap_or(0)
+            );
+            continue;
+        }
+        let _ = writeln!(
+            out,
+            "{head:<12} {name:<23} p50 {} us  p90 {}  p99 {}  p99.9 {}  max {} us  (n = {}{})",
+            us(s.p50),
+            us(s.p90),
+            us(s.p99),
+            us(s.p999),
+            us(s.max),
+            s.count,
+            s.synthetic.filter(|&n| n > 0).map_or(String::new(), |n| format!(", {n} synthetic"))
+        );
+    }
+}
+
 impl Report {
     /// The readable summary printed on stdout.
     pub fn summary(&self) -> String {
@@ -544,6 +714,9 @@ impl Report {
             for note in &st.notes {
                 let _ = writeln!(o, "             {note}");
             }
+        }
+        if let Some(t) = self.timing() {
+            timing_lines(&mut o, t);
         }
         for (name, c) in [("reference", &self.input.reference), ("estimate", &self.input.estimate)] {
             if c.quaternion_norm_warnings > 0 || !c.duplicate_stamps.is_empty() || c.sorted {

@@ -11,15 +11,23 @@
 //!   [`Delivery::Lossy`] never blocks (`DiscardData`) and the evaluator counts the gaps in the
 //!   sequence numbers. End of stream is an explicit sample; afterwards the publisher stays until
 //!   the evaluator's final metrics snapshot says it has everything (or no evaluator is left).
+//! * Timing: `pacing_error` (deadline → the moment the sample goes to the transport, on the
+//!   injected clock) in a bounded HdrHistogram ([`posegauge_shared::timing`]), written as a
+//!   `.hgrm` file and an interval log on request. It is not corrected for coordinated omission,
+//!   on purpose: the deadlines are absolute, so the samples due during a stall are still sent,
+//!   late, and each records its own lateness (`v`, then `v − T`, `v − 2T`, … by itself); adding
+//!   HdrHistogram's synthetic `v − T, v − 2T, …` would count every stall twice.
 
 use iceoryx2::port::update_connections::UpdateConnections as _;
 use iceoryx2::prelude::*;
 use posegauge_shared::Trajectory;
 use posegauge_shared::clock::{Clock, monotonic_now_ns};
 use posegauge_shared::pose::Pose;
+use posegauge_shared::timing::{IntervalLog, Series, SeriesSummary, TimingWriteError, write_hgrm};
 use posegauge_shared::wire::{
     MetricsSnapshot, PoseSample, Stream, WireError, create_node, events, metrics_channel, metrics_flags, pose_channel,
 };
+use std::path::PathBuf;
 use std::time::Duration;
 
 /// How fast samples go out.
@@ -58,6 +66,10 @@ pub struct ReplayOptions {
     /// Notify the evaluator at least every this many samples when not paced (every sample when
     /// paced): fewer wake-ups at full speed.
     pub notify_every: u32,
+    /// Write the pacing error's percentile distribution to `DIR/pacing_error.hgrm`.
+    pub hgrm: Option<PathBuf>,
+    /// Write an HdrHistogram interval log of the pacing error (one interval a second).
+    pub hlog: Option<PathBuf>,
 }
 
 impl ReplayOptions {
@@ -71,6 +83,8 @@ impl ReplayOptions {
             connect_timeout_ns: 30_000_000_000,
             linger_ns: 10_000_000_000,
             notify_every: 64,
+            hgrm: None,
+            hlog: None,
         }
     }
 }
@@ -86,6 +100,8 @@ pub struct ReplayReport {
     pub duration_ns: i64,
     /// Largest lateness against the pacing deadline, nanoseconds (0 for `Max`).
     pub max_pacing_error_ns: i64,
+    /// Lateness against the pacing deadline of every sample, nanoseconds (empty for `Max`).
+    pub pacing_error: SeriesSummary,
     /// The evaluator confirmed end of stream with its final snapshot.
     pub confirmed: bool,
     /// The replay stopped early on SIGINT/SIGTERM.
@@ -107,6 +123,9 @@ pub enum ReplayError {
     /// Wire set-up.
     #[error(transparent)]
     Wire(#[from] WireError),
+    /// A timing file (`hgrm`, `hlog`) could not be written.
+    #[error(transparent)]
+    Timing(#[from] TimingWriteError),
     /// No evaluator connected in time.
     #[error("no evaluator subscribed to {0} within the connect timeout")]
     NoEvaluator(String),
@@ -326,14 +345,37 @@ pub fn replay(
 
     let paced = matches!(opts.pacing, Pacing::Rate(_));
     let notify_every = if paced { 1 } else { opts.notify_every.max(1) };
+    if let Some(dir) = &opts.hgrm {
+        std::fs::create_dir_all(dir).map_err(|source| TimingWriteError::Io { path: dir.clone(), source })?;
+    }
+    // Allocated (and its pages touched) before the first sample; recording never allocates.
+    let mut pacing = [Series::new("pacing_error")];
     let start_ns = clock.now_ns();
+    let mut log = match &opts.hlog {
+        Some(path) => Some(IntervalLog::create(
+            path,
+            &mut pacing,
+            start_ns,
+            "posegauge publish: pacing_error (deadline -> send), one histogram per second",
+        )?),
+        None => None,
+    };
     let mut first_stamp = None;
     for (k, item) in items.enumerate() {
+        let mut now_ns = None;
         if let Pacing::Rate(rate) = opts.pacing {
             let t0 = *first_stamp.get_or_insert(item.stamp_ns);
             let due = start_ns + ((item.stamp_ns - t0) as f64 / rate) as i64;
             clock.sleep_until_ns(due);
-            report.max_pacing_error_ns = report.max_pacing_error_ns.max(clock.now_ns() - due);
+            let now = clock.now_ns();
+            report.max_pacing_error_ns = report.max_pacing_error_ns.max(now - due);
+            pacing[0].record((now - due).max(0) as u64);
+            now_ns = Some(now);
+        }
+        if let Some(log) = &mut log
+            && (paced || k % 1024 == 0)
+        {
+            log.rotate(&mut pacing, now_ns.unwrap_or_else(|| clock.now_ns()));
         }
         if k % 1024 == 0 && node.wait(Duration::ZERO).is_err() {
             report.interrupted = true;
@@ -359,13 +401,22 @@ pub fn replay(
             return Err(ReplayError::EvaluatorGone(o.service.clone()));
         }
     }
-    report.duration_ns = clock.now_ns() - start_ns;
+    let end_ns = clock.now_ns();
+    report.duration_ns = end_ns - start_ns;
+    report.pacing_error = pacing[0].summary();
+    // Written now, reported at the end: end of stream must still go out.
+    let logged = log.map_or(Ok(()), |log| log.finish(&mut pacing, end_ns));
+    let timing_written = logged.and(match &opts.hgrm {
+        Some(dir) => write_hgrm(dir, &pacing, |_| "deadline -> send of every paced sample (posegauge publish)"),
+        None => Ok(()),
+    });
     let linger_until = clock.now_ns() + opts.linger_ns;
     for o in outlets.iter_mut() {
         o.notify();
         o.send_end_of_stream(&node, clock, linger_until)?;
     }
     if report.interrupted {
+        timing_written?;
         return Ok(report);
     }
     // Stay until the evaluator confirms, leaves, or the linger time is over.
@@ -384,6 +435,7 @@ pub fn replay(
             break;
         }
     }
+    timing_written?;
     Ok(report)
 }
 

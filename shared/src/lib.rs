@@ -5,10 +5,12 @@
 //! * [`se3`]: SO(3)/SE(3) exp, log and interpolation;
 //! * [`spline`]: the cumulative cubic B-spline on SE(3) of the SubT-MRS seed and its derivatives;
 //! * [`trajectory`] and [`formats`]: trajectories and their file readers (TUM, KITTI, EuRoC);
-//! * [`wire`]: the shared-memory sample types, service names and QoS; [`clock`]: injected clocks.
+//! * [`wire`]: the shared-memory sample types, service names and QoS; [`clock`]: injected clocks;
+//! * [`timing`]: bounded latency histograms (HdrHistogram), `.hgrm` files and interval logs, used
+//!   by the publisher and the evaluator alike.
 //!
-//! Only [`formats`] (files), [`wire`] (iceoryx2) and [`clock`] touch the operating system; the
-//! math modules do no I/O and allocate nothing.
+//! Only [`formats`] (files), [`wire`] (iceoryx2), [`clock`] and [`timing`] (its files and log
+//! writer thread) touch the operating system; the math modules do no I/O and allocate nothing.
 
 pub mod clock;
 pub mod formats;
@@ -16,6 +18,7 @@ pub mod pose;
 pub mod se3;
 pub mod spline;
 pub mod time;
+pub mod timing;
 pub mod trajectory;
 pub mod wire;
 
