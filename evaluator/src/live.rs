@@ -155,6 +155,8 @@ enum ReporterMessage {
 }
 
 const STATUS_PERIOD_NS: i64 = 1_000_000_000;
+/// How many times in a row one stream's held sample may wait for the other's (a pose buffer).
+const MAX_PASSED_OVER: u32 = posegauge_shared::wire::POSE_BUFFER as u32;
 const SNAPSHOT_PERIOD_NS: i64 = 100_000_000;
 
 fn fmt_opt(v: Option<f64>, digits: usize) -> String {
@@ -311,7 +313,11 @@ pub fn listen(opts: &ListenOptions) -> Result<ListenOutcome, ListenError> {
     let mut next_tick_ns = last_activity_ns;
     let mut last_estimate_stamp_ns = 0;
     let mut spins: u32 = 0;
-    let mut held: [Option<(PoseSample, i64)>; 2] = [None, None];
+    // One received sample held per stream: (sample, receive time, segment). A segment is what
+    // lies between two resets of that stream.
+    let mut held: [Option<(PoseSample, i64, u64)>; 2] = [None, None];
+    let mut segments = [0u64; 2];
+    let mut passed_over = [0u32; 2];
     let end_reason = loop {
         match opts.wait {
             WaitMode::Event => {
@@ -342,25 +348,45 @@ pub fn listen(opts: &ListenOptions) -> Result<ListenOutcome, ListenError> {
         // buffers filled; draining one buffer first would put one stream up to a buffer ahead.
         let mut received_any = false;
         loop {
-            for (slot, inlet) in held.iter_mut().zip(inlets.iter()) {
+            for (i, (slot, inlet)) in held.iter_mut().zip(inlets.iter()).enumerate() {
                 if slot.is_none() {
                     match inlet.subscriber.receive() {
-                        Ok(Some(sample)) => *slot = Some((*sample, monotonic_now_ns())),
+                        Ok(Some(sample)) => {
+                            if sample.flags & posegauge_shared::wire::flags::RESET != 0 {
+                                segments[i] += 1;
+                            }
+                            *slot = Some((*sample, monotonic_now_ns(), segments[i]));
+                        }
                         Ok(None) => {}
                         Err(e) => return Err(ipc("receive", e)),
                     }
                 }
             }
-            let order_key = |s: &PoseSample| {
-                if s.flags & posegauge_shared::wire::flags::END_OF_STREAM != 0 { i64::MAX } else { s.stamp_ns }
+            // Order by (segment, stamp): after a clock jump back, a reset sample must not overtake
+            // the other stream's samples of the old segment. End of stream sorts last.
+            let order_key = |s: &PoseSample, segment: u64| {
+                let stamp =
+                    if s.flags & posegauge_shared::wire::flags::END_OF_STREAM != 0 { i64::MAX } else { s.stamp_ns };
+                (segment, stamp)
             };
             let k = match (&held[0], &held[1]) {
                 (None, None) => break,
                 (Some(_), None) => 0,
                 (None, Some(_)) => 1,
-                (Some((a, _)), Some((b, _))) => usize::from(order_key(b) < order_key(a)),
+                (Some((a, _, sa)), Some((b, _, sb))) => {
+                    let mut k = usize::from(order_key(b, *sb) < order_key(a, *sa));
+                    // A stream whose producer never resets must not starve the other one.
+                    if passed_over[1 - k] > MAX_PASSED_OVER {
+                        k = 1 - k;
+                    }
+                    k
+                }
             };
-            let Some((s, received_ns)) = held[k].take() else { break };
+            passed_over[k] = 0;
+            if held[1 - k].is_some() {
+                passed_over[1 - k] += 1;
+            }
+            let Some((s, received_ns, _)) = held[k].take() else { break };
             received_any = true;
             let inlet = &mut inlets[k];
             let was_ended = inlet.validator.ended;
@@ -433,6 +459,12 @@ pub fn listen(opts: &ListenOptions) -> Result<ListenOutcome, ListenError> {
                 break EndReason::IdleTimeout;
             }
         }
+    };
+    // A producer that stopped on a signal says so in its end of stream: the stream is cut.
+    let end_reason = if end_reason == EndReason::EndOfStream && inlets.iter().any(|i| i.validator.interrupted) {
+        EndReason::Interrupted
+    } else {
+        end_reason
     };
     let end_ns = monotonic_now_ns();
     let live = engine.snapshot();

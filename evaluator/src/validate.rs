@@ -83,6 +83,8 @@ pub struct StreamValidator {
     pub resets: u64,
     /// End of stream received.
     pub ended: bool,
+    /// The producer ended the stream early on SIGINT/SIGTERM (its end of stream said so).
+    pub interrupted: bool,
     #[serde(skip)]
     expected_sequence: Option<u64>,
     #[serde(skip)]
@@ -101,32 +103,32 @@ impl StreamValidator {
             self.rejected.bad_header += 1;
             return Verdict::Rejected;
         }
-        // Sequence first: it also tells how many samples were lost, valid or not.
-        match self.expected_sequence {
-            None => self.missed_before_join = s.sequence,
-            Some(expected) if s.sequence < expected => {
-                self.received += 1;
-                self.rejected.sequence_repeated += 1;
-                return Verdict::Rejected;
-            }
-            Some(expected) => self.lost += s.sequence - expected,
+        if s.flags & !flags::KNOWN != 0 {
+            self.received += 1;
+            self.rejected.unknown_flags += 1;
+            self.skip_if_next(s.sequence);
+            return Verdict::Rejected;
         }
-        self.expected_sequence = s.sequence.checked_add(1);
         if s.flags & flags::END_OF_STREAM != 0 {
+            if let Some(expected) = self.expected_sequence {
+                self.lost = self.lost.saturating_add(s.sequence.saturating_sub(expected));
+            }
             self.ended = true;
+            self.interrupted = s.flags & flags::INTERRUPTED != 0;
             return Verdict::EndOfStream;
         }
         self.received += 1;
-        if s.flags & !flags::KNOWN != 0 {
-            self.rejected.unknown_flags += 1;
-            return Verdict::Rejected;
-        }
+        // Content before sequence: a corrupt sample must not move the sequence state (a random
+        // sequence number would count billions of losses); one that is exactly the next is
+        // received, not lost.
         if !s.position.iter().chain(&s.orientation_xyzw).all(|v| v.is_finite()) {
             self.rejected.non_finite += 1;
+            self.skip_if_next(s.sequence);
             return Verdict::Rejected;
         }
         if s.position.iter().any(|v| v.abs() > MAX_POSITION_M) || s.stamp_ns.unsigned_abs() > MAX_STAMP_NS as u64 {
             self.rejected.absurd_magnitude += 1;
+            self.skip_if_next(s.sequence);
             return Verdict::Rejected;
         }
         let [x, y, z, w] = s.orientation_xyzw;
@@ -140,9 +142,22 @@ impl StreamValidator {
         };
         if norm < QUATERNION_NORM_MIN {
             self.rejected.zero_quaternion += 1;
+            self.skip_if_next(s.sequence);
             return Verdict::Rejected;
         }
+        // A reset (the producer restarted, or its clock jumped) starts the numbering and the
+        // stamp order again.
         let reset = s.flags & flags::RESET != 0;
+        match self.expected_sequence {
+            _ if reset => {}
+            None => self.missed_before_join = s.sequence,
+            Some(expected) if s.sequence < expected => {
+                self.rejected.sequence_repeated += 1;
+                return Verdict::Rejected;
+            }
+            Some(expected) => self.lost = self.lost.saturating_add(s.sequence - expected),
+        }
+        self.expected_sequence = s.sequence.checked_add(1);
         if reset {
             self.resets += 1;
             self.last_stamp_ns = None;
@@ -159,6 +174,14 @@ impl StreamValidator {
         let q = [x / scale, y / scale, z / scale, w / scale];
         let pose = Pose::from_translation_quaternion(nalgebra::Vector3::from(s.position), q);
         Verdict::Pose { stamp_ns: s.stamp_ns, pose, reset }
+    }
+
+    /// A rejected sample whose sequence number is exactly the next one was received (not lost):
+    /// move past it. Any other number of a rejected sample is not trusted.
+    fn skip_if_next(&mut self, sequence: u64) {
+        if self.expected_sequence == Some(sequence) {
+            self.expected_sequence = sequence.checked_add(1);
+        }
     }
 }
 

@@ -216,11 +216,14 @@ impl Outlet {
         Ok(delivered)
     }
 
-    /// Sends until every subscriber has the sample. iceoryx2's `RetryUntilDelivered` blocks
-    /// only on a connection both sides have attached; until the evaluator's subscriber attaches
-    /// (on its next receive), a full buffer drops the sample, so the drop is detected from the
-    /// delivery count and the same sample (same sequence number) is sent again.
-    fn send_lossless(&mut self, sample: PoseSample, node: &Node<ipc::Service>) -> Result<(), ReplayError> {
+    /// Sends until every subscriber has the sample (backpressure). The publisher discards
+    /// rather than blocks in iceoryx2, so a full buffer shows as a delivery count below the
+    /// subscriber count, and the same sample (same sequence number) is sent again after a short
+    /// back-off. This also covers a subscriber that has not attached its side of the connection
+    /// yet. Every ~0.1 s of waiting, dead nodes are cleaned up: a killed evaluator's subscriber
+    /// then disappears and the replay fails with `EvaluatorGone` instead of waiting for ever.
+    /// Returns `Ok(false)` when a signal interrupted the wait.
+    fn send_lossless(&mut self, sample: PoseSample, node: &Node<ipc::Service>) -> Result<bool, ReplayError> {
         let sequence = self.sequence;
         let mut waits = 0u32;
         loop {
@@ -228,7 +231,7 @@ impl Outlet {
             let delivered = self.send(sample)?;
             let subscribers = self.subscribers();
             if delivered >= subscribers && subscribers > 0 {
-                return Ok(());
+                return Ok(true);
             }
             if subscribers == 0 {
                 return Err(ReplayError::EvaluatorGone(self.service.clone()));
@@ -236,10 +239,13 @@ impl Outlet {
             // Wake the evaluator so that it attaches and drains, then back off briefly.
             self.notify();
             waits += 1;
-            if waits % 1000 == 0 && node.wait(Duration::ZERO).is_err() {
-                return Ok(());
+            if waits % 2048 == 0 {
+                if node.wait(Duration::ZERO).is_err() {
+                    return Ok(false);
+                }
+                let _ = node.try_cleanup_dead_nodes();
             }
-            std::thread::sleep(Duration::from_micros(20));
+            std::thread::sleep(Duration::from_micros(50));
         }
     }
 
@@ -250,11 +256,16 @@ impl Outlet {
         node: &Node<ipc::Service>,
         clock: &impl Clock,
         deadline_ns: i64,
+        interrupted: bool,
     ) -> Result<(), ReplayError> {
         let sequence = self.sequence;
+        let mut marker = PoseSample::end_of_stream(0);
+        if interrupted {
+            marker.flags |= posegauge_shared::wire::flags::INTERRUPTED;
+        }
         loop {
             self.sequence = sequence;
-            let delivered = self.send(PoseSample::end_of_stream(0))?;
+            let delivered = self.send(marker)?;
             self.notify();
             if delivered >= self.subscribers()
                 || clock.now_ns() > deadline_ns
@@ -304,14 +315,12 @@ pub fn replay(
         }
         let channel = pose_channel(&node, &opts.topic, stream)?;
         let service = channel.name.clone();
-        let strategy = match opts.delivery {
-            Delivery::Lossless => BackpressureStrategy::RetryUntilDelivered,
-            Delivery::Lossy => BackpressureStrategy::DiscardData,
-        };
+        // Never block inside iceoryx2: a lossless replay retries itself (send_lossless), so
+        // that it can notice a dead evaluator instead of waiting on its full buffer for ever.
         let publisher = channel
             .pubsub
             .publisher_builder()
-            .backpressure_strategy(strategy)
+            .backpressure_strategy(BackpressureStrategy::DiscardData)
             .create()
             .map_err(|e| port_error("create publisher", &service, e))?;
         let notifier =
@@ -377,7 +386,8 @@ pub fn replay(
         {
             log.rotate(&mut pacing, now_ns.unwrap_or_else(|| clock.now_ns()));
         }
-        if k % 1024 == 0 && node.wait(Duration::ZERO).is_err() {
+        // Signals: every paced sample (a paced replay sleeps anyway), every 1024 at full speed.
+        if (paced || k % 1024 == 0) && node.wait(Duration::ZERO).is_err() {
             report.interrupted = true;
             break;
         }
@@ -388,7 +398,12 @@ pub fn replay(
             Delivery::Lossy => {
                 o.send(sample)?;
             }
-            Delivery::Lossless => o.send_lossless(sample, &node)?,
+            Delivery::Lossless => {
+                if !o.send_lossless(sample, &node)? {
+                    report.interrupted = true;
+                    break;
+                }
+            }
         }
         if o.unnotified >= notify_every {
             o.notify();
@@ -397,8 +412,11 @@ pub fn replay(
             Stream::Reference => report.reference_sent += 1,
             Stream::Estimate => report.estimate_sent += 1,
         }
-        if opts.delivery == Delivery::Lossless && k % 4096 == 4095 && o.subscribers() == 0 {
-            return Err(ReplayError::EvaluatorGone(o.service.clone()));
+        if opts.delivery == Delivery::Lossless && k % 4096 == 4095 {
+            let _ = node.try_cleanup_dead_nodes();
+            if o.subscribers() == 0 {
+                return Err(ReplayError::EvaluatorGone(o.service.clone()));
+            }
         }
     }
     let end_ns = clock.now_ns();
@@ -413,7 +431,7 @@ pub fn replay(
     let linger_until = clock.now_ns() + opts.linger_ns;
     for o in outlets.iter_mut() {
         o.notify();
-        o.send_end_of_stream(&node, clock, linger_until)?;
+        o.send_end_of_stream(&node, clock, linger_until, report.interrupted)?;
     }
     if report.interrupted {
         timing_written?;

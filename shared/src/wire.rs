@@ -50,8 +50,10 @@ pub mod flags {
     pub const HAS_CONFIDENCE: u32 = 1 << 2;
     /// `stamp_ns` is on this host's `CLOCK_MONOTONIC`, comparable with `publish_ns`.
     pub const MONOTONIC_STAMP: u32 = 1 << 3;
+    /// With `END_OF_STREAM`: the producer stopped early (SIGINT/SIGTERM), the stream is cut.
+    pub const INTERRUPTED: u32 = 1 << 4;
     /// Every bit defined in this version.
-    pub const KNOWN: u32 = END_OF_STREAM | RESET | HAS_CONFIDENCE | MONOTONIC_STAMP;
+    pub const KNOWN: u32 = END_OF_STREAM | RESET | HAS_CONFIDENCE | MONOTONIC_STAMP | INTERRUPTED;
 }
 
 /// Bits of [`MetricsSnapshot::flags`].
