@@ -1,0 +1,1040 @@
+//! Random-input hardening (issue 5, "Bad input, hardened"), outside CI: millions of generated
+//! inputs, each under `std::panic::catch_unwind`, against
+//!
+//! * `lines`: [`RecordReader`] and [`detect_format_from`] over small "files" of random and mutated
+//!   TUM / KITTI / EuRoC lines (random bytes, invalid UTF-8, interesting numbers, separators,
+//!   truncation, comments, byte-order marks, `\r\n`);
+//! * `files`: [`read_trajectory`] on such files written to a temporary folder, with random
+//!   [`ReadOptions`] (format forced or detected, `--sort`, a random KITTI times file);
+//! * `validator`: [`StreamValidator::check`] on [`PoseSample`]s built from random `u64`/`f64` bit
+//!   patterns for every field, mixed with mutated valid samples (sessions of 1000 checks sharing
+//!   one validator, so that sequence and stamp state are exercised);
+//! * `engine`: [`StreamEngine`] under random options, fed with the samples two validators let
+//!   through (random trajectories with gaps, duplicate stamps, jumps, resets, ends and snapshots
+//!   in random order), ended with `finish` and the report serialized.
+//!
+//! Besides panics it counts *findings*: outputs that break a documented invariant (a pose that is
+//! not finite or not a rotation, stamps out of order after a successful read, validator counts that
+//! do not add up or go backwards, `R_p` outside [0, 1], a report that does not serialize).
+//!
+//! Every case or session has its own seed from a SplitMix64 generator (Steele, Lea, Flood,
+//! OOPSLA 2014) seeded from `POSEGAUGE_FUZZ_SEED`, so a run is reproducible and each failure
+//! prints the command that replays just that case:
+//! `POSEGAUGE_FUZZ_REPRO=<target>:<seed> cargo bench --bench fuzz` (the input is printed and the
+//! panic is not caught).
+//!
+//! * `POSEGAUGE_FUZZ_CASES`: cases per target (default 1 000 000; `files` runs a fiftieth of it);
+//! * `POSEGAUGE_FUZZ_SEED`: master seed (default `0x9E3779B97F4A7C15`);
+//! * `POSEGAUGE_FUZZ_TARGETS`: comma-separated subset of `lines,files,validator,engine`.
+//!
+//! `cargo bench --bench fuzz` runs it optimized; `cargo test --bench fuzz` runs the same cases
+//! with debug assertions and overflow checks on (slower; integer overflow then panics instead of
+//! wrapping).
+
+use posegauge_evaluator::align::AlignMethod;
+use posegauge_evaluator::associate::{AssociationMethod, AssociationOptions};
+use posegauge_evaluator::eval::{EvalOptions, RobustnessAlign};
+use posegauge_evaluator::relative::{DeltaUnit, PairOptions};
+use posegauge_evaluator::robustness::{AngularFrame, RobustnessOptions, Thresholds};
+use posegauge_evaluator::stream::{StreamEngine, StreamKind};
+use posegauge_evaluator::validate::{MAX_POSITION_M, MAX_STAMP_NS, StreamValidator, Verdict};
+use posegauge_shared::Pose;
+use posegauge_shared::formats::{
+    Format, ROTATION_TOLERANCE, ReadOptions, RecordReader, detect_format_from, read_trajectory,
+};
+use posegauge_shared::spline::SplineKind;
+use posegauge_shared::wire::{POSE_MAGIC, PoseSample, WIRE_VERSION, flags};
+use std::cell::RefCell;
+use std::io::Cursor;
+use std::panic::{AssertUnwindSafe, catch_unwind};
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::Instant;
+
+// ---------------------------------------------------------------------------------------------
+// Randomness.
+
+/// SplitMix64: a 64-bit state, one add and a finalizer per draw.
+#[derive(Clone)]
+struct Rng(u64);
+
+impl Rng {
+    fn next(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+
+    /// Uniform in `0..n` (`n > 0`).
+    fn below(&mut self, n: u64) -> u64 {
+        ((u128::from(self.next()) * u128::from(n)) >> 64) as u64
+    }
+
+    fn index(&mut self, n: usize) -> usize {
+        self.below(n as u64) as usize
+    }
+
+    /// True with probability `p`.
+    fn chance(&mut self, p: f64) -> bool {
+        self.unit() < p
+    }
+
+    /// Uniform in [0, 1).
+    fn unit(&mut self) -> f64 {
+        (self.next() >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
+    }
+
+    fn pick<'a, T>(&mut self, items: &'a [T]) -> &'a T {
+        &items[self.index(items.len())]
+    }
+
+    /// A seed for case `i` of a target, independent of every other case.
+    fn seed_for(master: u64, target: &str, i: u64) -> u64 {
+        let mut h = Rng(master);
+        for b in target.bytes() {
+            h.0 ^= u64::from(b);
+            h.next();
+        }
+        h.0 ^= i.wrapping_mul(0xD1B5_4A32_D192_ED03);
+        h.next()
+    }
+}
+
+/// An `f64` worth trying: specials, boundaries, subnormals, huge and tiny values, random bits.
+fn interesting_f64(r: &mut Rng) -> f64 {
+    match r.below(12) {
+        0 => *r.pick(&[f64::NAN, f64::INFINITY, f64::NEG_INFINITY, -0.0, 0.0, f64::MIN_POSITIVE / 4.0]),
+        1 => *r.pick(&[f64::MAX, f64::MIN, 1e300, -1e300, 1e-300, 5e-324]),
+        2 => *r.pick(&[MAX_POSITION_M, -MAX_POSITION_M, MAX_POSITION_M * (1.0 + f64::EPSILON), 1e8 - 1.0]),
+        3 | 4 => f64::from_bits(r.next()),
+        _ => (r.unit() - 0.5) * 10f64.powi(r.below(12) as i32 - 3),
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Text inputs.
+
+/// A number as some file might hold it, valid or not.
+fn number_text(r: &mut Rng) -> String {
+    match r.below(20) {
+        0 => r.pick(&["nan", "NaN", "inf", "-inf", "Infinity", "-0", "+0", ".5", "5.", "-.5e-3"]).to_string(),
+        1 => r.pick(&["", "-", ".", "e5", "1e", "1e+", "--1", "1..2", "0x10", "1_000", "1,5", "١٢", "+-1"]).to_string(),
+        2 => r.pick(&["1e308", "1e309", "-1e400", "1e-400", "4.9e-324", "2.2250738585072014e-308"]).to_string(),
+        3 => "9".repeat(1 + r.index(400)),
+        4 => format!("0.{}", "0".repeat(r.index(400))) + "1",
+        5 => format!("{:.18e}", interesting_f64(r)),
+        6 => format!("{}", interesting_f64(r)),
+        7 => format!("{}", r.next() as i64),
+        _ => format!("{:.*}", r.index(10), (r.unit() - 0.5) * 10f64.powi(r.below(6) as i32)),
+    }
+}
+
+/// A stamp as TUM (decimal seconds) or EuRoC (integer nanoseconds) would hold it.
+fn stamp_text(r: &mut Rng, nanoseconds: bool, last: &mut i64) -> String {
+    if r.chance(0.2) {
+        return match r.below(4) {
+            0 => r
+                .pick(&[
+                    "9223372036.854775807",
+                    "9223372036.854775808",
+                    "-9223372036.854775808",
+                    "-9223372036.854775809",
+                    "9223372036854775807",
+                    "9223372036854775808",
+                    "-9223372036854775809",
+                    "1.0000000005",
+                    "0.0000000001",
+                    "1e9",
+                    "1.5",
+                    "-0.000000001",
+                ])
+                .to_string(),
+            _ => number_text(r),
+        };
+    }
+    // Mostly increasing stamps (sometimes equal or decreasing), as a real file.
+    let step = match r.below(10) {
+        0 => 0,
+        1 => -(r.below(1_000_000_000) as i64),
+        _ => r.below(100_000_000) as i64,
+    };
+    *last = last.saturating_add(step);
+    if nanoseconds {
+        format!("{}", *last)
+    } else {
+        let (s, ns) = (last.div_euclid(1_000_000_000), last.rem_euclid(1_000_000_000));
+        let digits = r.index(10);
+        let frac = format!("{ns:09}");
+        if digits == 0 { format!("{s}") } else { format!("{s}.{}", &frac[..digits.min(9)]) }
+    }
+}
+
+/// A unit quaternion `x y z w` (sometimes scaled or degenerate).
+fn quaternion(r: &mut Rng) -> [f64; 4] {
+    let mut q = [0.0; 4];
+    for c in &mut q {
+        *c = r.unit() * 2.0 - 1.0;
+    }
+    let n = q.iter().map(|c| c * c).sum::<f64>().sqrt().max(1e-300);
+    let scale = match r.below(8) {
+        0 => *r.pick(&[0.0, 1e-9, 1e-3, 2.0, 1e300]),
+        _ => 1.0,
+    };
+    q.map(|c| c / n * scale)
+}
+
+/// Row-major rotation matrix of a unit quaternion `x y z w`.
+fn rotation_of(q: [f64; 4]) -> [f64; 9] {
+    let [x, y, z, w] = q;
+    [
+        1.0 - 2.0 * (y * y + z * z),
+        2.0 * (x * y - z * w),
+        2.0 * (x * z + y * w),
+        2.0 * (x * y + z * w),
+        1.0 - 2.0 * (x * x + z * z),
+        2.0 * (y * z - x * w),
+        2.0 * (x * z - y * w),
+        2.0 * (y * z + x * w),
+        1.0 - 2.0 * (x * x + y * y),
+    ]
+}
+
+/// One well-formed data line of `format` (numbers in varied notations).
+fn valid_line(r: &mut Rng, format: Format, last: &mut i64) -> Vec<String> {
+    let num = |r: &mut Rng, v: f64| match r.below(4) {
+        0 => format!("{v:.18e}"),
+        1 => format!("{v}"),
+        _ => format!("{v:.6}"),
+    };
+    let p: Vec<f64> = (0..3).map(|_| (r.unit() - 0.5) * 10f64.powi(r.below(5) as i32)).collect();
+    let q = quaternion(r);
+    match format {
+        Format::Tum => {
+            let mut t = vec![stamp_text(r, false, last)];
+            t.extend(p.iter().map(|&v| num(r, v)));
+            t.extend(q.iter().map(|&v| num(r, v)));
+            t
+        }
+        Format::Euroc => {
+            let mut t = vec![stamp_text(r, true, last)];
+            t.extend(p.iter().map(|&v| num(r, v)));
+            t.push(num(r, q[3]));
+            t.extend(q[..3].iter().map(|&v| num(r, v)));
+            for _ in 0..r.below(9) {
+                t.push(number_text(r));
+            }
+            t
+        }
+        Format::Kitti => {
+            let m = rotation_of(q);
+            let mut t = Vec::new();
+            for row in 0..3 {
+                for col in 0..3 {
+                    let noise = if r.chance(0.1) { (r.unit() - 0.5) * 0.05 } else { 0.0 };
+                    t.push(num(r, m[3 * row + col] + noise));
+                }
+                t.push(num(r, p[row]));
+            }
+            t
+        }
+    }
+}
+
+/// A line of `format`, mutated 0 to 3 times, as bytes.
+fn line(r: &mut Rng, format: Format, last: &mut i64) -> Vec<u8> {
+    let mut tokens = valid_line(r, format, last);
+    for _ in 0..r.below(4) {
+        if tokens.is_empty() {
+            break;
+        }
+        let k = r.index(tokens.len());
+        match r.below(6) {
+            0 => tokens[k] = number_text(r),
+            1 => {
+                tokens.remove(k);
+            }
+            2 => {
+                let t = tokens[k].clone();
+                tokens.insert(k, t);
+            }
+            3 => tokens.insert(k, number_text(r)),
+            _ => {
+                let t = number_text(r);
+                tokens[k].push_str(&t);
+            }
+        }
+    }
+    let separator = match (format, r.below(8)) {
+        (_, 0) => "\t",
+        (_, 1) => "  ",
+        (_, 2) => ",",
+        (_, 3) => " , ",
+        (Format::Euroc, _) => ",",
+        (_, _) => " ",
+    };
+    let mut bytes = tokens.join(separator).into_bytes();
+    for _ in 0..r.below(3) {
+        if r.chance(0.3) {
+            let at = r.index(bytes.len() + 1);
+            let b = match r.below(4) {
+                0 => 0xFF,
+                1 => 0xC3,
+                2 => 0,
+                _ => r.next() as u8,
+            };
+            bytes.insert(at, b);
+        }
+    }
+    if r.chance(0.05) {
+        bytes.truncate(r.index(bytes.len() + 1));
+    }
+    if r.chance(0.02) {
+        bytes = (0..r.index(200)).map(|_| r.next() as u8).filter(|&b| b != b'\n').collect();
+    }
+    bytes
+}
+
+/// A small file: data lines of one format (sometimes mixed), comments, blank lines, a BOM, CRLF.
+fn file_text(r: &mut Rng, format: Format, lines: usize) -> Vec<u8> {
+    let mut out = Vec::new();
+    if r.chance(0.1) {
+        out.extend_from_slice("\u{feff}".as_bytes());
+    }
+    let crlf = r.chance(0.2);
+    let mut last = r.next() as i64 >> r.below(64);
+    for _ in 0..lines {
+        match r.below(20) {
+            0 => out.extend_from_slice(b"# comment \xff\xfe not utf-8"),
+            1 => {}
+            2 => {
+                let other = *r.pick(&Format::ALL);
+                out.extend(line(r, other, &mut last))
+            }
+            _ => out.extend(line(r, format, &mut last)),
+        }
+        out.extend_from_slice(if crlf { b"\r\n" } else { b"\n" });
+    }
+    if r.chance(0.3) {
+        out.pop();
+    }
+    out
+}
+
+fn rotation_error(pose: &Pose) -> f64 {
+    let m = &pose.rotation;
+    let mut e = 0.0;
+    for i in 0..3 {
+        for j in 0..3 {
+            let dot: f64 = (0..3).map(|k| m[(k, i)] * m[(k, j)]).sum();
+            let d = dot - if i == j { 1.0 } else { 0.0 };
+            e += d * d;
+        }
+    }
+    e.sqrt()
+}
+
+fn pose_is_finite(pose: &Pose) -> bool {
+    pose.rotation.iter().chain(pose.translation.iter()).all(|v| v.is_finite())
+}
+
+/// What a case found besides panicking.
+type Finding = String;
+
+// ---------------------------------------------------------------------------------------------
+// Targets. Each returns the executions it made and its findings; a panic escapes to the driver.
+
+fn target_lines(seed: u64, log: bool) -> (u64, Vec<Finding>) {
+    let mut r = Rng(seed);
+    let format = *r.pick(&Format::ALL);
+    let lines = 1 + r.index(4);
+    let text = file_text(&mut r, format, lines);
+    if log {
+        eprintln!("format {format:?}, input {:?}", String::from_utf8_lossy(&text));
+    }
+    let mut findings = Vec::new();
+    let _ = detect_format_from(Cursor::new(&text), Path::new("fuzz"));
+    for record in RecordReader::new(Cursor::new(&text), format, "fuzz").flatten() {
+        if !pose_is_finite(&record.pose) {
+            findings.push(format!("{format:?} record with a non-finite pose: {:?}", record.pose));
+        }
+        let tolerance = if format == Format::Kitti { ROTATION_TOLERANCE * 1.01 } else { 1e-9 };
+        if rotation_error(&record.pose) > tolerance {
+            findings.push(format!("{format:?} record whose rotation is off by {:e}", rotation_error(&record.pose)));
+        }
+        if record.stamp_ns.is_some() != format.has_stamps() {
+            findings.push(format!("{format:?} record with stamp {:?}", record.stamp_ns));
+        }
+    }
+    (1, findings)
+}
+
+fn target_files(seed: u64, log: bool, dir: &Path) -> (u64, Vec<Finding>) {
+    let mut r = Rng(seed);
+    let format = *r.pick(&Format::ALL);
+    let lines = r.index(40);
+    let text = file_text(&mut r, format, lines);
+    let path = dir.join(format!("case-{seed:016x}.txt"));
+    std::fs::write(&path, &text).expect("write a fuzz file");
+    let mut opts = ReadOptions {
+        format: if r.chance(0.5) { Some(*r.pick(&Format::ALL)) } else { None },
+        kitti_times: None,
+        sort: r.chance(0.3),
+    };
+    let times = dir.join(format!("times-{seed:016x}.txt"));
+    if r.chance(0.3) {
+        let mut t = String::new();
+        let mut last = 0;
+        let n = if r.chance(0.7) { lines } else { r.index(40) };
+        for _ in 0..n {
+            t.push_str(&stamp_text(&mut r, false, &mut last));
+            t.push('\n');
+        }
+        std::fs::write(&times, t).expect("write a times file");
+        opts.kitti_times = Some(times.clone());
+    }
+    if log {
+        eprintln!("options {opts:?}, file {:?}", String::from_utf8_lossy(&text));
+    }
+    let mut findings = Vec::new();
+    let result = read_trajectory(&path, &opts);
+    let _ = std::fs::remove_file(&path);
+    let _ = std::fs::remove_file(&times);
+    if let Ok(t) = result {
+        if t.is_empty() {
+            findings.push("read_trajectory returned an empty trajectory".into());
+        }
+        if t.poses.iter().any(|p| !pose_is_finite(p)) {
+            findings.push("read_trajectory returned a non-finite pose".into());
+        }
+        if let Some(stamps) = &t.stamps_ns {
+            if stamps.len() != t.poses.len() {
+                findings.push(format!("{} stamps for {} poses", stamps.len(), t.poses.len()));
+            }
+            if stamps.windows(2).any(|w| w[1] < w[0]) {
+                findings.push(format!("stamps out of order after a successful read (sort {})", opts.sort));
+            }
+        }
+        if t.lines.len() != t.poses.len() {
+            findings.push(format!("{} line numbers for {} poses", t.lines.len(), t.poses.len()));
+        }
+    }
+    (1, findings)
+}
+
+/// A sample for the validator: random bits, a valid header over random bits, or a mutated valid
+/// sample near the validator's state.
+fn random_sample(r: &mut Rng, next_sequence: u64, last_stamp: i64) -> PoseSample {
+    let random = |r: &mut Rng| PoseSample {
+        magic: r.next() as u32,
+        version: r.next() as u32,
+        flags: r.next() as u32,
+        reserved: r.next() as u32,
+        sequence: r.next(),
+        stamp_ns: r.next() as i64,
+        publish_ns: r.next() as i64,
+        position: [f64::from_bits(r.next()), f64::from_bits(r.next()), f64::from_bits(r.next())],
+        orientation_xyzw: [
+            f64::from_bits(r.next()),
+            f64::from_bits(r.next()),
+            f64::from_bits(r.next()),
+            f64::from_bits(r.next()),
+        ],
+        confidence: f64::from_bits(r.next()),
+    };
+    match r.below(8) {
+        0 | 1 => random(r),
+        2 => PoseSample { magic: POSE_MAGIC, version: WIRE_VERSION, ..random(r) },
+        _ => {
+            let sequence = match r.below(10) {
+                0 => r.next(),
+                1 => next_sequence.saturating_sub(r.below(4)),
+                2 => next_sequence.saturating_add(r.below(1000)),
+                3 => *r.pick(&[0, u64::MAX, u64::MAX - 1, 1 << 63]),
+                _ => next_sequence,
+            };
+            let stamp_ns = match r.below(10) {
+                0 => r.next() as i64,
+                1 => *r.pick(&[i64::MIN, i64::MAX, MAX_STAMP_NS, -MAX_STAMP_NS, MAX_STAMP_NS + 1, 0]),
+                2 => last_stamp.saturating_sub(r.below(1_000_000_000) as i64),
+                _ => last_stamp.saturating_add(r.below(50_000_000) as i64),
+            };
+            let flag_bits = match r.below(12) {
+                0 => r.next() as u32,
+                1 => flags::END_OF_STREAM,
+                2 => flags::RESET,
+                3 => flags::RESET | flags::HAS_CONFIDENCE,
+                4 => flags::MONOTONIC_STAMP,
+                5 => 1 << r.below(32),
+                _ => 0,
+            };
+            let mut position = [0.0; 3];
+            for p in &mut position {
+                *p = if r.chance(0.1) { interesting_f64(r) } else { (r.unit() - 0.5) * 100.0 };
+            }
+            let mut q = quaternion(r);
+            if r.chance(0.1) {
+                q[r.index(4)] = interesting_f64(r);
+            }
+            PoseSample {
+                flags: flag_bits,
+                confidence: interesting_f64(r),
+                ..PoseSample::new(sequence, stamp_ns, position, q)
+            }
+        }
+    }
+}
+
+fn check_verdict(v: &StreamValidator, before: &StreamValidator, verdict: &Verdict, findings: &mut Vec<Finding>) {
+    if v.received != v.accepted + v.rejected.total() {
+        findings.push(format!(
+            "validator counts do not add up: received {} != accepted {} + rejected {}",
+            v.received,
+            v.accepted,
+            v.rejected.total()
+        ));
+    }
+    if v.lost < before.lost || v.received < before.received {
+        findings.push(format!("validator counts went backwards: lost {} -> {}", before.lost, v.lost));
+    }
+    if let Verdict::Pose { stamp_ns, pose, .. } = verdict {
+        if !pose_is_finite(pose) || rotation_error(pose) > 1e-9 {
+            findings.push(format!("accepted pose is not a finite rotation: {pose:?}"));
+        }
+        if pose.translation.iter().any(|c| c.abs() > MAX_POSITION_M) || stamp_ns.unsigned_abs() > MAX_STAMP_NS as u64 {
+            findings.push(format!("accepted an absurd sample: stamp {stamp_ns}, pose {pose:?}"));
+        }
+    }
+}
+
+/// A session of 1000 checks on one validator (a new one when a stream ends).
+fn target_validator(seed: u64, log: bool) -> (u64, Vec<Finding>) {
+    let mut r = Rng(seed);
+    let mut v = StreamValidator::default();
+    let mut findings = Vec::new();
+    let (mut next_sequence, mut last_stamp) = (r.below(10), (r.next() >> 4) as i64);
+    for _ in 0..1000 {
+        if v.ended {
+            v = StreamValidator::default();
+        }
+        let s = random_sample(&mut r, next_sequence, last_stamp);
+        if log {
+            eprintln!("{s:?}");
+        }
+        let before = v;
+        let verdict = v.check(&s);
+        if log {
+            eprintln!("  -> {verdict:?}");
+        }
+        check_verdict(&v, &before, &verdict, &mut findings);
+        if let Verdict::Pose { stamp_ns, .. } = verdict {
+            last_stamp = stamp_ns;
+        }
+        next_sequence = s.sequence.wrapping_add(1);
+    }
+    (1000, findings)
+}
+
+/// Random options of `posegauge listen`: valid ones nine times in ten, otherwise values that
+/// `StreamEngine::new` must refuse (or accept) without panicking.
+fn random_options(r: &mut Rng) -> EvalOptions {
+    if r.chance(0.9) {
+        let unit =
+            *r.pick(&[DeltaUnit::Frames, DeltaUnit::Frames, DeltaUnit::Meters, DeltaUnit::Seconds, DeltaUnit::Degrees]);
+        let delta = match unit {
+            DeltaUnit::Frames => (1 + r.below(6)) as f64,
+            _ => *r.pick(&[0.01, 0.5, 1.0, 10.0]),
+        };
+        return EvalOptions {
+            association: AssociationOptions {
+                method: *r.pick(&[
+                    AssociationMethod::Nearest,
+                    AssociationMethod::Nearest,
+                    AssociationMethod::Interpolate,
+                ]),
+                // Mostly tolerances the ±3 ms estimate jitter fits in, so that pairs match.
+                max_dt_ns: *r.pick(&[10_000_000, 10_000_000, 10_000_000, 100_000_000, 1_000_000_000, 0]),
+                max_gap_ns: *r.pick(&[100_000_000, 100_000_000, 1_000_000_000, 1]),
+                t_offset_ns: *r.pick(&[0, 0, 5_000_000, -5_000_000]),
+            },
+            align: *r.pick(&[
+                AlignMethod::None,
+                AlignMethod::Origin,
+                AlignMethod::Se3,
+                AlignMethod::Se3,
+                AlignMethod::Sim3,
+                AlignMethod::Scale,
+                AlignMethod::Posyaw,
+            ]),
+            n_to_align: if r.chance(0.1) { Some(1 + r.index(20)) } else { None },
+            rpe: PairOptions { delta, unit, all_pairs: unit != DeltaUnit::Degrees && r.chance(0.1) },
+            pairs_from_reference: r.chance(0.2),
+            robustness: RobustnessOptions {
+                knot_spacing_ns: *r.pick(&[100_000_000, 100_000_000, 10_000_000, 1_000_000_000]),
+                knot_max_gap_ns: *r.pick(&[300_000_000, 300_000_000, 0, 1_000_000_000]),
+                spline: *r.pick(&[SplineKind::Se3, SplineKind::Split]),
+                angular_frame: *r.pick(&[AngularFrame::World, AngularFrame::Body]),
+                kappa: 10.0,
+            },
+            robustness_align: *r.pick(&[RobustnessAlign::None, RobustnessAlign::Origin]),
+            thresholds: if r.chance(0.1) { Some(Thresholds { start: 0.0, end: 1.0, step: 0.01 }) } else { None },
+            kitti: false,
+            rpg: false,
+        };
+    }
+    let unit =
+        *r.pick(&[DeltaUnit::Frames, DeltaUnit::Meters, DeltaUnit::Degrees, DeltaUnit::Radians, DeltaUnit::Seconds]);
+    let delta = match unit {
+        DeltaUnit::Frames => (1 + r.below(6)) as f64,
+        _ => *r.pick(&[0.0, -1.0, f64::NAN, 0.01, 0.5, 1.0, 10.0, 1e9]),
+    };
+    EvalOptions {
+        association: AssociationOptions {
+            method: *r.pick(&[AssociationMethod::Nearest, AssociationMethod::Interpolate, AssociationMethod::Nearest]),
+            max_dt_ns: *r.pick(&[0, 1, 10_000_000, 100_000_000, 1_000_000_000, i64::MAX, -1]),
+            max_gap_ns: *r.pick(&[1, 100_000_000, 1_000_000_000, i64::MAX, 0]),
+            t_offset_ns: *r.pick(&[0, 0, 5_000_000, -5_000_000, i64::MAX / 2, i64::MIN / 2]),
+        },
+        align: *r.pick(&[
+            AlignMethod::None,
+            AlignMethod::Origin,
+            AlignMethod::Se3,
+            AlignMethod::Sim3,
+            AlignMethod::Scale,
+            AlignMethod::Posyaw,
+        ]),
+        n_to_align: if r.chance(0.2) { Some(r.index(20)) } else { None },
+        rpe: PairOptions { delta, unit, all_pairs: r.chance(0.2) },
+        pairs_from_reference: r.chance(0.3),
+        robustness: RobustnessOptions {
+            // Work per sample grows with gap / spacing (0.45 µs a knot): spacings below 1 ms
+            // with multi-second bridged gaps are configurations that take hours, not inputs.
+            knot_spacing_ns: *r.pick(&[100_000_000, 10_000_000, 1_000_000, 1_000_000_000, 0, -5]),
+            knot_max_gap_ns: *r.pick(&[300_000_000, 0, 1, 1_000_000_000]),
+            spline: *r.pick(&[SplineKind::Se3, SplineKind::Split]),
+            angular_frame: *r.pick(&[AngularFrame::World, AngularFrame::Body]),
+            kappa: *r.pick(&[10.0, 1.0, 0.0, 1e6]),
+        },
+        robustness_align: *r.pick(&[RobustnessAlign::None, RobustnessAlign::Origin]),
+        thresholds: if r.chance(0.2) {
+            Some(Thresholds { start: 0.0, end: *r.pick(&[0.0, 1.0, 10.0]), step: *r.pick(&[0.01, 0.1, 1.0]) })
+        } else {
+            None
+        },
+        kitti: false,
+        rpg: false,
+    }
+}
+
+/// One stream's producer for the engine target; both streams sample one trajectory on one
+/// clock (the estimate with noise and stamp jitter), so that they overlap and pairs match.
+struct Source {
+    kind: StreamKind,
+    validator: StreamValidator,
+    sequence: u64,
+    /// Send `RESET` with the next sample (the shared clock jumped).
+    reset_pending: bool,
+}
+
+/// The trajectory both streams sample: a circle of 5 m at about 1 m/s, yawing with it.
+fn trajectory(t_ns: i64) -> ([f64; 3], [f64; 4]) {
+    let t = t_ns as f64 * 1e-9;
+    let a = 0.2 * t;
+    let half = 0.5 * (a + std::f64::consts::FRAC_PI_2);
+    ([5.0 * a.cos(), 5.0 * a.sin(), 0.3 * (0.5 * t).sin()], [0.0, 0.0, half.sin(), half.cos()])
+}
+
+impl Source {
+    fn new(kind: StreamKind) -> Self {
+        Self { kind, validator: StreamValidator::default(), sequence: 0, reset_pending: false }
+    }
+
+    fn sample(&mut self, r: &mut Rng, clock_ns: i64) -> PoseSample {
+        let (mut position, mut q) = trajectory(clock_ns);
+        let mut stamp = clock_ns;
+        if self.kind == StreamKind::Estimate {
+            stamp += r.below(6_000_000) as i64 - 3_000_000;
+            for p in &mut position {
+                *p += (r.unit() - 0.5) * 0.05;
+            }
+            if r.chance(0.002) {
+                position[0] += 1e3;
+            }
+            q[0] += (r.unit() - 0.5) * 0.01;
+        }
+        let mut s = PoseSample::new(self.sequence, stamp, position, q);
+        self.sequence += if r.chance(0.02) { 1 + r.below(50) } else { 1 };
+        if std::mem::take(&mut self.reset_pending) {
+            s.flags |= flags::RESET;
+        }
+        if r.chance(0.001) {
+            s = PoseSample { sequence: s.sequence, ..random_sample(r, s.sequence, s.stamp_ns) };
+        }
+        s
+    }
+}
+
+/// A session: an engine under random options, up to 20 000 operations, then `finish`.
+fn target_engine(seed: u64, log: bool) -> (u64, Vec<Finding>) {
+    let mut r = Rng(seed);
+    let opts = random_options(&mut r);
+    if log {
+        eprintln!("{opts:?}");
+    }
+    let Ok(mut engine) = StreamEngine::new(&opts) else {
+        REFUSED.fetch_add(1, Ordering::Relaxed);
+        return (1, Vec::new());
+    };
+    let mut sources = [Source::new(StreamKind::Reference), Source::new(StreamKind::Estimate)];
+    let ops = 1 + r.index(20_000);
+    let mut findings = Vec::new();
+    // Samples per stream: mostly ten reference samples per estimate, sometimes other shares.
+    let estimate_share = *r.pick(&[0.1, 0.1, 0.5, 0.9, 0.01]);
+    let mut clock_ns = (r.next() >> 28) as i64;
+    for _ in 0..ops {
+        clock_ns = clock_ns.saturating_add(match r.below(2000) {
+            0 => -(r.below(1 << 36) as i64),
+            1 => r.below(1 << 36) as i64,
+            2..=20 => 0,
+            _ => 500_000 + r.below(10_000_000) as i64,
+        });
+        if r.chance(0.0005) {
+            // The producer restarted or its clock jumped: both streams flag it.
+            clock_ns = (r.next() >> 28) as i64;
+            for s in &mut sources {
+                s.reset_pending = true;
+            }
+        }
+        match r.below(1000) {
+            0 => {
+                let _ = engine.snapshot();
+            }
+            1 => engine.end_reference(),
+            2 => engine.end_estimate(),
+            3 => engine.reset(*r.pick(&[StreamKind::Reference, StreamKind::Estimate])),
+            _ => {
+                let k = usize::from(r.chance(estimate_share));
+                let s = sources[k].sample(&mut r, clock_ns);
+                let source = &mut sources[k];
+                let verdict = source.validator.check(&s);
+                if log {
+                    eprintln!("{:?} {s:?} -> {verdict:?}", source.kind);
+                }
+                match verdict {
+                    Verdict::Pose { stamp_ns, pose, reset } => {
+                        if reset {
+                            engine.reset(source.kind);
+                        }
+                        match source.kind {
+                            StreamKind::Reference => engine.push_reference(stamp_ns, &pose),
+                            StreamKind::Estimate => engine.push_estimate(stamp_ns, &pose),
+                        }
+                    }
+                    Verdict::EndOfStream => {
+                        match source.kind {
+                            StreamKind::Reference => engine.end_reference(),
+                            StreamKind::Estimate => engine.end_estimate(),
+                        }
+                        source.validator = StreamValidator::default();
+                    }
+                    Verdict::Rejected => {}
+                }
+            }
+        }
+        let m = engine.snapshot();
+        for (name, v) in [("r_p", m.r_p), ("r_r", m.r_r)] {
+            if v.is_some_and(|v| !(0.0..=1.0 + 1e-12).contains(&v)) {
+                findings.push(format!("snapshot {name} = {v:?}"));
+            }
+        }
+    }
+    engine.end_reference();
+    engine.end_estimate();
+    let report = engine.finish();
+    if log {
+        eprintln!(
+            "finished: {} matched, APE {:?}, RPE {:?}, robustness {:?}",
+            report.association.matched,
+            report.ape.translation_m.map(|s| s.rmse),
+            report.rpe.translation_m.map(|s| s.count),
+            report.robustness.as_ref().map(|r| (r.reference_samples, r.matched_samples, r.r_p))
+        );
+    }
+    if let Some(rob) = &report.robustness {
+        for (name, v) in [("r_p", rob.r_p), ("r_r", rob.r_r)] {
+            if !(0.0..=1.0 + 1e-12).contains(&v) {
+                findings.push(format!("report robustness.{name} = {v}"));
+            }
+        }
+    }
+    if let Some(ape) = &report.ape.translation_m
+        && !(ape.rmse.is_finite() && ape.rmse >= 0.0)
+    {
+        findings.push(format!("report ape.translation_m.rmse = {}", ape.rmse));
+    }
+    if let Err(e) = serde_json::to_string(&report) {
+        findings.push(format!("the report does not serialize: {e}"));
+    }
+    (ops as u64 + 1, findings)
+}
+
+// ---------------------------------------------------------------------------------------------
+// Driver: a worker thread runs the cases, the main thread watches it. A case that runs longer
+// than the budget is reported as a hang (with its reproducer); the stuck worker is abandoned and a
+// new one continues with the next case (at most `MAX_HANGS` abandoned workers, then the run stops).
+
+thread_local! {
+    static LAST_PANIC: RefCell<Option<String>> = const { RefCell::new(None) };
+}
+
+const MAX_HANGS: usize = 3;
+
+#[derive(Default)]
+struct Tally {
+    cases: u64,
+    executions: u64,
+    panics: Vec<String>,
+    hangs: Vec<String>,
+    findings: Vec<String>,
+}
+
+fn run_case(target: &str, seed: u64, log: bool, dir: &Path) -> (u64, Vec<Finding>) {
+    match target {
+        "lines" => target_lines(seed, log),
+        "files" => target_files(seed, log, dir),
+        "validator" => target_validator(seed, log),
+        "engine" => target_engine(seed, log),
+        _ => panic!("unknown target {target}"),
+    }
+}
+
+fn env_u64(name: &str, default: u64) -> u64 {
+    std::env::var(name)
+        .ok()
+        .and_then(|v| {
+            let v = v.trim();
+            v.strip_prefix("0x").map_or_else(|| v.parse().ok(), |hex| u64::from_str_radix(hex, 16).ok())
+        })
+        .unwrap_or(default)
+}
+
+/// The kind of a message: its text without numbers (and so without seeds and values).
+fn kind_of(message: &str) -> String {
+    message.chars().filter(|c| !c.is_ascii_digit()).take(120).collect()
+}
+
+fn replay(target: &str, seed: u64) -> String {
+    format!("POSEGAUGE_FUZZ_REPRO={target}:{seed:016x} cargo bench --bench fuzz")
+}
+
+/// What the watchdog sees of the worker.
+struct Progress {
+    /// Worker generation: a worker whose generation is stale stops.
+    generation: AtomicU64,
+    /// Next case index.
+    next: AtomicU64,
+    /// Seed of the running case.
+    seed: AtomicU64,
+    /// Milliseconds since the target started when the running case started; `u64::MAX`: idle.
+    started_ms: AtomicU64,
+    /// Executions counted so far (the engine target runs until it has made `cases`).
+    executions: AtomicU64,
+    finished: AtomicBool,
+    tally: Mutex<Tally>,
+}
+
+fn worker(target: String, generation: u64, sessions: u64, cases: u64, p: Arc<Progress>, dir: PathBuf, t0: Instant) {
+    loop {
+        if p.generation.load(Ordering::SeqCst) != generation {
+            return;
+        }
+        let i = p.next.fetch_add(1, Ordering::SeqCst);
+        let more_engine = target == "engine" && p.executions.load(Ordering::SeqCst) < cases;
+        if i >= sessions && !more_engine {
+            p.finished.store(true, Ordering::SeqCst);
+            return;
+        }
+        let seed = Rng::seed_for(MASTER.load(Ordering::SeqCst), &target, i);
+        p.seed.store(seed, Ordering::SeqCst);
+        p.started_ms.store(t0.elapsed().as_millis() as u64, Ordering::SeqCst);
+        let outcome = catch_unwind(AssertUnwindSafe(|| run_case(&target, seed, false, &dir)));
+        p.started_ms.store(u64::MAX, Ordering::SeqCst);
+        if p.generation.load(Ordering::SeqCst) != generation {
+            return;
+        }
+        let mut tally = p.tally.lock().unwrap_or_else(|e| e.into_inner());
+        tally.cases += 1;
+        match outcome {
+            Ok((executions, findings)) => {
+                tally.executions += executions;
+                p.executions.fetch_add(executions, Ordering::SeqCst);
+                // The first finding of each kind in the session.
+                let mut kinds = std::collections::BTreeSet::new();
+                for f in findings {
+                    if kinds.insert(kind_of(&f)) {
+                        tally.findings.push(format!("{target}: {f} (replay: {})", replay(&target, seed)));
+                    }
+                }
+            }
+            Err(_) => {
+                tally.executions += 1;
+                p.executions.fetch_add(1, Ordering::SeqCst);
+                let message = LAST_PANIC.with(|l| l.borrow_mut().take()).unwrap_or_default();
+                tally.panics.push(format!("{target}: {message} (replay: {})", replay(&target, seed)));
+            }
+        }
+    }
+}
+
+static MASTER: AtomicU64 = AtomicU64::new(0);
+/// Engine sessions whose options `StreamEngine::new` refused.
+static REFUSED: AtomicU64 = AtomicU64::new(0);
+
+/// Runs every case of `target`; returns its tally and how many workers had to be abandoned.
+fn run_target(target: &str, cases: u64, budget_ms: u64, dir: &Path, hangs_so_far: usize) -> (Tally, usize) {
+    // Sessions of the stateful targets hold many executions each.
+    let sessions = match target {
+        "files" => (cases / 50).max(1),
+        "validator" => cases.div_ceil(1000),
+        "engine" => cases.div_ceil(10_000),
+        _ => cases,
+    };
+    let progress = Arc::new(Progress {
+        generation: AtomicU64::new(0),
+        next: AtomicU64::new(0),
+        seed: AtomicU64::new(0),
+        started_ms: AtomicU64::new(u64::MAX),
+        executions: AtomicU64::new(0),
+        finished: AtomicBool::new(false),
+        tally: Mutex::new(Tally::default()),
+    });
+    let t0 = Instant::now();
+    let spawn = |generation: u64| {
+        let (target, p, dir) = (target.to_string(), Arc::clone(&progress), dir.to_path_buf());
+        std::thread::Builder::new()
+            .name(format!("fuzz-{target}-{generation}"))
+            .spawn(move || worker(target, generation, sessions, cases, p, dir, t0))
+            .expect("fuzz worker thread")
+    };
+    let mut current = spawn(0);
+    let mut abandoned = 0;
+    loop {
+        std::thread::sleep(std::time::Duration::from_millis(20));
+        if progress.finished.load(Ordering::SeqCst) {
+            let _ = current.join();
+            break;
+        }
+        let started = progress.started_ms.load(Ordering::SeqCst);
+        let now = t0.elapsed().as_millis() as u64;
+        if started != u64::MAX && now.saturating_sub(started) > budget_ms {
+            let seed = progress.seed.load(Ordering::SeqCst);
+            let mut tally = progress.tally.lock().unwrap_or_else(|e| e.into_inner());
+            tally.cases += 1;
+            tally.hangs.push(format!(
+                "{target}: a case ran longer than {:.0} s (replay: {})",
+                budget_ms as f64 / 1000.0,
+                replay(target, seed)
+            ));
+            drop(tally);
+            abandoned += 1;
+            let generation = progress.generation.fetch_add(1, Ordering::SeqCst) + 1;
+            if hangs_so_far + abandoned >= MAX_HANGS {
+                println!("  {target}: {MAX_HANGS} hangs, stopping the run (the stuck threads keep running)");
+                break;
+            }
+            current = spawn(generation);
+        }
+    }
+    let tally = std::mem::take(&mut *progress.tally.lock().unwrap_or_else(|e| e.into_inner()));
+    (tally, abandoned)
+}
+
+/// The temporary folder of the `files` target, removed when dropped (also on a replayed panic).
+struct TempDir(PathBuf);
+
+impl Drop for TempDir {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+fn main() {
+    let temp = TempDir(std::env::temp_dir().join(format!("posegauge-fuzz-{}", std::process::id())));
+    let dir = temp.0.clone();
+    std::fs::create_dir_all(&dir).expect("fuzz folder");
+    if let Ok(repro) = std::env::var("POSEGAUGE_FUZZ_REPRO") {
+        let (target, seed) = repro.split_once(':').expect("POSEGAUGE_FUZZ_REPRO=<target>:<seed>");
+        let seed = u64::from_str_radix(seed.trim_start_matches("0x"), 16).expect("hexadecimal seed");
+        let (executions, findings) = run_case(target, seed, true, &dir);
+        println!("{target} seed {seed:#018x}: {executions} executions, no panic; findings: {findings:#?}");
+        return;
+    }
+    let cases = env_u64("POSEGAUGE_FUZZ_CASES", 1_000_000);
+    let master = env_u64("POSEGAUGE_FUZZ_SEED", 0x9E37_79B9_7F4A_7C15);
+    MASTER.store(master, Ordering::SeqCst);
+    let budget_ms = env_u64("POSEGAUGE_FUZZ_CASE_BUDGET_S", 20) * 1000;
+    let targets = std::env::var("POSEGAUGE_FUZZ_TARGETS").unwrap_or_else(|_| "lines,files,validator,engine".into());
+    std::panic::set_hook(Box::new(|info| {
+        let message = info.to_string();
+        LAST_PANIC.with(|l| *l.borrow_mut() = Some(message));
+    }));
+    println!(
+        "posegauge fuzz: seed {master:#018x}, {cases} cases per target (files: {}), {} s budget a case",
+        (cases / 50).max(1),
+        budget_ms / 1000
+    );
+    let start_all = Instant::now();
+    let mut total = Tally::default();
+    let mut hangs = 0;
+    for target in targets.split(',').map(str::trim).filter(|t| !t.is_empty()) {
+        let start = Instant::now();
+        let (tally, abandoned) = run_target(target, cases, budget_ms, &dir, hangs);
+        hangs += abandoned;
+        if target == "engine" {
+            println!(
+                "  (engine: {} of the sessions had options StreamEngine::new refused)",
+                REFUSED.load(Ordering::Relaxed)
+            );
+        }
+        println!(
+            "  {target:<9} {:>9} executions in {:>7} cases/sessions: {} panics, {} hangs, {} findings, {:.2} s",
+            tally.executions,
+            tally.cases,
+            tally.panics.len(),
+            tally.hangs.len(),
+            tally.findings.len(),
+            start.elapsed().as_secs_f64()
+        );
+        total.cases += tally.cases;
+        total.executions += tally.executions;
+        total.panics.extend(tally.panics);
+        total.hangs.extend(tally.hangs);
+        total.findings.extend(tally.findings);
+        if hangs >= MAX_HANGS {
+            break;
+        }
+    }
+    drop(temp);
+    println!(
+        "  total     {:>9} executions in {:>7} cases/sessions: {} panics, {} hangs, {} findings, {:.2} s",
+        total.executions,
+        total.cases,
+        total.panics.len(),
+        total.hangs.len(),
+        total.findings.len(),
+        start_all.elapsed().as_secs_f64()
+    );
+    // Distinct messages, with one reproducer each.
+    let mut seen = std::collections::BTreeSet::new();
+    for p in total.panics.iter().chain(&total.hangs).chain(&total.findings) {
+        let key = kind_of(p.split(" (replay").next().unwrap_or(p));
+        if seen.insert(key) && seen.len() <= 40 {
+            println!("  - {p}");
+        }
+    }
+    let failed = !(total.panics.is_empty() && total.hangs.is_empty());
+    // Abandoned workers may still be running: end the process here.
+    std::process::exit(i32::from(failed));
+}
