@@ -30,10 +30,7 @@ use std::time::Duration;
 
 use criterion::{Criterion, SamplingMode, Throughput, criterion_group, criterion_main};
 use posegauge_evaluator::align::{AlignMethod, UmeyamaSums};
-use posegauge_evaluator::associate::AssociationOptions;
-use posegauge_evaluator::eval::{EvalOptions, RobustnessAlign};
-use posegauge_evaluator::relative::{DeltaUnit, PairOptions};
-use posegauge_evaluator::robustness::RobustnessOptions;
+use posegauge_evaluator::eval::EvalOptions;
 use posegauge_evaluator::stream::{LostCounts, StreamEngine};
 use posegauge_shared::Pose;
 use posegauge_shared::formats::{Format, RecordReader};
@@ -170,18 +167,7 @@ impl Feed {
 
 /// Every metric the stream computes, as `evaluator/tests/no_alloc.rs` (the defaults of `listen`).
 fn every_metric() -> EvalOptions {
-    EvalOptions {
-        association: AssociationOptions::default(),
-        align: AlignMethod::Se3,
-        n_to_align: None,
-        rpe: PairOptions { delta: 1.0, unit: DeltaUnit::Frames, all_pairs: false },
-        pairs_from_reference: false,
-        robustness: RobustnessOptions::default(),
-        robustness_align: RobustnessAlign::None,
-        thresholds: None,
-        kitti: false,
-        rpg: false,
-    }
+    EvalOptions::default()
 }
 
 fn engine(c: &mut Criterion) {
