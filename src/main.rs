@@ -422,6 +422,10 @@ struct PublishArgs {
     /// Wait for an evaluator before the first sample, then never block (lossy).
     #[arg(long)]
     wait_for_evaluator: bool,
+    /// Lossless: when the evaluator goes away, wait (up to --connect-timeout) for a new one and go
+    /// on instead of exiting 3; the new evaluator reports what it missed.
+    #[arg(long, requires = "lossless")]
+    await_new_evaluator: bool,
     /// How long a lossless replay waits for an evaluator, seconds.
     #[arg(long, value_name = "S", default_value = "30", value_parser = positive_seconds)]
     connect_timeout: i64,
@@ -546,6 +550,7 @@ fn run_publish(args: &PublishArgs) -> Result<(), Failure> {
     opts.pacing = if args.max { Pacing::Max } else { Pacing::Rate(args.rate) };
     opts.delivery = if args.lossless { Delivery::Lossless } else { Delivery::Lossy };
     opts.wait_for_evaluator = args.wait_for_evaluator;
+    opts.await_new_evaluator = args.await_new_evaluator;
     opts.connect_timeout_ns = args.connect_timeout;
     opts.linger_ns = args.linger;
     opts.hgrm = args.timing.hgrm.clone();

@@ -504,6 +504,32 @@ fn a_lossless_publisher_notices_that_its_evaluator_was_killed_says_so_and_exits_
     assert!(stderr.contains("evaluator"), "the publisher does not say that its evaluator went away:\n{stderr}");
 }
 
+#[test]
+fn a_lossless_publisher_asked_to_await_a_new_evaluator_goes_on_with_the_next_one() {
+    let _load = shared_load();
+    let d = Domain::new("evaluator-replaced-lossless");
+    let topic = unique_topic("evaluator-replaced-lossless");
+    let (mut first, _) = d.listen(&topic, "first", &[]);
+    let args = ["--scenario", "corridor", "--duration", "6", "--rate", "1", "--lossless", "--await-new-evaluator"];
+    let mut publisher = d.publish(&topic, "publisher", &args);
+    sleep(STREAM_BEFORE_FAULT);
+    first.signal(libc::SIGKILL);
+    first.wait(REACT_GUARD);
+    let (mut second, json) = d.listen(&topic, "second", &[]);
+    let p = publisher.wait(HANG_GUARD);
+    let s = second.wait(REACT_GUARD);
+    assert_no_panic(&publisher);
+    assert_eq!(code(p), Some(0), "publisher: {}", publisher.stderr());
+    assert_eq!(code(s), Some(0), "second evaluator: {}", second.stderr());
+    let live = report(&json);
+    assert_eq!(at(&live, "stream.transport.complete"), &Value::Bool(true));
+    assert!(
+        count(&live, "stream.transport.reference.missed_before_join") > 0,
+        "the second evaluator must report what it missed"
+    );
+    assert_eq!(count(&live, "stream.transport.reference.lost"), 0, "lossless after the join");
+}
+
 // ---------------------------------------------------------------------------------------------
 // 3. SIGINT / SIGTERM.
 

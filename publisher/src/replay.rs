@@ -59,6 +59,9 @@ pub struct ReplayOptions {
     pub delivery: Delivery,
     /// Wait for an evaluator on every stream before the first sample (always so when lossless).
     pub wait_for_evaluator: bool,
+    /// Lossless: when the evaluator goes away, wait up to the connect timeout for a new one and
+    /// go on (it reports what it missed) instead of failing with `EvaluatorGone`.
+    pub await_new_evaluator: bool,
     /// How long the replay waits for an evaluator to connect, nanoseconds.
     pub connect_timeout_ns: i64,
     /// How long the publisher stays after end of stream for the evaluator to confirm, nanoseconds.
@@ -80,6 +83,7 @@ impl ReplayOptions {
             pacing: Pacing::Rate(1.0),
             delivery: Delivery::Lossy,
             wait_for_evaluator: false,
+            await_new_evaluator: false,
             connect_timeout_ns: 30_000_000_000,
             linger_ns: 10_000_000_000,
             notify_every: 64,
@@ -223,7 +227,12 @@ impl Outlet {
     /// yet. Every ~0.1 s of waiting, dead nodes are cleaned up: a killed evaluator's subscriber
     /// then disappears and the replay fails with `EvaluatorGone` instead of waiting for ever.
     /// Returns `Ok(false)` when a signal interrupted the wait.
-    fn send_lossless(&mut self, sample: PoseSample, node: &Node<ipc::Service>) -> Result<bool, ReplayError> {
+    fn send_lossless(
+        &mut self,
+        sample: PoseSample,
+        node: &Node<ipc::Service>,
+        await_new_ns: Option<i64>,
+    ) -> Result<bool, ReplayError> {
         let sequence = self.sequence;
         let mut waits = 0u32;
         loop {
@@ -234,7 +243,20 @@ impl Outlet {
                 return Ok(true);
             }
             if subscribers == 0 {
-                return Err(ReplayError::EvaluatorGone(self.service.clone()));
+                let Some(timeout_ns) = await_new_ns else {
+                    return Err(ReplayError::EvaluatorGone(self.service.clone()));
+                };
+                // Wait for a new evaluator, then send this sample again.
+                let deadline = monotonic_now_ns() + timeout_ns;
+                while self.subscribers() == 0 {
+                    if monotonic_now_ns() > deadline {
+                        return Err(ReplayError::EvaluatorGone(self.service.clone()));
+                    }
+                    if node.wait(Duration::from_millis(5)).is_err() {
+                        return Ok(false);
+                    }
+                }
+                continue;
             }
             // Wake the evaluator so that it attaches and drains, then back off briefly.
             self.notify();
@@ -399,7 +421,7 @@ pub fn replay(
                 o.send(sample)?;
             }
             Delivery::Lossless => {
-                if !o.send_lossless(sample, &node)? {
+                if !o.send_lossless(sample, &node, opts.await_new_evaluator.then_some(opts.connect_timeout_ns))? {
                     report.interrupted = true;
                     break;
                 }
@@ -412,7 +434,7 @@ pub fn replay(
             Stream::Reference => report.reference_sent += 1,
             Stream::Estimate => report.estimate_sent += 1,
         }
-        if opts.delivery == Delivery::Lossless && k % 4096 == 4095 {
+        if opts.delivery == Delivery::Lossless && k % 4096 == 4095 && !opts.await_new_evaluator {
             let _ = node.try_cleanup_dead_nodes();
             if o.subscribers() == 0 {
                 return Err(ReplayError::EvaluatorGone(o.service.clone()));
