@@ -91,12 +91,6 @@ impl Pose {
         self.inverse().compose(other)
     }
 
-    /// The pose with its translation multiplied by `scale` (evo's `scale()` on a trajectory).
-    #[inline]
-    pub fn scaled(&self, scale: f64) -> Pose {
-        Pose { rotation: self.rotation, translation: self.translation * scale }
-    }
-
     /// The rotation as a unit quaternion (Shepperd's method, normalized; see [`matrix_to_quaternion`]).
     pub fn unit_quaternion(&self) -> UnitQuaternion<f64> {
         matrix_to_quaternion(&self.rotation)
@@ -106,17 +100,6 @@ impl Pose {
     #[inline]
     pub fn rotation_angle_rad(&self) -> f64 {
         rotation_angle_rad(&self.rotation)
-    }
-
-    /// `‖self − I₄‖_F` over the full 4×4 matrix (evo `full_transformation`).
-    pub fn full_deviation(&self) -> f64 {
-        let d = self.rotation - Matrix3::identity();
-        (d.norm_squared() + self.translation.norm_squared()).sqrt()
-    }
-
-    /// `‖R − I₃‖_F` (evo `rotation_part`, the chordal distance).
-    pub fn chordal_deviation(&self) -> f64 {
-        (self.rotation - Matrix3::identity()).norm()
     }
 }
 
