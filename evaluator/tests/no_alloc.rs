@@ -13,62 +13,10 @@ use posegauge_evaluator::relative::{DeltaUnit, PairOptions};
 use posegauge_evaluator::robustness::Thresholds;
 use posegauge_evaluator::stream::StreamEngine;
 use posegauge_shared::Pose;
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
-use std::sync::atomic::{AtomicU64, Ordering};
 
-struct Counting;
-
-static ALLOCATIONS: AtomicU64 = AtomicU64::new(0);
-static DEALLOCATIONS: AtomicU64 = AtomicU64::new(0);
-static REALLOCATIONS: AtomicU64 = AtomicU64::new(0);
-
-thread_local! {
-    /// Counting is on for this thread (a `const` thread-local: reading it never allocates).
-    static COUNTING: Cell<bool> = const { Cell::new(false) };
-}
-
-fn counting() -> bool {
-    COUNTING.try_with(Cell::get).unwrap_or(false)
-}
-
-// SAFETY: every call is forwarded unchanged to the system allocator; the counters are atomics.
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        if counting() {
-            ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
-        }
-        // SAFETY: forwarded with the caller's layout.
-        unsafe { System.alloc(layout) }
-    }
-
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        if counting() {
-            DEALLOCATIONS.fetch_add(1, Ordering::Relaxed);
-        }
-        // SAFETY: `ptr` was allocated by `System` with `layout`.
-        unsafe { System.dealloc(ptr, layout) }
-    }
-
-    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
-        if counting() {
-            ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
-        }
-        // SAFETY: forwarded with the caller's layout.
-        unsafe { System.alloc_zeroed(layout) }
-    }
-
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        if counting() {
-            REALLOCATIONS.fetch_add(1, Ordering::Relaxed);
-        }
-        // SAFETY: `ptr` was allocated by `System` with `layout`.
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
-
-#[global_allocator]
-static GLOBAL: Counting = Counting;
+#[path = "support/counting_alloc.rs"]
+mod counting_alloc;
+use counting_alloc::allocations_of;
 
 const WARM_UP_SAMPLES: usize = 10_000;
 const MEASURED_SAMPLES: usize = 200_000;
@@ -121,25 +69,23 @@ fn measure(opts: &EvalOptions) -> ([u64; 3], u64) {
     for i in 0..WARM_UP_SAMPLES {
         push(&mut engine, &sample(i));
     }
-    let before = [&ALLOCATIONS, &DEALLOCATIONS, &REALLOCATIONS].map(|c| c.load(Ordering::Relaxed));
-    let mut matched = 0;
-    COUNTING.with(|c| c.set(true));
-    for i in WARM_UP_SAMPLES..WARM_UP_SAMPLES + MEASURED_SAMPLES {
-        // The sample is built outside the engine; building it allocates nothing either.
-        let s = sample(i);
-        push(&mut engine, &s);
-        if i % 64 == 0 {
-            matched = std::hint::black_box(engine.snapshot()).matched;
+    let (counts, matched) = allocations_of(|| {
+        let mut matched = 0;
+        for i in WARM_UP_SAMPLES..WARM_UP_SAMPLES + MEASURED_SAMPLES {
+            // The sample is built outside the engine; building it allocates nothing either.
+            let s = sample(i);
+            push(&mut engine, &s);
+            if i % 64 == 0 {
+                matched = std::hint::black_box(engine.snapshot()).matched;
+            }
         }
-    }
-    matched = matched.max(std::hint::black_box(engine.snapshot()).matched);
-    COUNTING.with(|c| c.set(false));
-    let after = [&ALLOCATIONS, &DEALLOCATIONS, &REALLOCATIONS].map(|c| c.load(Ordering::Relaxed));
+        matched.max(std::hint::black_box(engine.snapshot()).matched)
+    });
     let report = engine.finish();
     assert!(report.robustness.is_some_and(|r| r.matched_samples > 1000), "robustness must have run");
     assert!(report.rpe.rotation_deg.is_some_and(|s| s.count > 1000), "RPE must have run");
     assert!(report.ape.rotation_deg.is_some_and(|s| s.count > 1000), "APE must have run");
-    ([after[0] - before[0], after[1] - before[1], after[2] - before[2]], matched)
+    (counts, matched)
 }
 
 #[test]
