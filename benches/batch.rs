@@ -12,18 +12,15 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 
 mod support;
+use posegauge_shared::rng::SplitMix64;
 use support::measure;
 
-/// SplitMix64: a tiny deterministic generator for the noise of the estimate.
-struct SplitMix(u64);
+/// Uniform noise in [−0.5, 0.5) from SplitMix64, for the estimate.
+struct Noise(SplitMix64);
 
-impl SplitMix {
+impl Noise {
     fn next(&mut self) -> f64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        (self.0.next_u64() >> 11) as f64 / (1u64 << 53) as f64 - 0.5
     }
 }
 
@@ -37,7 +34,7 @@ fn write_pair(dir: &Path, n: usize) -> std::io::Result<(PathBuf, PathBuf)> {
     }
     let mut r = std::io::BufWriter::new(std::fs::File::create(&ref_path)?);
     let mut e = std::io::BufWriter::new(std::fs::File::create(&est_path)?);
-    let mut rng = SplitMix(7);
+    let mut rng = Noise(SplitMix64::new(7));
     writeln!(r, "# timestamp tx ty tz qx qy qz qw")?;
     writeln!(e, "# timestamp tx ty tz qx qy qz qw")?;
     let mut line = String::with_capacity(160);

@@ -42,6 +42,7 @@ use posegauge_shared::Pose;
 use posegauge_shared::formats::{
     Format, ROTATION_TOLERANCE, ReadOptions, RecordReader, detect_format_from, read_trajectory,
 };
+use posegauge_shared::rng::SplitMix64;
 use posegauge_shared::spline::SplineKind;
 use posegauge_shared::wire::{POSE_MAGIC, PoseSample, WIRE_VERSION, flags};
 use std::cell::RefCell;
@@ -55,17 +56,17 @@ use std::time::Instant;
 // ---------------------------------------------------------------------------------------------
 // Randomness.
 
-/// SplitMix64: a 64-bit state, one add and a finalizer per draw.
+/// Draws on posegauge's SplitMix64.
 #[derive(Clone)]
-struct Rng(u64);
+struct Rng(SplitMix64);
 
 impl Rng {
+    fn new(seed: u64) -> Self {
+        Rng(SplitMix64::new(seed))
+    }
+
     fn next(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
+        self.0.next_u64()
     }
 
     /// Uniform in `0..n` (`n > 0`).
@@ -93,13 +94,12 @@ impl Rng {
 
     /// A seed for case `i` of a target, independent of every other case.
     fn seed_for(master: u64, target: &str, i: u64) -> u64 {
-        let mut h = Rng(master);
+        let mut h = SplitMix64::new(master);
         for b in target.bytes() {
-            h.0 ^= u64::from(b);
-            h.next();
+            h = SplitMix64::new(h.state() ^ u64::from(b));
+            h.next_u64();
         }
-        h.0 ^= i.wrapping_mul(0xD1B5_4A32_D192_ED03);
-        h.next()
+        SplitMix64::new(h.state() ^ i.wrapping_mul(0xD1B5_4A32_D192_ED03)).next_u64()
     }
 }
 
@@ -347,7 +347,7 @@ type Finding = String;
 // Targets. Each returns the executions it made and its findings; a panic escapes to the driver.
 
 fn target_lines(seed: u64, log: bool) -> (u64, Vec<Finding>) {
-    let mut r = Rng(seed);
+    let mut r = Rng::new(seed);
     let format = *r.pick(&Format::ALL);
     let lines = 1 + r.index(4);
     let text = file_text(&mut r, format, lines);
@@ -372,7 +372,7 @@ fn target_lines(seed: u64, log: bool) -> (u64, Vec<Finding>) {
 }
 
 fn target_files(seed: u64, log: bool, dir: &Path) -> (u64, Vec<Finding>) {
-    let mut r = Rng(seed);
+    let mut r = Rng::new(seed);
     let format = *r.pick(&Format::ALL);
     let lines = r.index(40);
     let text = file_text(&mut r, format, lines);
@@ -511,7 +511,7 @@ fn check_verdict(v: &StreamValidator, before: &StreamValidator, verdict: &Verdic
 
 /// A session of 1000 checks on one validator (a new one when a stream ends).
 fn target_validator(seed: u64, log: bool) -> (u64, Vec<Finding>) {
-    let mut r = Rng(seed);
+    let mut r = Rng::new(seed);
     let mut v = StreamValidator::default();
     let mut findings = Vec::new();
     let (mut next_sequence, mut last_stamp) = (r.below(10), (r.next() >> 4) as i64);
@@ -678,7 +678,7 @@ impl Source {
 
 /// A session: an engine under random options, up to 20 000 operations, then `finish`.
 fn target_engine(seed: u64, log: bool) -> (u64, Vec<Finding>) {
-    let mut r = Rng(seed);
+    let mut r = Rng::new(seed);
     let opts = random_options(&mut r);
     if log {
         eprintln!("{opts:?}");

@@ -623,16 +623,12 @@ fn sigterm_to_the_publisher_makes_the_evaluator_report_an_interrupted_stream_and
 // ---------------------------------------------------------------------------------------------
 // 4. Bad samples in shared memory.
 
-/// SplitMix64 (Steele, Lea, Flood 2014): reproducible random bits for the bad samples.
-struct SplitMix64(u64);
+/// Reproducible random bad samples (posegauge's SplitMix64).
+struct BadSamples(posegauge_shared::rng::SplitMix64);
 
-impl SplitMix64 {
+impl BadSamples {
     fn next(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
+        self.0.next_u64()
     }
 
     fn f64_bits(&mut self) -> f64 {
@@ -817,7 +813,7 @@ fn run_raw(
     // The raw producer never pauses: 10 s without a sample means the stream did not end.
     let (mut evaluator, json) = d.listen(&topic, name, &["--idle-timeout", "10"]);
     let mut producer = RawProducer::connect(d, &topic, &format!("raw-{name}"));
-    let mut rng = SplitMix64(0x5EED_0004);
+    let mut rng = BadSamples(posegauge_shared::rng::SplitMix64::new(0x5EED_0004));
     let mut expected = Expected::default();
     let mut history: BTreeMap<&'static str, Vec<PoseSample>> = BTreeMap::new();
     let mut kind = 0;

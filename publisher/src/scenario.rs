@@ -618,24 +618,21 @@ fn stairs(t: f64) -> Stairs {
 /// SplitMix64 (Steele, Lea, Flood, "Fast splittable pseudorandom number generators", OOPSLA 2014),
 /// with Box–Muller Gaussians. Deterministic and platform-independent up to `ln`/`cos` rounding.
 struct SplitMix64 {
-    state: u64,
+    bits: posegauge_shared::rng::SplitMix64,
     spare_gaussian: Option<f64>,
 }
 
 impl SplitMix64 {
     /// The generator of stream `stream` for `seed`.
     fn stream(seed: u64, stream: u64) -> Self {
-        let mut rng = SplitMix64 { state: seed ^ stream.wrapping_mul(0xD1B5_4A32_D192_ED03), spare_gaussian: None };
+        let state = seed ^ stream.wrapping_mul(0xD1B5_4A32_D192_ED03);
+        let mut rng = SplitMix64 { bits: posegauge_shared::rng::SplitMix64::new(state), spare_gaussian: None };
         rng.next_u64();
         rng
     }
 
     fn next_u64(&mut self) -> u64 {
-        self.state = self.state.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.state;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
+        self.bits.next_u64()
     }
 
     /// Uniform in `(0, 1]` (53 bits).

@@ -15,6 +15,7 @@
 pub mod clock;
 pub mod formats;
 pub mod pose;
+pub mod rng;
 pub mod se3;
 pub mod spline;
 pub mod time;
