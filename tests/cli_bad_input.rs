@@ -6,35 +6,10 @@
 mod common;
 
 use serde_json::Value;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::Output;
 
-/// A fresh folder for one test, `posegauge-cli-<pid>-<test>` in the temp dir, removed on drop.
-struct Scratch {
-    dir: PathBuf,
-}
-
-impl Scratch {
-    fn new(test: &str) -> Self {
-        let dir = std::env::temp_dir().join(format!("posegauge-cli-{}-{test}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
-        std::fs::create_dir_all(&dir).unwrap_or_else(|e| panic!("create {}: {e}", dir.display()));
-        Self { dir }
-    }
-
-    /// Writes `contents` to `name` in the folder and returns its path.
-    fn file(&self, name: &str, contents: &str) -> PathBuf {
-        let path = self.dir.join(name);
-        std::fs::write(&path, contents).unwrap_or_else(|e| panic!("write {}: {e}", path.display()));
-        path
-    }
-}
-
-impl Drop for Scratch {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.dir);
-    }
-}
+use common::Scratch;
 
 /// Number of poses in the generated trajectories.
 const N: usize = 60;
@@ -454,7 +429,7 @@ fn a_kitti_times_file_with_a_different_count_is_rejected_naming_both_files_and_c
 fn a_missing_file_is_rejected_naming_its_path() {
     let s = Scratch::new("missing_file");
     let good = s.file("good.txt", &text(&tum_lines()));
-    let missing = s.dir.join("no-such-trajectory.txt");
+    let missing = s.path("no-such-trajectory.txt");
     eval(&good, &missing, &[])
         .assert_bad_input(&[&format!("posegauge: error: {}: cannot open the file", missing.display())]);
     eval(&missing, &good, &[])
@@ -465,8 +440,8 @@ fn a_missing_file_is_rejected_naming_its_path() {
 fn a_directory_given_as_a_file_is_rejected_naming_its_path() {
     let s = Scratch::new("directory_as_file");
     let good = s.file("good.txt", &text(&tum_lines()));
-    let run = eval(&good, &s.dir, &[]);
-    run.assert_bad_input(&[&format!("posegauge: error: {}", s.dir.display())]);
+    let run = eval(&good, &s.0, &[]);
+    run.assert_bad_input(&[&format!("posegauge: error: {}", s.0.display())]);
     assert!(run.stderr.to_lowercase().contains("directory"), "{}", run.context());
 }
 
@@ -562,7 +537,7 @@ fn missing_required_arguments_are_bad_usage_with_exit_status_2() {
 fn a_report_that_cannot_be_written_is_another_failure_with_exit_status_1() {
     let s = Scratch::new("unwritable_report");
     let good = s.file("good.txt", &text(&tum_lines()));
-    let target = s.dir.join("no-such-folder").join("report.json");
+    let target = s.path("no-such-folder").join("report.json");
     let run = eval(&good, &good, &["--json", target.to_str().expect("utf-8 path")]);
     assert_eq!(run.status, Some(1), "{}", run.context());
     assert!(

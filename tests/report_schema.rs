@@ -6,28 +6,10 @@
 mod common;
 
 use serde_json::Value;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::Output;
 
-/// A fresh folder for one test, `posegauge-schema-<pid>-<test>` in the temp dir, removed on drop.
-struct Scratch {
-    dir: PathBuf,
-}
-
-impl Scratch {
-    fn new(test: &str) -> Self {
-        let dir = std::env::temp_dir().join(format!("posegauge-schema-{}-{test}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
-        std::fs::create_dir_all(&dir).unwrap_or_else(|e| panic!("create {}: {e}", dir.display()));
-        Self { dir }
-    }
-}
-
-impl Drop for Scratch {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.dir);
-    }
-}
+use common::Scratch;
 
 const TUM_REF: &str = "evo/freiburg1_xyz-groundtruth.txt";
 const TUM_EST: &str = "evo/freiburg1_xyz-rgbdslam.txt";
@@ -51,7 +33,7 @@ fn describe(output: &Output) -> String {
 /// and returns the parsed report and the stdout summary.
 fn report(test: &str, data: &Path, reference: &str, estimate: &str, extra: &[&str]) -> (Value, String) {
     let scratch = Scratch::new(test);
-    let json = scratch.dir.join("report.json");
+    let json = scratch.path("report.json");
     let output = common::posegauge()
         .arg("eval")
         .arg("--ref")

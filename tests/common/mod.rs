@@ -67,6 +67,13 @@ impl Scratch {
     pub fn path(&self, file: &str) -> PathBuf {
         self.0.join(file)
     }
+
+    /// Writes `contents` to `file` in the folder and returns its path.
+    pub fn file(&self, file: &str, contents: &str) -> PathBuf {
+        let path = self.path(file);
+        std::fs::write(&path, contents).unwrap_or_else(|e| panic!("write {}: {e}", path.display()));
+        path
+    }
 }
 
 impl Drop for Scratch {
