@@ -45,6 +45,11 @@ impl Trajectory {
         self.poses.is_empty()
     }
 
+    /// Positions of every pose.
+    pub fn positions(&self) -> impl Iterator<Item = nalgebra::Vector3<f64>> + '_ {
+        self.poses.iter().map(|p| p.translation)
+    }
+
     /// Path length in metres: the sum of distances between consecutive positions.
     pub fn path_length_m(&self) -> f64 {
         self.poses.windows(2).map(|w| (w[1].translation - w[0].translation).norm()).sum()
