@@ -173,9 +173,14 @@ fn every_real_pair_replayed_live_gives_the_batch_report() {
     }
     assert_eq!(pairs.len(), 49, "every real pair with stamps");
     for (name, reference, estimate, extra) in &pairs {
-        let extra: Vec<&str> = extra.iter().map(String::as_str).collect();
+        let mut extra: Vec<&str> = extra.iter().map(String::as_str).collect();
+        extra.extend(["--method", name, "--sequence", "replayed"]);
         let (batch, live) = batch_and_live(name, reference, estimate, &extra);
         assert_same(name, &batch, &live, name.starts_with("kitti"));
+        for key in ["method", "sequence"] {
+            assert_eq!(live["run"][key], batch["run"][key], "{name}: run.{key} of both paths");
+        }
+        assert_eq!(live["run"]["method"], name.as_str());
         assert_eq!(live["stream"]["transport"]["complete"], Value::Bool(true), "{name}");
         assert_eq!(num(&live, "stream.transport.estimate.lost"), 0.0, "{name}: lossless replay lost samples");
     }

@@ -141,6 +141,7 @@ pub fn evaluate(reference: &Trajectory, est: &Trajectory, opts: &EvalOptions) ->
 
     Ok(Report {
         schema: SCHEMA,
+        run: RunSection::default(),
         association: AssociationSection {
             method: association.method,
             max_dt_s: ns_to_s(opts.association.max_dt_ns),

@@ -13,7 +13,7 @@
 //! CPU while idle); [`WaitMode::Spin`] busy-polls the subscribers for the lowest latency.
 
 use crate::eval::EvalOptions;
-use crate::report::{EndReason, LatencySummary, Report, TransportSection, WaitMode};
+use crate::report::{EndReason, LatencySummary, Report, RunSection, TransportSection, WaitMode};
 use crate::stream::{LiveMetrics, StreamEngine, StreamKind};
 use crate::timing::ListenTiming;
 use crate::validate::{StreamValidator, Verdict};
@@ -48,6 +48,8 @@ pub struct ListenOptions {
     pub simulate_load_ns: i64,
     /// Write the JSON report here before confirming end of stream to the producer.
     pub json: Option<PathBuf>,
+    /// The report's `run` section (method and sequence names); by default both are the topic.
+    pub run: RunSection,
     /// Write one HdrHistogram percentile distribution per timing series, `DIR/<name>.hgrm`.
     pub hgrm: Option<PathBuf>,
     /// Write an HdrHistogram interval log of every timing series (one interval a second).
@@ -57,8 +59,16 @@ pub struct ListenOptions {
 impl ListenOptions {
     /// Defaults for `topic`: event waiting, status line on, no timeout.
     pub fn new(topic: impl Into<String>, eval: EvalOptions) -> Self {
+        let topic = topic.into();
+        let run = RunSection {
+            method: topic.clone(),
+            sequence: topic.clone(),
+            reference: Some(format!("posegauge/{topic}/reference")),
+            estimate: Some(format!("posegauge/{topic}/estimate")),
+        };
         Self {
-            topic: topic.into(),
+            topic,
+            run,
             wait: WaitMode::Event,
             eval,
             status: true,
@@ -487,6 +497,7 @@ pub fn listen(opts: &ListenOptions) -> Result<ListenOutcome, ListenError> {
         timing: Some(timing_section),
     };
     let mut report = report_final;
+    report.run = opts.run.clone();
     if let Some(stream) = report.stream.as_mut() {
         stream.transport = Some(transport.clone());
     }

@@ -26,6 +26,8 @@ pub const SCHEMA: &str = "posegauge.report/1";
 pub struct Report {
     /// Always [`SCHEMA`].
     pub schema: &'static str,
+    /// Which method ran on which sequence (set by the caller; empty from [`crate::eval::evaluate`]).
+    pub run: RunSection,
     /// Time association.
     pub association: AssociationSection,
     /// Alignment applied for APE and RPE.
@@ -62,9 +64,11 @@ impl Report {
 impl Serialize for Report {
     fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
         use serde::ser::SerializeStruct as _;
-        let Report { schema, association, alignment, ape, rpe, kitti, rpg, robustness, motion, input, stream } = self;
-        let mut out = serializer.serialize_struct("Report", 12)?;
+        let Report { schema, run, association, alignment, ape, rpe, kitti, rpg, robustness, motion, input, stream } =
+            self;
+        let mut out = serializer.serialize_struct("Report", 13)?;
         out.serialize_field("schema", schema)?;
+        out.serialize_field("run", run)?;
         out.serialize_field("association", association)?;
         out.serialize_field("alignment", alignment)?;
         out.serialize_field("ape", ape)?;
@@ -78,6 +82,19 @@ impl Serialize for Report {
         out.serialize_field("timing", &self.timing())?;
         out.end()
     }
+}
+
+/// What was evaluated (`run`): the names a leaderboard groups by (`posegauge table`) and the sources.
+#[derive(Debug, Clone, Default, PartialEq, Eq, Serialize)]
+pub struct RunSection {
+    /// The estimator (`--method`; by default the estimate file's stem, or the topic when live).
+    pub method: String,
+    /// The sequence (`--sequence`; by default the reference file's parent folder, or the topic when live).
+    pub sequence: String,
+    /// The reference as given (a path, a bag with its topic, or the live topic).
+    pub reference: Option<String>,
+    /// The estimate as given.
+    pub estimate: Option<String>,
 }
 
 /// One latency distribution of the live report (`timing.<name>`), nanoseconds. The percentiles,
@@ -605,6 +622,9 @@ impl Report {
     /// The readable summary printed on stdout.
     pub fn summary(&self) -> String {
         let mut o = String::new();
+        if !self.run.method.is_empty() || !self.run.sequence.is_empty() {
+            let _ = writeln!(o, "run          {} on {}", self.run.method, self.run.sequence);
+        }
         let a = &self.association;
         let u = &a.unmatched_by_reason;
         let _ = writeln!(

@@ -72,7 +72,8 @@ use crate::eval::{CURVE_STEP, CURVE_STEPS, EvalError, EvalOptions, RobustnessAli
 use crate::relative::{DELTA_REL_TOL, DeltaUnit, PairError, ape_errors, check_delta, rpe_errors, seconds_window_ns};
 use crate::report::{
     ApeSection, AssociationSection, Curve, InputCounts, InputSection, Motion, MotionSection, PerStream, Report,
-    RobustnessSection, RpeSection, SCHEMA, StreamCapacities, StreamOverflow, StreamSection, StreamUnmatched,
+    RobustnessSection, RpeSection, RunSection, SCHEMA, StreamCapacities, StreamOverflow, StreamSection,
+    StreamUnmatched,
 };
 use crate::robustness::{
     AngularFrame, KnotSampler, KnotState, RobustnessAccumulator, SplineWindow, Thresholds, discrete_auc_with,
@@ -2133,6 +2134,7 @@ impl StreamEngine {
         };
         Report {
             schema: SCHEMA,
+            run: RunSection::default(),
             association,
             alignment,
             ape,
