@@ -3,6 +3,8 @@
 //! Exit status: 0 success; 2 bad usage or bad input (with the message); 1 any other failure.
 
 mod bench;
+mod runs;
+mod table;
 
 use anyhow::Context as _;
 use clap::{Args, Parser, Subcommand, ValueEnum};
@@ -11,7 +13,7 @@ use posegauge_evaluator::associate::{AssociationMethod, AssociationOptions};
 use posegauge_evaluator::eval::{EvalOptions, RobustnessAlign, evaluate};
 use posegauge_evaluator::live::{ListenError, ListenOptions, listen};
 use posegauge_evaluator::relative::{DeltaUnit, PairOptions};
-use posegauge_evaluator::report::{EndReason, WaitMode};
+use posegauge_evaluator::report::{EndReason, Report, RunSection, WaitMode};
 use posegauge_evaluator::robustness::{AngularFrame, RobustnessOptions, Thresholds};
 use posegauge_publisher::replay::{Delivery, Pacing, ReplayError, ReplayOptions, replay};
 use posegauge_publisher::scenario::{ScenarioConfig, ScenarioName, generate};
@@ -38,8 +40,10 @@ struct Cli {
 
 #[derive(Subcommand, Debug)]
 enum Command {
-    /// Evaluate an estimate against a reference trajectory read from files.
+    /// Evaluate one or many estimates against a reference trajectory read from files.
     Eval(EvalArgs),
+    /// Build a leaderboard (method × sequence) from saved JSON reports.
+    Table(TableArgs),
     /// Publish poses (files or a built-in scenario) to a live evaluator over shared memory.
     Publish(PublishArgs),
     /// Evaluate live: receive poses over shared memory and update every metric as they arrive.
@@ -283,22 +287,62 @@ struct MetricArgs {
     rpg: bool,
 }
 
+/// The names a report's `run` section carries (shared by `eval` and `listen`).
+#[derive(Args, Debug, Clone)]
+struct RunNameArgs {
+    /// Method name in the report's run.method (default: the estimate file's stem; live: the topic).
+    #[arg(long, value_name = "NAME")]
+    method: Option<String>,
+    /// Sequence name in the report's run.sequence (default: the reference file's folder; live: the topic).
+    #[arg(long, value_name = "NAME")]
+    sequence: Option<String>,
+}
+
 #[derive(Args, Debug)]
-#[command(after_help = "Exit status: 0 success, 2 bad usage or bad input, 1 other failure.")]
+#[command(
+    after_help = "With several estimates (repeated --est, or a folder: its .txt/.csv/.tum/.kitti/.mcap files in natural order, the reference left out) every run is evaluated on all cores, a progress bar shows on a terminal, and --json writes one document (schema posegauge.runs/1) with each run's report and the aggregate (mean and population std over runs).\n\nExit status: 0 success, 2 bad usage or bad input (with several estimates: also when any run failed, after writing the others), 1 other failure."
+)]
 struct EvalArgs {
     /// Reference (ground-truth) trajectory file.
     #[arg(long = "ref", value_name = "REF")]
     reference: PathBuf,
-    /// Estimated trajectory file.
-    #[arg(long = "est", value_name = "EST")]
-    estimate: PathBuf,
+    /// Estimated trajectory file, or a folder of them; repeat for several runs.
+    #[arg(long = "est", value_name = "EST", required = true)]
+    estimates: Vec<PathBuf>,
     #[command(flatten)]
     input: InputArgs,
     #[command(flatten)]
     metrics: MetricArgs,
+    #[command(flatten)]
+    names: RunNameArgs,
     /// Write the JSON report to FILE (`-` for stdout, which then gets no summary).
     #[arg(long, value_name = "FILE|-")]
     json: Option<PathBuf>,
+    /// Threads for several runs (default: one per core).
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u32).range(1..=1024))]
+    jobs: Option<u32>,
+}
+
+#[derive(Args, Debug)]
+#[command(
+    after_help = "Reports are `posegauge eval`/`listen` JSON files (posegauge.report/1) or many-run documents (posegauge.runs/1); runs are grouped by run.method and run.sequence (set them with --method/--sequence when evaluating).\n\nExit status: 0 success, 2 bad usage or a file that is not a report, 1 other failure."
+)]
+struct TableArgs {
+    /// JSON reports to rank.
+    #[arg(value_name = "REPORT.json", required = true)]
+    reports: Vec<PathBuf>,
+    /// The metric in the cells.
+    #[arg(long, value_enum, default_value = "ate")]
+    metric: table::TableMetric,
+    /// Output format.
+    #[arg(long, value_enum, default_value = "md")]
+    format: table::TableFormat,
+    /// Decimals in Markdown and LaTeX (CSV keeps full precision).
+    #[arg(long, value_name = "N", default_value = "3", value_parser = clap::value_parser!(u8).range(0..=17))]
+    digits: u8,
+    /// Write the table to FILE instead of stdout.
+    #[arg(long, short, value_name = "FILE")]
+    output: Option<PathBuf>,
 }
 
 impl MetricArgs {
@@ -463,6 +507,8 @@ struct ListenArgs {
     topic: String,
     #[command(flatten)]
     metrics: MetricArgs,
+    #[command(flatten)]
+    names: RunNameArgs,
     /// Sleep until notified (event, no CPU while idle) or busy-poll (spin, lowest latency).
     #[arg(long, value_enum, default_value = "event")]
     wait: WaitArg,
@@ -508,7 +554,7 @@ fn other(error: impl Into<anyhow::Error>) -> Failure {
     Failure { status: 1, error: error.into() }
 }
 
-fn write_json(report: &posegauge_evaluator::report::Report, path: &Path) -> Result<(), Failure> {
+fn write_json(report: &impl serde::Serialize, path: &Path) -> Result<(), Failure> {
     let text = serde_json::to_string_pretty(report).map_err(other)?;
     if path.as_os_str() == "-" {
         writeln!(std::io::stdout().lock(), "{text}").map_err(other)
@@ -519,22 +565,123 @@ fn write_json(report: &posegauge_evaluator::report::Report, path: &Path) -> Resu
     }
 }
 
-fn run_eval(args: &EvalArgs) -> Result<(), Failure> {
-    let (reference, estimate) = args.input.read_pair(Some(&args.reference), Some(&args.estimate))?;
-    let (Some(reference), Some(estimate)) = (reference, estimate) else {
-        return Err(other(anyhow::anyhow!("both files were read but one is missing")));
+fn run_eval(args: &EvalArgs) -> Result<ExitCode, Failure> {
+    let estimates = runs::expand_estimates(&args.estimates, &args.reference).map_err(bad_input)?;
+    let sequence = args.names.sequence.clone().unwrap_or_else(|| runs::default_sequence(&args.reference));
+    let run_of = |estimate: &Path| RunSection {
+        method: args.names.method.clone().unwrap_or_else(|| runs::default_method(estimate)),
+        sequence: sequence.clone(),
+        reference: Some(args.reference.display().to_string()),
+        estimate: Some(estimate.display().to_string()),
     };
-    let report = evaluate(&reference, &estimate, &args.metrics.options())
-        .with_context(|| format!("evaluating {} against {}", args.estimate.display(), args.reference.display()))
-        .map_err(bad_input)?;
     let json_to_stdout = args.json.as_deref().is_some_and(|p| p.as_os_str() == "-");
+    let several = estimates.len() > 1 || args.estimates.iter().any(|e| e.is_dir() && estimates.first() != Some(e));
+    let opts = args.metrics.options();
+    let evaluate_one = |reference: &Trajectory, estimate: &Trajectory, path: &Path| {
+        evaluate(reference, estimate, &opts)
+            .with_context(|| format!("evaluating {} against {}", path.display(), args.reference.display()))
+            .map(|mut report| {
+                report.run = run_of(path);
+                report
+            })
+    };
+    if !several {
+        let estimate_path = &estimates[0];
+        let (reference, estimate) = args.input.read_pair(Some(&args.reference), Some(estimate_path))?;
+        let (Some(reference), Some(estimate)) = (reference, estimate) else {
+            return Err(other(anyhow::anyhow!("both files were read but one is missing")));
+        };
+        let report = evaluate_one(&reference, &estimate, estimate_path).map_err(bad_input)?;
+        if !json_to_stdout {
+            print!("{}", report.summary());
+        }
+        if let Some(path) = &args.json {
+            write_json(&report, path)?;
+        }
+        return Ok(ExitCode::SUCCESS);
+    }
+
+    let reference = args.input.read(&args.reference, args.input.ref_format)?;
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(args.jobs.map_or(0, |n| n as usize))
+        .build()
+        .context("starting the worker threads")
+        .map_err(other)?;
+    // Drawn only when stderr is a terminal: piped output stays machine-readable.
+    let progress = indicatif::ProgressBar::new(estimates.len() as u64).with_style(
+        indicatif::ProgressStyle::with_template(
+            "{spinner} {pos}/{len} runs [{bar:30}] {elapsed} (eta {eta}) {wide_msg}",
+        )
+        .map_err(other)?
+        .progress_chars("=> "),
+    );
+    let results: Vec<anyhow::Result<Report>> = pool.install(|| {
+        use rayon::prelude::*;
+        estimates
+            .par_iter()
+            .map(|path| {
+                let result = args
+                    .input
+                    .read(path, args.input.est_format)
+                    .map_err(|f| f.error)
+                    .and_then(|estimate| evaluate_one(&reference, &estimate, path));
+                progress.set_message(path.display().to_string());
+                progress.inc(1);
+                result
+            })
+            .collect()
+    });
+    progress.finish_and_clear();
+    let mut reports = Vec::new();
+    let mut kept = Vec::new();
+    let mut failed = Vec::new();
+    for ((path, label), result) in estimates.iter().zip(runs::labels(&estimates)).zip(results) {
+        match result {
+            Ok(report) => {
+                reports.push(report);
+                kept.push(label);
+            }
+            Err(error) => {
+                let run = run_of(path);
+                failed.push(runs::FailedRun {
+                    estimate: path.display().to_string(),
+                    method: run.method,
+                    sequence: run.sequence,
+                    error: format!("{error:#}"),
+                });
+            }
+        }
+    }
+    let aggregate = runs::Aggregate::of(&reports, &failed);
     if !json_to_stdout {
-        print!("{}", report.summary());
+        print!("{}", aggregate.summary(&kept, &reports, &failed));
     }
     if let Some(path) = &args.json {
-        write_json(&report, path)?;
+        let doc =
+            runs::RunsDocument { schema: runs::RUNS_SCHEMA, aggregate: &aggregate, runs: &reports, failed: &failed };
+        write_json(&doc, path)?;
     }
-    Ok(())
+    if !failed.is_empty() {
+        let first = &failed[0];
+        return Err(bad_input(anyhow::anyhow!(
+            "{} of {} runs failed (the others are reported); first: {}",
+            failed.len(),
+            estimates.len(),
+            first.error
+        )));
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+fn run_table(args: &TableArgs) -> Result<(), Failure> {
+    let paths: Vec<&Path> = args.reports.iter().map(PathBuf::as_path).collect();
+    let text = table::table(&paths, args.metric, args.format, usize::from(args.digits)).map_err(bad_input)?;
+    match &args.output {
+        Some(path) => std::fs::write(path, &text)
+            .with_context(|| format!("writing the table to {}", path.display()))
+            .map_err(other),
+        None => std::io::stdout().lock().write_all(text.as_bytes()).map_err(other),
+    }
 }
 
 fn run_publish(args: &PublishArgs) -> Result<(), Failure> {
@@ -588,6 +735,12 @@ fn run_listen(args: &ListenArgs) -> Result<ExitCode, Failure> {
     opts.idle_timeout_ns = args.idle_timeout;
     opts.simulate_load_ns = i64::from(args.simulate_load_us) * 1000;
     opts.json = args.json.clone();
+    if let Some(method) = &args.names.method {
+        opts.run.method = method.clone();
+    }
+    if let Some(sequence) = &args.names.sequence {
+        opts.run.sequence = sequence.clone();
+    }
     opts.hgrm = args.timing.hgrm.clone();
     opts.hlog = args.timing.hlog.clone();
     let outcome = listen(&opts).map_err(|e| match e {
@@ -649,7 +802,8 @@ fn run_demo(args: &DemoArgs) -> Result<ExitCode, Failure> {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match &cli.command {
-        Command::Eval(args) => run_eval(args).map(|()| ExitCode::SUCCESS),
+        Command::Eval(args) => run_eval(args),
+        Command::Table(args) => run_table(args).map(|()| ExitCode::SUCCESS),
         Command::Publish(args) => run_publish(args).map(|()| ExitCode::SUCCESS),
         Command::Listen(args) => run_listen(args),
         Command::Demo(args) => run_demo(args),

@@ -576,16 +576,21 @@ fn help_exits_0_and_lists_every_option() {
         "--knot-spacing",
         "--knot-max-gap",
         "--json",
+        "--method",
+        "--sequence",
+        "--jobs",
         "--help",
     ] {
         assert!(run.stdout.contains(option), "help lacks {option}\n{}", run.context());
     }
     assert!(
-        run.stdout.contains("Exit status: 0 success, 2 bad usage or bad input, 1 other failure"),
+        run.stdout.contains("Exit status: 0 success, 2 bad usage or bad input (with several estimates: also when any run failed"),
         "{}",
         run.context()
     );
     let top = posegauge(&["--help"]);
     top.assert_success();
-    assert!(top.stdout.contains("eval"), "{}", top.context());
+    for command in ["eval", "table", "publish", "listen", "demo", "bench"] {
+        assert!(top.stdout.contains(command), "{command}\n{}", top.context());
+    }
 }

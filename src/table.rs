@@ -1,0 +1,429 @@
+//! `posegauge table`: the leaderboard of the SubT-MRS paper's Tables 3–4 from saved reports.
+//!
+//! One row per `run.method`, one column per `run.sequence`, each entry the mean of the chosen
+//! metric over the runs of that method on that sequence, its rank within the column, the row's
+//! average over the sequences it has and its overall rank. A row is incomplete (`*`) when a
+//! sequence is missing, a run failed or a run lacks the metric (a report without stamps has no
+//! `R_p`); incomplete rows rank after every complete one, as in the paper.
+
+use crate::runs::RUNS_SCHEMA;
+use posegauge_evaluator::report::SCHEMA;
+use serde_json::Value;
+use std::collections::HashMap;
+use std::fmt::Write as _;
+use std::path::Path;
+
+/// The metric of a leaderboard.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum TableMetric {
+    /// APE translation RMSE, m (lower is better).
+    Ate,
+    /// RPE translation RMSE, m (lower is better).
+    Rpe,
+    /// Robustness `R_p`, linear velocity (higher is better).
+    #[value(name = "r_p")]
+    RP,
+    /// Robustness `R_r`, angular velocity (higher is better).
+    #[value(name = "r_r")]
+    RR,
+}
+
+impl TableMetric {
+    fn path(self) -> [&'static str; 3] {
+        match self {
+            TableMetric::Ate => ["ape", "translation_m", "rmse"],
+            TableMetric::Rpe => ["rpe", "translation_m", "rmse"],
+            TableMetric::RP => ["robustness", "r_p", ""],
+            TableMetric::RR => ["robustness", "r_r", ""],
+        }
+    }
+
+    fn higher_is_better(self) -> bool {
+        matches!(self, TableMetric::RP | TableMetric::RR)
+    }
+
+    fn title(self) -> &'static str {
+        match self {
+            TableMetric::Ate => "ATE: APE translation RMSE (m), lower is better",
+            TableMetric::Rpe => "RPE: translation RMSE (m), lower is better",
+            TableMetric::RP => "R_p: robustness on linear velocity, higher is better",
+            TableMetric::RR => "R_r: robustness on angular velocity, higher is better",
+        }
+    }
+
+    fn value(self, report: &Value) -> Option<f64> {
+        let mut v = report;
+        for key in self.path().into_iter().filter(|k| !k.is_empty()) {
+            v = v.get(key)?;
+        }
+        v.as_f64().filter(|x| x.is_finite())
+    }
+}
+
+/// Output format of a leaderboard.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum TableFormat {
+    /// GitHub Markdown.
+    Md,
+    /// Comma-separated values (RFC 4180), full precision.
+    Csv,
+    /// LaTeX `tabular` (booktabs).
+    Latex,
+}
+
+/// Why a leaderboard cannot be built.
+#[derive(Debug, thiserror::Error)]
+pub enum TableError {
+    /// A file could not be read.
+    #[error("{path}: cannot read the report: {error}")]
+    Read {
+        /// The file.
+        path: String,
+        /// The OS error.
+        error: std::io::Error,
+    },
+    /// A file is not JSON.
+    #[error("{path}: not a JSON report: {error}")]
+    Json {
+        /// The file.
+        path: String,
+        /// The parser's message.
+        error: serde_json::Error,
+    },
+    /// A JSON file that is not a posegauge report.
+    #[error("{path}: {why}")]
+    NotReport {
+        /// The file.
+        path: String,
+        /// What is wrong with it.
+        why: String,
+    },
+}
+
+/// Entries of one (method, sequence) cell.
+#[derive(Default)]
+struct Cell {
+    values: Vec<f64>,
+    /// Runs without the metric or failed.
+    missing: usize,
+}
+
+/// Every run of every file, grouped.
+#[derive(Default)]
+struct Runs {
+    methods: Vec<String>,
+    sequences: Vec<String>,
+    cells: HashMap<(usize, usize), Cell>,
+}
+
+impl Runs {
+    fn index(names: &mut Vec<String>, name: &str) -> usize {
+        names.iter().position(|n| n == name).unwrap_or_else(|| {
+            names.push(name.to_string());
+            names.len() - 1
+        })
+    }
+
+    fn cell(&mut self, method: &str, sequence: &str) -> &mut Cell {
+        let key = (Self::index(&mut self.methods, method), Self::index(&mut self.sequences, sequence));
+        self.cells.entry(key).or_default()
+    }
+}
+
+fn names_of(run: &Value, path: &str, what: &str) -> Result<(String, String), TableError> {
+    let name = |key: &str| run.get("run")?.get(key)?.as_str().map(str::to_string);
+    match (name("method"), name("sequence")) {
+        (Some(m), Some(s)) => Ok((m, s)),
+        _ => Err(TableError::NotReport {
+            path: path.into(),
+            why: format!("{what} has no run.method and run.sequence (written by an older posegauge? evaluate again)"),
+        }),
+    }
+}
+
+fn collect(paths: &[&Path], metric: TableMetric) -> Result<Runs, TableError> {
+    let mut runs = Runs::default();
+    for path in paths {
+        let shown = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|error| TableError::Read { path: shown.clone(), error })?;
+        let doc: Value =
+            serde_json::from_str(&text).map_err(|error| TableError::Json { path: shown.clone(), error })?;
+        match doc.get("schema").and_then(Value::as_str) {
+            Some(s) if s == SCHEMA => {
+                let (m, s) = names_of(&doc, &shown, "the report")?;
+                add(runs.cell(&m, &s), metric.value(&doc));
+            }
+            Some(s) if s == RUNS_SCHEMA => {
+                let not = |why: &str| TableError::NotReport { path: shown.clone(), why: why.into() };
+                let reports = doc.get("runs").and_then(Value::as_array).ok_or_else(|| not("no `runs` array"))?;
+                let failed = doc.get("failed").and_then(Value::as_array).ok_or_else(|| not("no `failed` array"))?;
+                for (k, report) in reports.iter().enumerate() {
+                    let (m, s) = names_of(report, &shown, &format!("run {k}"))?;
+                    add(runs.cell(&m, &s), metric.value(report));
+                }
+                for (k, f) in failed.iter().enumerate() {
+                    let name = |key: &str| f.get(key).and_then(Value::as_str).map(str::to_string);
+                    let (Some(m), Some(s)) = (name("method"), name("sequence")) else {
+                        return Err(not(&format!("failed run {k} has no method and sequence")));
+                    };
+                    runs.cell(&m, &s).missing += 1;
+                }
+            }
+            other => {
+                return Err(TableError::NotReport {
+                    path: shown,
+                    why: format!(
+                        "not a posegauge report (schema {}; expected {SCHEMA} or {RUNS_SCHEMA})",
+                        other.map_or_else(|| "missing".to_string(), |s| format!("{s:?}"))
+                    ),
+                });
+            }
+        }
+    }
+    if runs.methods.is_empty() {
+        return Err(TableError::NotReport { path: "(none)".into(), why: "no report given".into() });
+    }
+    Ok(runs)
+}
+
+fn add(cell: &mut Cell, value: Option<f64>) {
+    match value {
+        Some(v) => cell.values.push(v),
+        None => cell.missing += 1,
+    }
+}
+
+/// One row of the leaderboard.
+struct Row {
+    method: String,
+    /// Mean per sequence (`None`: no run has it) and its rank in the column.
+    entries: Vec<Option<(f64, usize)>>,
+    average: Option<f64>,
+    complete: bool,
+    rank: usize,
+}
+
+/// Competition ranks ("1224") of `values` (`None` unranked), best first.
+fn ranks(values: &[Option<f64>], higher_is_better: bool, tier: &[bool]) -> Vec<usize> {
+    let better = |a: f64, b: f64| if higher_is_better { a > b } else { a < b };
+    values
+        .iter()
+        .enumerate()
+        .map(|(i, v)| {
+            let Some(v) = *v else { return 0 };
+            1 + values
+                .iter()
+                .enumerate()
+                .filter(|&(j, w)| w.is_some_and(|w| (tier[j] && !tier[i]) || (tier[j] == tier[i] && better(w, v))))
+                .count()
+        })
+        .collect()
+}
+
+fn rows(runs: &Runs, metric: TableMetric) -> Vec<Row> {
+    let n_seq = runs.sequences.len();
+    let means: Vec<Vec<Option<f64>>> = (0..runs.methods.len())
+        .map(|m| {
+            (0..n_seq)
+                .map(|s| {
+                    let c = runs.cells.get(&(m, s))?;
+                    (!c.values.is_empty()).then(|| c.values.iter().sum::<f64>() / c.values.len() as f64)
+                })
+                .collect()
+        })
+        .collect();
+    let complete: Vec<bool> = (0..runs.methods.len())
+        .map(|m| (0..n_seq).all(|s| runs.cells.get(&(m, s)).is_some_and(|c| c.missing == 0 && !c.values.is_empty())))
+        .collect();
+    let all = vec![true; runs.methods.len()];
+    let column_ranks: Vec<Vec<usize>> = (0..n_seq)
+        .map(|s| ranks(&means.iter().map(|row| row[s]).collect::<Vec<_>>(), metric.higher_is_better(), &all))
+        .collect();
+    let averages: Vec<Option<f64>> = means
+        .iter()
+        .map(|row| {
+            let have: Vec<f64> = row.iter().flatten().copied().collect();
+            (!have.is_empty()).then(|| have.iter().sum::<f64>() / have.len() as f64)
+        })
+        .collect();
+    let overall = ranks(&averages, metric.higher_is_better(), &complete);
+    let mut rows: Vec<Row> = (0..runs.methods.len())
+        .map(|m| Row {
+            method: runs.methods[m].clone(),
+            entries: (0..n_seq).map(|s| means[m][s].map(|v| (v, column_ranks[s][m]))).collect(),
+            average: averages[m],
+            complete: complete[m],
+            rank: overall[m],
+        })
+        .collect();
+    // Unranked rows (no value at all) last; the sort is stable, so ties keep the files' order.
+    rows.sort_by_key(|r| if r.rank == 0 { usize::MAX } else { r.rank });
+    rows
+}
+
+/// Builds the leaderboard of `metric` over the reports in `paths`, rendered in `format` with
+/// `digits` decimals (CSV keeps full precision).
+pub fn table(paths: &[&Path], metric: TableMetric, format: TableFormat, digits: usize) -> Result<String, TableError> {
+    let runs = collect(paths, metric)?;
+    let rows = rows(&runs, metric);
+    let runs_per_entry: Vec<usize> = {
+        let mut v: Vec<usize> = runs.cells.values().map(|c| c.values.len() + c.missing).collect();
+        v.sort_unstable();
+        v.dedup();
+        v
+    };
+    Ok(match format {
+        TableFormat::Md => markdown(&runs.sequences, &rows, metric, digits, &runs_per_entry),
+        TableFormat::Csv => csv(&runs.sequences, &rows),
+        TableFormat::Latex => latex(&runs.sequences, &rows, metric, digits),
+    })
+}
+
+fn rank_text(rank: usize) -> String {
+    if rank == 0 { "-".into() } else { rank.to_string() }
+}
+
+fn markdown(sequences: &[String], rows: &[Row], metric: TableMetric, digits: usize, per_entry: &[usize]) -> String {
+    let esc = |s: &str| s.replace('\\', "\\\\").replace('|', "\\|");
+    let mut o = String::new();
+    let _ = write!(o, "| Rank | Method |");
+    for s in sequences {
+        let _ = write!(o, " {} |", esc(s));
+    }
+    let _ = writeln!(o, " Average |");
+    let _ = writeln!(o, "| ---: | :--- |{} ---: |", " ---: |".repeat(sequences.len()));
+    for r in rows {
+        let star = if r.complete { "" } else { "*" };
+        let _ = write!(o, "| {} | {}{star} |", rank_text(r.rank), esc(&r.method));
+        for e in &r.entries {
+            match e {
+                Some((v, rank)) => {
+                    let _ = write!(o, " {v:.digits$} ({rank}) |");
+                }
+                None => o.push_str(" - |"),
+            }
+        }
+        match r.average {
+            Some(a) => {
+                let _ = writeln!(o, " {a:.digits$}{star} |");
+            }
+            None => o.push_str(" - |\n"),
+        }
+    }
+    let runs = per_entry.iter().map(usize::to_string).collect::<Vec<_>>().join(" or ");
+    let _ = writeln!(
+        o,
+        "\n{}. Each entry is the mean over its runs ({runs} per entry), (n) its rank in the column; `*` marks an incomplete submission.",
+        metric.title()
+    );
+    o
+}
+
+fn csv(sequences: &[String], rows: &[Row]) -> String {
+    let field = |s: &str| {
+        if s.contains([',', '"', '\n', '\r']) { format!("\"{}\"", s.replace('"', "\"\"")) } else { s.to_string() }
+    };
+    let mut o = String::from("rank,method,complete");
+    for s in sequences {
+        let _ = write!(o, ",{},{}", field(s), field(&format!("{s}_rank")));
+    }
+    o.push_str(",average\r\n");
+    for r in rows {
+        let _ = write!(
+            o,
+            "{},{},{}",
+            if r.rank == 0 { String::new() } else { r.rank.to_string() },
+            field(&r.method),
+            r.complete
+        );
+        for e in &r.entries {
+            match e {
+                Some((v, rank)) => {
+                    let _ = write!(o, ",{v},{rank}");
+                }
+                None => o.push_str(",,"),
+            }
+        }
+        let _ = write!(o, ",{}\r\n", r.average.map_or_else(String::new, |a| a.to_string()));
+    }
+    o
+}
+
+fn latex_escape(s: &str) -> String {
+    let mut o = String::with_capacity(s.len());
+    for c in s.chars() {
+        match c {
+            '\\' => o.push_str("\\textbackslash{}"),
+            '~' => o.push_str("\\textasciitilde{}"),
+            '^' => o.push_str("\\textasciicircum{}"),
+            '&' | '%' | '$' | '#' | '_' | '{' | '}' => {
+                o.push('\\');
+                o.push(c);
+            }
+            c => o.push(c),
+        }
+    }
+    o
+}
+
+fn latex(sequences: &[String], rows: &[Row], metric: TableMetric, digits: usize) -> String {
+    let mut o = String::new();
+    let _ = writeln!(o, "% posegauge table: {}", metric.title());
+    let _ = writeln!(o, "% superscript: rank in the column; $^*$: incomplete submission");
+    let _ = writeln!(o, "\\begin{{tabular}}{{rl{}r}}", "r".repeat(sequences.len()));
+    let _ = writeln!(o, "\\toprule");
+    let _ = write!(o, "Rank & Method");
+    for s in sequences {
+        let _ = write!(o, " & {}", latex_escape(s));
+    }
+    let _ = writeln!(o, " & Average \\\\");
+    let _ = writeln!(o, "\\midrule");
+    for r in rows {
+        let star = if r.complete { "" } else { "$^*$" };
+        let _ = write!(
+            o,
+            "{} & {}{star}",
+            if r.rank == 0 { "--".into() } else { r.rank.to_string() },
+            latex_escape(&r.method)
+        );
+        for e in &r.entries {
+            match e {
+                Some((v, rank)) => {
+                    let _ = write!(o, " & {v:.digits$}\\textsuperscript{{{rank}}}");
+                }
+                None => o.push_str(" & --"),
+            }
+        }
+        match r.average {
+            Some(a) => {
+                let _ = writeln!(o, " & {a:.digits$}{star} \\\\");
+            }
+            None => o.push_str(" & -- \\\\\n"),
+        }
+    }
+    let _ = writeln!(o, "\\bottomrule");
+    let _ = writeln!(o, "\\end{{tabular}}");
+    o
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn ranks_are_competition_ranks_with_incomplete_rows_after_complete_ones() {
+        let v = [Some(0.3), Some(0.1), None, Some(0.1), Some(0.05)];
+        assert_eq!(ranks(&v, false, &[true; 5]), [4, 2, 0, 2, 1]);
+        assert_eq!(ranks(&v, true, &[true; 5]), [1, 2, 0, 2, 4]);
+        // The best value, incomplete, ranks after every complete row.
+        assert_eq!(ranks(&v, false, &[true, true, true, true, false]), [3, 1, 0, 1, 4]);
+    }
+
+    #[test]
+    fn latex_specials_are_escaped() {
+        assert_eq!(
+            latex_escape("a_b&c%d$e#f{g}h~i^j\\k"),
+            "a\\_b\\&c\\%d\\$e\\#f\\{g\\}h\\textasciitilde{}i\\textasciicircum{}j\\textbackslash{}k"
+        );
+    }
+}

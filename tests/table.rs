@@ -1,0 +1,178 @@
+//! `posegauge table`: the leaderboard over the rpg ten-trial runs (two methods, two sequences)
+//! in all three formats, snapshot-tested, and the ranking rules on hand-written reports.
+
+mod common;
+
+use common::{Scratch, posegauge, shared_data};
+use std::path::{Path, PathBuf};
+
+const RPG: &str = "rpg_trajectory_evaluation/results/euroc_vislam_mono/laptop";
+
+fn run(cmd: &mut std::process::Command) -> std::process::Output {
+    let out = cmd.output().expect("run posegauge");
+    assert!(out.status.success(), "{:?} failed: {}", cmd, String::from_utf8_lossy(&out.stderr));
+    out
+}
+
+/// `posegauge eval` of the ten trials of `method` on `sequence`, as one many-run document.
+fn ten_trials(data: &Path, scratch: &Scratch, method: &str, sequence: &str) -> PathBuf {
+    let gt = data.join(format!("{RPG}/vislam_rp/laptop_vislam_rp_{sequence}/stamped_groundtruth.txt"));
+    let folder = data.join(format!("{RPG}/vislam_{method}/laptop_vislam_{method}_{sequence}"));
+    let json = scratch.path(&format!("{method}_{sequence}.json"));
+    run(posegauge()
+        .args(["eval", "--align", "posyaw", "--robustness-align", "se3"])
+        .arg("--ref")
+        .arg(&gt)
+        .arg("--est")
+        .arg(&folder)
+        .args(["--method", &format!("vislam_{method}"), "--sequence", sequence, "--json"])
+        .arg(&json));
+    let doc: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).expect("read")).expect("json");
+    assert_eq!(doc["aggregate"]["runs"], 10, "{method} {sequence}: ten trials");
+    assert_eq!(doc["aggregate"]["failed"], 0);
+    json
+}
+
+fn table(files: &[PathBuf], extra: &[&str]) -> String {
+    let out = run(posegauge().arg("table").args(files).args(extra));
+    String::from_utf8(out.stdout).expect("utf-8")
+}
+
+#[test]
+fn leaderboard_of_the_rpg_ten_trial_runs_in_markdown_csv_and_latex() {
+    let Some(data) = shared_data() else { return };
+    let scratch = Scratch::new("table-rpg");
+    let files: Vec<PathBuf> = ["MH_04", "V1_02"]
+        .iter()
+        .flat_map(|seq| ["rp", "ba"].map(|m| (m, *seq)))
+        .map(|(m, seq)| ten_trials(&data, &scratch, m, seq))
+        .collect();
+    insta::assert_snapshot!("rpg_ate_md", table(&files, &["--metric", "ate", "--format", "md"]));
+    insta::assert_snapshot!("rpg_ate_csv", table(&files, &["--metric", "ate", "--format", "csv"]));
+    insta::assert_snapshot!("rpg_ate_latex", table(&files, &["--metric", "ate", "--format", "latex"]));
+    insta::assert_snapshot!("rpg_rpe_md", table(&files, &["--metric", "rpe"]));
+    insta::assert_snapshot!("rpg_r_p_latex", table(&files, &["--metric", "r_p", "--format", "latex"]));
+    insta::assert_snapshot!("rpg_r_r_csv", table(&files, &["--metric", "r_r", "--format", "csv"]));
+
+    // The same runs given as single-run reports give the same cells: the table groups by
+    // run.method and run.sequence, whatever file holds a run.
+    let mut singles = Vec::new();
+    for k in 0..10 {
+        let gt = data.join(format!("{RPG}/vislam_rp/laptop_vislam_rp_MH_04/stamped_groundtruth.txt"));
+        let est = data.join(format!("{RPG}/vislam_rp/laptop_vislam_rp_MH_04/stamped_traj_estimate{k}.txt"));
+        let json = scratch.path(&format!("single{k}.json"));
+        run(posegauge()
+            .args(["eval", "--align", "posyaw", "--robustness-align", "se3", "--method", "vislam_rp"])
+            .args(["--sequence", "MH_04", "--ref"])
+            .arg(&gt)
+            .arg("--est")
+            .arg(&est)
+            .arg("--json")
+            .arg(&json));
+        singles.push(json);
+    }
+    let from_doc = table(&files[..1], &["--format", "csv"]);
+    let from_singles = table(&singles, &["--format", "csv"]);
+    assert_eq!(from_doc, from_singles);
+}
+
+/// A minimal report of `method` on `sequence` with the four table metrics.
+fn report(dir: &Scratch, name: &str, method: &str, sequence: &str, ate: f64, r_p: Option<f64>) -> PathBuf {
+    let robustness = r_p.map_or(serde_json::Value::Null, |r| serde_json::json!({ "r_p": r, "r_r": r / 2.0 }));
+    let doc = serde_json::json!({
+        "schema": "posegauge.report/1",
+        "run": { "method": method, "sequence": sequence },
+        "ape": { "translation_m": { "rmse": ate } },
+        "rpe": { "translation_m": { "rmse": ate / 10.0 } },
+        "robustness": robustness,
+    });
+    dir.file(name, &doc.to_string())
+}
+
+#[test]
+fn entries_are_means_over_runs_ranked_per_column_with_incomplete_rows_last() {
+    let s = Scratch::new("table-rules");
+    let files = vec![
+        report(&s, "a1.json", "A", "s1", 1.0, Some(0.9)),
+        report(&s, "a2.json", "A", "s1", 3.0, Some(0.7)),
+        report(&s, "a3.json", "A", "s2", 4.0, Some(0.5)),
+        report(&s, "b1.json", "B", "s1", 1.0, Some(0.2)),
+        report(&s, "b2.json", "B", "s2", 1.0, Some(0.1)),
+        // C is best everywhere it ran but has no s2: incomplete, ranked after A and B.
+        report(&s, "c1.json", "C", "s1", 0.5, Some(0.95)),
+    ];
+    let csv = table(&files, &["--format", "csv"]);
+    let lines: Vec<&str> = csv.lines().collect();
+    assert_eq!(lines[0], "rank,method,complete,s1,s1_rank,s2,s2_rank,average");
+    // A: s1 mean (1+3)/2 = 2 (rank 3 of 3), s2 4 (rank 2), average 3. B: 1 (rank 2), 1 (rank 1), average 1.
+    assert_eq!(lines[1], "1,B,true,1,2,1,1,1");
+    assert_eq!(lines[2], "2,A,true,2,3,4,2,3");
+    assert_eq!(lines[3], "3,C,false,0.5,1,,,0.5");
+    assert_eq!(lines.len(), 4);
+
+    // R_p: higher is better; the row order follows.
+    let csv = table(&files, &["--format", "csv", "--metric", "r_p"]);
+    let lines: Vec<&str> = csv.lines().collect();
+    assert_eq!(lines[1], "1,A,true,0.8,2,0.5,1,0.65");
+    assert_eq!(lines[2], "2,B,true,0.2,3,0.1,2,0.15000000000000002");
+    assert_eq!(lines[3], "3,C,false,0.95,1,,,0.95");
+
+    let md = table(&files, &["--digits", "2"]);
+    assert!(md.contains("| 3 | C* | 0.50 (1) | - | 0.50* |"), "{md}");
+    assert!(md.contains("| 1 | B | 1.00 (2) | 1.00 (1) | 1.00 |"), "{md}");
+    assert!(md.contains("1 or 2 per entry"), "{md}");
+}
+
+#[test]
+fn a_run_without_the_metric_makes_its_row_incomplete() {
+    let s = Scratch::new("table-missing");
+    let files = vec![
+        report(&s, "a1.json", "A", "s1", 1.0, Some(0.9)),
+        report(&s, "a2.json", "A", "s1", 1.0, None),
+        report(&s, "b1.json", "B", "s1", 2.0, Some(0.1)),
+    ];
+    // ATE exists in all: both complete.
+    let csv = table(&files, &["--format", "csv"]);
+    assert!(csv.contains("1,A,true,1,1,1\r\n"), "{csv}");
+    // R_p is missing from one run of A: A keeps the mean of the others but is incomplete.
+    let csv = table(&files, &["--format", "csv", "--metric", "r_p"]);
+    assert!(csv.contains("1,B,true,0.1,2,0.1\r\n"), "{csv}");
+    assert!(csv.contains("2,A,false,0.9,1,0.9\r\n"), "{csv}");
+}
+
+#[test]
+fn names_are_escaped_for_each_format() {
+    let s = Scratch::new("table-escape");
+    let files = vec![report(&s, "a.json", "a_b|c,\"d\"&%", "seq_1", 1.0, None)];
+    let md = table(&files, &[]);
+    assert!(md.contains("| a_b\\|c,\"d\"&% |"), "{md}");
+    let csv = table(&files, &["--format", "csv"]);
+    assert!(csv.contains("1,\"a_b|c,\"\"d\"\"&%\",true"), "{csv}");
+    let tex = table(&files, &["--format", "latex"]);
+    assert!(tex.contains("a\\_b|c,\"d\"\\&\\%"), "{tex}");
+    assert!(tex.contains("seq\\_1"), "{tex}");
+}
+
+#[test]
+fn files_that_are_not_reports_are_refused_with_their_name() {
+    let s = Scratch::new("table-bad");
+    let cases = [
+        ("text.json", "not json at all", "not a JSON report"),
+        ("other.json", r#"{"schema": "evo/1"}"#, "not a posegauge report"),
+        ("noschema.json", r#"{"ape": 1}"#, "schema missing"),
+        ("norun.json", r#"{"schema": "posegauge.report/1", "ape": {}}"#, "no run.method"),
+        ("runs.json", r#"{"schema": "posegauge.runs/1", "runs": []}"#, "no `failed` array"),
+    ];
+    for (name, text, why) in cases {
+        let path = s.file(name, text);
+        let out = posegauge().arg("table").arg(&path).output().expect("run");
+        assert_eq!(out.status.code(), Some(2), "{name}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains(name) && err.contains(why), "{name}: {err}");
+    }
+    let out = posegauge().args(["table", "/nonexistent/r.json"]).output().expect("run");
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("/nonexistent/r.json"));
+    let out = posegauge().args(["table"]).output().expect("run");
+    assert_eq!(out.status.code(), Some(2), "no report is a usage error");
+}
