@@ -625,7 +625,7 @@ fn run_eval(args: &EvalArgs) -> Result<ExitCode, Failure> {
                     .read(path, args.input.est_format)
                     .map_err(|f| f.error)
                     .and_then(|estimate| evaluate_one(&reference, &estimate, path));
-                progress.set_message(path.display().to_string());
+                progress.set_message(path.file_name().map_or_else(String::new, |n| n.to_string_lossy().into_owned()));
                 progress.inc(1);
                 result
             })

@@ -584,7 +584,9 @@ fn help_exits_0_and_lists_every_option() {
         assert!(run.stdout.contains(option), "help lacks {option}\n{}", run.context());
     }
     assert!(
-        run.stdout.contains("Exit status: 0 success, 2 bad usage or bad input (with several estimates: also when any run failed"),
+        run.stdout.contains(
+            "Exit status: 0 success, 2 bad usage or bad input (with several estimates: also when any run failed"
+        ),
         "{}",
         run.context()
     );
