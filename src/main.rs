@@ -167,6 +167,13 @@ fn non_negative_seconds(s: &str) -> Result<i64, String> {
     if ns >= 0 { Ok(ns) } else { Err("expected a number of seconds ≥ 0".into()) }
 }
 
+/// Knots at least 1 ms apart: the work per sample grows with the bridged gap divided by the
+/// spacing, so a nanosecond spacing would turn a one-second gap into 10⁹ knots.
+fn knot_spacing(s: &str) -> Result<i64, String> {
+    let ns = seconds(s)?;
+    if ns >= 1_000_000 { Ok(ns) } else { Err("expected a knot spacing of at least 0.001 s".into()) }
+}
+
 fn thresholds(s: &str) -> Result<Thresholds, String> {
     let parts: Vec<&str> = s.split(':').collect();
     let [a, b, c] = parts.as_slice() else {
@@ -273,8 +280,8 @@ struct MetricArgs {
     /// Robustness: alignment of the estimate before fitting its spline.
     #[arg(long, value_enum, default_value = "none")]
     robustness_align: RobustnessAlignArg,
-    /// Robustness: knot spacing, seconds.
-    #[arg(long, value_name = "S", default_value = "0.1", value_parser = positive_seconds, allow_hyphen_values = true)]
+    /// Robustness: knot spacing, seconds (at least 0.001).
+    #[arg(long, value_name = "S", default_value = "0.1", value_parser = knot_spacing, allow_hyphen_values = true)]
     knot_spacing: i64,
     /// Robustness: largest sample gap bridged by a control pose, seconds (inclusive).
     #[arg(long, value_name = "S", default_value = "0.3", value_parser = non_negative_seconds, allow_hyphen_values = true)]

@@ -507,7 +507,7 @@ fn collinear_positions_with_se3_alignment_are_rejected_as_degenerate_never_nan()
 fn bad_option_values_are_rejected_with_exit_status_2() {
     let s = Scratch::new("bad_option_values");
     let good = s.file("good.txt", &text(&tum_lines()));
-    let cases: [(&[&str], &str); 8] = [
+    let cases: [(&[&str], &str); 9] = [
         (&["--max-dt", "-1"], "-1"),
         (&["--max-dt=-1"], "expected a number of seconds ≥ 0"),
         (&["--max-dt", "abc"], "expected seconds such as 0.01"),
@@ -515,7 +515,8 @@ fn bad_option_values_are_rejected_with_exit_status_2() {
         (&["--thresholds", "1:0:0.1"], "expected 0 ≤ START ≤ END and STEP > 0"),
         (&["--thresholds", "0:1"], "expected START:END:STEP"),
         (&["--format", "xml"], "invalid value 'xml' for '--format <FORMAT>'"),
-        (&["--knot-spacing", "0"], "expected a positive number of seconds"),
+        (&["--knot-spacing", "0"], "expected a knot spacing of at least 0.001 s"),
+        (&["--knot-spacing", "0.000000001"], "expected a knot spacing of at least 0.001 s"),
     ];
     for (args, reason) in cases {
         let run = eval(&good, &good, args);
