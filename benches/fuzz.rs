@@ -382,6 +382,7 @@ fn target_files(seed: u64, log: bool, dir: &Path) -> (u64, Vec<Finding>) {
         format: if r.chance(0.5) { Some(*r.pick(&Format::ALL)) } else { None },
         kitti_times: None,
         sort: r.chance(0.3),
+        ..ReadOptions::default()
     };
     let times = dir.join(format!("times-{seed:016x}.txt"));
     if r.chance(0.3) {

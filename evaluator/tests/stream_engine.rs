@@ -97,7 +97,7 @@ fn pairs(data: &Path) -> Vec<Pair> {
 }
 
 fn read(path: &Path, times: Option<&PathBuf>) -> Trajectory {
-    let opts = ReadOptions { format: None, kitti_times: times.cloned(), sort: false };
+    let opts = ReadOptions { format: None, kitti_times: times.cloned(), sort: false, ..ReadOptions::default() };
     read_trajectory(path, &opts).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
 }
 

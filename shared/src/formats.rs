@@ -32,6 +32,8 @@ use std::str::FromStr;
 
 use nalgebra::{Matrix3, Vector3};
 
+use crate::bag;
+pub use crate::bag::{BagErrorKind, BagStamps};
 use crate::pose::Pose;
 use crate::time::{NANOS_PER_SEC, SecondsParseError, parse_seconds_ns};
 use crate::trajectory::{InputStats, QUATERNION_NORM_MIN, QUATERNION_NORM_WARN, Trajectory};
@@ -104,12 +106,17 @@ impl FromStr for Format {
 /// How [`read_trajectory`] reads a file.
 #[derive(Debug, Clone, Default, PartialEq, Eq)]
 pub struct ReadOptions {
-    /// The file's format; `None` detects it from the content ([`detect_format`]).
+    /// The file's format; `None` detects it from the content ([`detect_format`]). Text files only.
     pub format: Option<Format>,
     /// For KITTI files only: a file with one time in decimal seconds a line, one per pose.
     pub kitti_times: Option<PathBuf>,
     /// Sort the poses by stamp (stably) instead of rejecting decreasing stamps (`--sort`).
     pub sort: bool,
+    /// For ROS 2 bags (required there, refused for text files): the topic to read, or
+    /// `/tf:PARENT.CHILD` for a `tf2_msgs/msg/TFMessage` topic (see [`crate::bag`]).
+    pub topic: Option<String>,
+    /// For ROS 2 bags: which stamp a pose gets.
+    pub bag_stamps: BagStamps,
 }
 
 /// One pose row of a trajectory file.
@@ -127,7 +134,8 @@ pub struct Record {
 
 /// A file that could not be read, with where and why.
 ///
-/// `Display` reads `file:line:column: message`, leaving out what is unknown. Any OS error is part
+/// `Display` reads `file:line:column: message`, leaving out what is unknown; for a ROS 2 bag it
+/// reads `file: topic /odom message 17 (log time 12.000000000 s): message`. Any OS error is part
 /// of the message (and kept in [`ReadErrorKind::Open`] / [`ReadErrorKind::Io`]), so
 /// [`std::error::Error::source`] is `None` and error chains do not print it twice.
 #[derive(Debug)]
@@ -138,20 +146,57 @@ pub struct ReadError {
     pub line: Option<u64>,
     /// 1-based column (whitespace- or comma-separated field) of the offending token, when known.
     pub column: Option<usize>,
+    /// For a ROS 2 bag: the topic being read (boxed: it is rare, and errors stay small). `line`
+    /// is then the 1-based index of the message within the topic (in file order), not a line.
+    pub bag: Option<Box<BagPlace>>,
     /// What went wrong.
     pub kind: ReadErrorKind,
 }
 
 impl ReadError {
     fn new(file: &Path, line: Option<u64>, column: Option<usize>, kind: ReadErrorKind) -> Self {
-        Self { file: file.to_path_buf(), line, column, kind }
+        Self { file: file.to_path_buf(), line, column, bag: None, kind }
     }
+
+    /// An error in a bag: in the file, on `topic` (when known), at the 1-based `message` of the
+    /// topic (when known) logged at `log_time_ns`.
+    pub(crate) fn in_bag(
+        file: &Path,
+        topic: Option<&str>,
+        message: Option<u64>,
+        log_time_ns: Option<u64>,
+        kind: impl Into<ReadErrorKind>,
+    ) -> Self {
+        let bag = topic.map(|topic| Box::new(BagPlace { topic: topic.to_owned(), log_time_ns }));
+        Self { file: file.to_path_buf(), line: message, column: None, bag, kind: kind.into() }
+    }
+}
+
+/// Where in a ROS 2 bag an error is, beside the message index in [`ReadError::line`].
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct BagPlace {
+    /// The topic as given (`/odom`, `/tf:map.base_link`).
+    pub topic: String,
+    /// The MCAP log time of the message, nanoseconds, when the error belongs to one.
+    pub log_time_ns: Option<u64>,
 }
 
 impl fmt::Display for ReadError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         write!(f, "{}", self.file.display())?;
-        if let Some(line) = self.line {
+        if let Some(place) = &self.bag {
+            write!(f, ": topic {}", place.topic)?;
+            if let Some(message) = self.line {
+                write!(f, " message {message}")?;
+            }
+            if let Some(log_time_ns) = place.log_time_ns {
+                // Log times are u64; every real one is below i64::MAX ns (year 2262).
+                match i64::try_from(log_time_ns) {
+                    Ok(ns) => write!(f, " (log time {} s)", Seconds(ns))?,
+                    Err(_) => write!(f, " (log time {log_time_ns} ns)")?,
+                }
+            }
+        } else if let Some(line) = self.line {
             write!(f, ":{line}")?;
             if let Some(column) = self.column {
                 write!(f, ":{column}")?;
@@ -243,14 +288,16 @@ pub enum ReadErrorKind {
         /// Determinant of the block.
         determinant: f64,
     },
-    /// A stamp is smaller than the one on the previous data line.
+    /// A stamp is smaller than the one on the previous data line (or bag message).
     #[error(
-        "stamp {} s is earlier than stamp {} s on line {earlier_line} (expected non-decreasing stamps; --sort sorts the file first)",
+        "stamp {} s is earlier than stamp {} s on {row} {earlier_line} (expected non-decreasing stamps; --sort sorts the file first)",
         Seconds(*.stamp_ns),
         Seconds(*.earlier_stamp_ns)
     )]
     DecreasingStamp {
-        /// 1-based line of the previous row, whose stamp is larger.
+        /// What `earlier_line` counts: lines of a text file or messages of a bag topic.
+        row: RowKind,
+        /// 1-based line (or message index) of the previous row, whose stamp is larger.
         earlier_line: u64,
         /// Stamp of that previous row, ns.
         earlier_stamp_ns: i64,
@@ -264,12 +311,12 @@ pub enum ReadErrorKind {
         .times_file.display()
     )]
     TimesCountMismatch {
-        /// The pose file.
-        pose_file: PathBuf,
+        /// The pose file (boxed paths keep every error within clippy's `result_large_err`).
+        pose_file: Box<Path>,
         /// Poses in it.
         poses: usize,
         /// The times file.
-        times_file: PathBuf,
+        times_file: Box<Path>,
         /// Times in it.
         times: usize,
     },
@@ -279,10 +326,38 @@ pub enum ReadErrorKind {
         /// The format of the pose file.
         format: Format,
     },
+    /// A ROS 2 bag could not be read as a trajectory (see [`BagErrorKind`]; boxed to keep
+    /// errors small).
+    #[error(transparent)]
+    Bag(Box<BagErrorKind>),
+}
+
+impl From<BagErrorKind> for ReadErrorKind {
+    fn from(kind: BagErrorKind) -> Self {
+        ReadErrorKind::Bag(Box::new(kind))
+    }
+}
+
+/// What the 1-based numbers of a reader count: lines of a text file or messages of a bag topic.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum RowKind {
+    /// Lines of a text file (comments and blank lines included).
+    Line,
+    /// Messages of one bag topic, in file order.
+    Message,
+}
+
+impl fmt::Display for RowKind {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            RowKind::Line => "line",
+            RowKind::Message => "message",
+        })
+    }
 }
 
 /// Exact `seconds.nanoseconds` display of an integer-nanosecond stamp (for messages).
-struct Seconds(i64);
+pub(crate) struct Seconds(pub(crate) i64);
 
 impl fmt::Display for Seconds {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
@@ -459,9 +534,16 @@ fn parse_stamp_integer_ns(token: &str, column: usize) -> Result<i64, LineError> 
 /// A pose from a translation and a quaternion `(x, y, z, w)`; `column` is where the quaternion
 /// starts on the line (for the error).
 fn quaternion_pose(translation: Vector3<f64>, q_xyzw: [f64; 4], column: usize) -> Result<(Pose, f64), LineError> {
+    unit_quaternion_pose(translation, q_xyzw).map_err(|kind| LineError::at(column, kind))
+}
+
+/// A pose from a translation and a quaternion `(x, y, z, w)`, normalized, and the quaternion's
+/// norm as given; an error when the norm is below [`QUATERNION_NORM_MIN`] or not finite
+/// (METRICS.md section 0). Every reader (text files and bags) builds its poses here.
+pub(crate) fn unit_quaternion_pose(translation: Vector3<f64>, q_xyzw: [f64; 4]) -> Result<(Pose, f64), ReadErrorKind> {
     let norm = q_xyzw.iter().map(|c| c * c).sum::<f64>().sqrt();
     if !(norm >= QUATERNION_NORM_MIN && norm.is_finite()) {
-        return Err(LineError::at(column, ReadErrorKind::QuaternionNorm { norm }));
+        return Err(ReadErrorKind::QuaternionNorm { norm });
     }
     Ok((Pose::from_translation_quaternion(translation, q_xyzw), norm))
 }
@@ -612,14 +694,36 @@ pub fn detect_format_from<R: BufRead>(reader: R, name: &Path) -> Result<Format, 
     detected.map_err(|kind| ReadError::new(name, Some(lines.line), None, kind))
 }
 
-/// Reads a whole trajectory file, applying the input rules of METRICS.md section 0.
+/// Reads a whole trajectory file or ROS 2 bag, applying the input rules of METRICS.md section 0.
 ///
-/// The format is `opts.format` or detected from the content. Stamps must not decrease (the error
-/// names both lines) unless `opts.sort`, which sorts the poses stably by stamp first. Equal
-/// consecutive stamps are kept and recorded in [`InputStats::duplicate_stamps`]; quaternion norms
-/// off 1 by more than [`QUATERNION_NORM_WARN`] are counted in
-/// [`InputStats::quaternion_norm_warnings`]. KITTI files get stamps only from `opts.kitti_times`.
+/// A folder, or a file that starts with the MCAP magic, is a ROS 2 bag: [`crate::bag`] reads
+/// `opts.topic` from it (a topic is then required, and `opts.format` and `opts.kitti_times` are
+/// refused). Anything else is a text file, and a topic is refused.
+///
+/// The format of a text file is `opts.format` or detected from the content. Stamps must not
+/// decrease (the error names both lines) unless `opts.sort`, which sorts the poses stably by
+/// stamp first. Equal consecutive stamps are kept and recorded in
+/// [`InputStats::duplicate_stamps`]; quaternion norms off 1 by more than [`QUATERNION_NORM_WARN`]
+/// are counted in [`InputStats::quaternion_norm_warnings`]. KITTI files get stamps only from
+/// `opts.kitti_times`.
 pub fn read_trajectory(path: &Path, opts: &ReadOptions) -> Result<Trajectory, ReadError> {
+    if bag::is_bag(path)? {
+        let refuse = |kind: BagErrorKind| Err(ReadError::in_bag(path, None, None, None, kind));
+        if let Some(format) = opts.format {
+            return refuse(BagErrorKind::FormatForBag { format });
+        }
+        if opts.kitti_times.is_some() {
+            return refuse(BagErrorKind::TimesForBag);
+        }
+        let Some(topic) = &opts.topic else {
+            return refuse(BagErrorKind::TopicRequired { topics: bag::list_topics(path)? });
+        };
+        return bag::read_bag(path, topic, opts.bag_stamps, opts.sort);
+    }
+    if let Some(topic) = &opts.topic {
+        let kind = BagErrorKind::TopicForTextFile { topic: topic.clone() };
+        return Err(ReadError::new(path, None, None, kind.into()));
+    }
     let mut reader = open(path)?;
     let format = match opts.format {
         Some(format) => format,
@@ -643,17 +747,126 @@ pub fn read_trajectory(path: &Path, opts: &ReadOptions) -> Result<Trajectory, Re
                 None,
                 None,
                 ReadErrorKind::TimesCountMismatch {
-                    pose_file: path.to_path_buf(),
+                    pose_file: path.into(),
                     poses: trajectory.len(),
-                    times_file: times_path.clone(),
+                    times_file: times_path.as_path().into(),
                     times: stamps.len(),
                 },
             ));
         }
         trajectory.stamps_ns = Some(stamps);
     }
+    finish_stamps(&mut trajectory, opts.sort);
+    Ok(trajectory)
+}
+
+/// Reads every record through a [`TrajectoryBuilder`].
+fn collect<R: BufRead>(mut records: RecordReader<R>, sort: bool) -> Result<Trajectory, ReadError> {
+    let mut builder = TrajectoryBuilder::new(sort, RowKind::Line);
+    let name = records.name().to_path_buf();
+    for record in records.by_ref() {
+        let record = record?;
+        builder
+            .push(record.line, record.stamp_ns, record.pose, record.quaternion_norm)
+            .map_err(|kind| ReadError::new(&name, Some(record.line), Some(1), kind))?;
+    }
+    if builder.is_empty() {
+        return Err(ReadError::new(&name, None, None, ReadErrorKind::NoPoses));
+    }
+    Ok(builder.finish(records.format().has_stamps()))
+}
+
+/// The stamp-order rule of METRICS.md section 0: stamps must not decrease, unless the reader
+/// sorts afterwards (`sort`).
+pub(crate) struct StampOrder {
+    /// Stamp and line (or message index) of the previous row.
+    previous: Option<(i64, u64)>,
+    sort: bool,
+    row: RowKind,
+}
+
+impl StampOrder {
+    /// Checks nothing yet; `row` says what the line numbers in errors count.
+    pub(crate) fn new(sort: bool, row: RowKind) -> Self {
+        Self { previous: None, sort, row }
+    }
+
+    /// Checks the stamp of the row at `line` against the previous row.
+    pub(crate) fn check(&mut self, stamp_ns: i64, line: u64) -> Result<(), ReadErrorKind> {
+        if let Some((earlier_stamp_ns, earlier_line)) = self.previous {
+            if stamp_ns < earlier_stamp_ns && !self.sort {
+                return Err(ReadErrorKind::DecreasingStamp { row: self.row, earlier_line, earlier_stamp_ns, stamp_ns });
+            }
+        }
+        self.previous = Some((stamp_ns, line));
+        Ok(())
+    }
+}
+
+/// Builds a [`Trajectory`] row by row with the checks every reader shares (text files and bags):
+/// stamp order ([`StampOrder`]) and the quaternion-norm warning count. [`finish_stamps`] then
+/// sorts on request and records duplicate stamps.
+pub(crate) struct TrajectoryBuilder {
+    poses: Vec<Pose>,
+    lines: Vec<u64>,
+    stamps: Vec<i64>,
+    input: InputStats,
+    order: StampOrder,
+}
+
+impl TrajectoryBuilder {
+    /// An empty trajectory; `sort` and `row` as [`StampOrder::new`].
+    pub(crate) fn new(sort: bool, row: RowKind) -> Self {
+        Self {
+            poses: Vec::new(),
+            lines: Vec::new(),
+            stamps: Vec::new(),
+            input: InputStats::default(),
+            order: StampOrder::new(sort, row),
+        }
+    }
+
+    /// Adds the row at `line`; `quaternion_norm` is the norm as written (`None` for matrices).
+    pub(crate) fn push(
+        &mut self,
+        line: u64,
+        stamp_ns: Option<i64>,
+        pose: Pose,
+        quaternion_norm: Option<f64>,
+    ) -> Result<(), ReadErrorKind> {
+        if let Some(stamp_ns) = stamp_ns {
+            self.order.check(stamp_ns, line)?;
+            self.stamps.push(stamp_ns);
+        }
+        if let Some(norm) = quaternion_norm {
+            let error = (norm - 1.0).abs();
+            self.input.max_quaternion_norm_error = self.input.max_quaternion_norm_error.max(error);
+            if error > QUATERNION_NORM_WARN {
+                self.input.quaternion_norm_warnings += 1;
+            }
+        }
+        self.poses.push(pose);
+        self.lines.push(line);
+        Ok(())
+    }
+
+    /// Whether no row was added.
+    pub(crate) fn is_empty(&self) -> bool {
+        self.poses.is_empty()
+    }
+
+    /// The trajectory, with the stamps when the rows had them.
+    pub(crate) fn finish(self, has_stamps: bool) -> Trajectory {
+        let stamps_ns = has_stamps.then_some(self.stamps);
+        Trajectory { stamps_ns, poses: self.poses, lines: self.lines, input: self.input }
+    }
+}
+
+/// Once the stamps are final: sorts by stamp when `sort` (stably, noting whether anything moved
+/// in [`InputStats::sorted`]) and records consecutive equal stamps.
+pub(crate) fn finish_stamps(trajectory: &mut Trajectory, sort: bool) {
     if let Some(stamps) = trajectory.stamps_ns.as_mut() {
-        if opts.sort {
+        if sort {
             trajectory.input.sorted = sort_by_stamp(stamps, &mut trajectory.poses, &mut trajectory.lines);
         }
         trajectory.input.duplicate_stamps = stamps
@@ -663,54 +876,13 @@ pub fn read_trajectory(path: &Path, opts: &ReadOptions) -> Result<Trajectory, Re
             .map(|(_, l)| (l[0], l[1]))
             .collect();
     }
-    Ok(trajectory)
-}
-
-/// Reads every record, checking stamp order unless `sort` and counting quaternion-norm warnings.
-fn collect<R: BufRead>(mut records: RecordReader<R>, sort: bool) -> Result<Trajectory, ReadError> {
-    let mut poses = Vec::new();
-    let mut lines = Vec::new();
-    let mut stamps = Vec::new();
-    let mut input = InputStats::default();
-    let mut previous: Option<(i64, u64)> = None;
-    for record in records.by_ref() {
-        let record = record?;
-        if let Some(norm) = record.quaternion_norm {
-            let error = (norm - 1.0).abs();
-            input.max_quaternion_norm_error = input.max_quaternion_norm_error.max(error);
-            if error > QUATERNION_NORM_WARN {
-                input.quaternion_norm_warnings += 1;
-            }
-        }
-        if let Some(stamp_ns) = record.stamp_ns {
-            if let Some((earlier_stamp_ns, earlier_line)) = previous {
-                if stamp_ns < earlier_stamp_ns && !sort {
-                    return Err(ReadError::new(
-                        records.name(),
-                        Some(record.line),
-                        Some(1),
-                        ReadErrorKind::DecreasingStamp { earlier_line, earlier_stamp_ns, stamp_ns },
-                    ));
-                }
-            }
-            previous = Some((stamp_ns, record.line));
-            stamps.push(stamp_ns);
-        }
-        poses.push(record.pose);
-        lines.push(record.line);
-    }
-    if poses.is_empty() {
-        return Err(ReadError::new(records.name(), None, None, ReadErrorKind::NoPoses));
-    }
-    let stamps_ns = records.format().has_stamps().then_some(stamps);
-    Ok(Trajectory { stamps_ns, poses, lines, input })
 }
 
 /// Reads a KITTI times file: one decimal-seconds time a line.
 fn read_times(path: &Path, sort: bool) -> Result<Vec<i64>, ReadError> {
     let mut lines = DataLines::new(open(path)?);
     let mut stamps = Vec::new();
-    let mut previous: Option<(i64, u64)> = None;
+    let mut order = StampOrder::new(sort, RowKind::Line);
     loop {
         let parsed = match lines.next_data() {
             None => return Ok(stamps),
@@ -725,17 +897,7 @@ fn read_times(path: &Path, sort: bool) -> Result<Vec<i64>, ReadError> {
         };
         let line = lines.line;
         let stamp_ns = parsed.map_err(|e| ReadError::new(path, Some(line), e.column, e.kind))?;
-        if let Some((earlier_stamp_ns, earlier_line)) = previous {
-            if stamp_ns < earlier_stamp_ns && !sort {
-                return Err(ReadError::new(
-                    path,
-                    Some(line),
-                    Some(1),
-                    ReadErrorKind::DecreasingStamp { earlier_line, earlier_stamp_ns, stamp_ns },
-                ));
-            }
-        }
-        previous = Some((stamp_ns, line));
+        order.check(stamp_ns, line).map_err(|kind| ReadError::new(path, Some(line), Some(1), kind))?;
         stamps.push(stamp_ns);
     }
 }
@@ -1001,6 +1163,7 @@ mod tests {
             matches!(
                 e.kind,
                 ReadErrorKind::DecreasingStamp {
+                    row: RowKind::Line,
                     earlier_line: 2,
                     earlier_stamp_ns: 2_000_000_000,
                     stamp_ns: 1_500_000_000

@@ -5,13 +5,15 @@
 //! * [`se3`]: SO(3)/SE(3) exp, log and interpolation;
 //! * [`spline`]: the cumulative cubic B-spline on SE(3) of the SubT-MRS seed and its derivatives;
 //! * [`trajectory`] and [`formats`]: trajectories and their file readers (TUM, KITTI, EuRoC);
+//! * [`bag`]: ROS 2 bags (rosbag2 MCAP) read as trajectories, with a hand-written CDR decoder;
 //! * [`wire`]: the shared-memory sample types, service names and QoS; [`clock`]: injected clocks;
 //! * [`timing`]: bounded latency histograms (HdrHistogram), `.hgrm` files and interval logs, used
 //!   by the publisher and the evaluator alike.
 //!
-//! Only [`formats`] (files), [`wire`] (iceoryx2), [`clock`] and [`timing`] (its files and log
+//! Only [`formats`] and [`bag`] (files), [`wire`] (iceoryx2), [`clock`] and [`timing`] (its files and log
 //! writer thread) touch the operating system; the math modules do no I/O and allocate nothing.
 
+pub mod bag;
 pub mod clock;
 pub mod formats;
 pub mod pose;

@@ -3,14 +3,16 @@
 use crate::pose::Pose;
 
 /// Poses of one trajectory in file order, with their stamps (integer nanoseconds) when the format
-/// has them, and the 1-based source line of each pose for messages.
+/// has them, and the 1-based source line (for a ROS 2 bag: message index within the topic) of
+/// each pose for messages.
 #[derive(Debug, Clone, Default)]
 pub struct Trajectory {
     /// Stamps in nanoseconds, one per pose; `None` for KITTI files read without a times file.
     pub stamps_ns: Option<Vec<i64>>,
     /// `world_from_body` of each sample.
     pub poses: Vec<Pose>,
-    /// 1-based line in the source file of each pose.
+    /// 1-based line in the source file of each pose; for a ROS 2 bag, the 1-based index of its
+    /// message within the topic (the poses of one `TFMessage` share it).
     pub lines: Vec<u64>,
     /// What the reader counted while reading (warnings that are not errors).
     pub input: InputStats,
