@@ -17,7 +17,7 @@ use posegauge_publisher::replay::{Delivery, Pacing, ReplayError, ReplayOptions, 
 use posegauge_publisher::scenario::{ScenarioConfig, ScenarioName, generate};
 use posegauge_shared::Trajectory;
 use posegauge_shared::clock::MonotonicClock;
-use posegauge_shared::formats::{Format, ReadOptions, read_trajectory};
+use posegauge_shared::formats::{BagStamps, Format, ReadOptions, read_trajectory};
 use posegauge_shared::spline::SplineKind;
 use posegauge_shared::time::{ns_to_s, parse_seconds_ns};
 use posegauge_shared::wire::validate_topic;
@@ -197,14 +197,28 @@ struct InputArgs {
     /// Accept files whose stamps are not in order by sorting them first.
     #[arg(long)]
     sort: bool,
+    /// Topic to read when the reference is a ROS 2 bag (a rosbag2 folder or an .mcap file):
+    /// nav_msgs/Odometry, geometry_msgs/PoseStamped, PoseWithCovarianceStamped or
+    /// TransformStamped; for tf2_msgs/TFMessage `/tf:PARENT.CHILD`.
+    #[arg(long, value_name = "TOPIC")]
+    ref_topic: Option<String>,
+    /// Topic to read when the estimate is a ROS 2 bag (as --ref-topic).
+    #[arg(long, value_name = "TOPIC")]
+    est_topic: Option<String>,
+    /// Stamps of poses read from a ROS 2 bag: header (header.stamp, sensor time) or log (when
+    /// the bag recorded the message).
+    #[arg(long, value_name = "header|log", default_value = "header")]
+    bag_stamps: BagStamps,
 }
 
 impl InputArgs {
-    fn read(&self, path: &Path, format: Option<FormatArg>) -> Result<Trajectory, Failure> {
+    fn read(&self, path: &Path, format: Option<FormatArg>, topic: Option<&String>) -> Result<Trajectory, Failure> {
         let opts = ReadOptions {
             format: format.unwrap_or(self.format).format(),
             kitti_times: self.kitti_times.clone(),
             sort: self.sort,
+            topic: topic.cloned(),
+            bag_stamps: self.bag_stamps,
         };
         read_trajectory(path, &opts).map_err(bad_input)
     }
@@ -216,8 +230,8 @@ impl InputArgs {
         estimate: Option<&Path>,
     ) -> Result<(Option<Trajectory>, Option<Trajectory>), Failure> {
         std::thread::scope(|s| {
-            let est = s.spawn(|| estimate.map(|p| self.read(p, self.est_format)).transpose());
-            let reference = reference.map(|p| self.read(p, self.ref_format)).transpose();
+            let est = s.spawn(|| estimate.map(|p| self.read(p, self.est_format, self.est_topic.as_ref())).transpose());
+            let reference = reference.map(|p| self.read(p, self.ref_format, self.ref_topic.as_ref())).transpose();
             let est = est.join().unwrap_or_else(|_| Err(other(anyhow::anyhow!("the estimate reader panicked"))));
             Ok((reference?, est?))
         })
