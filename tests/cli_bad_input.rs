@@ -446,6 +446,16 @@ fn a_directory_given_as_a_file_is_rejected_naming_its_path() {
 }
 
 #[test]
+fn a_topic_given_for_a_text_file_is_rejected_naming_the_file() {
+    let s = Scratch::new("topic_for_text");
+    let good = s.file("good.txt", &text(&tum_lines()));
+    eval(&good, &good, &["--est-topic", "/odom"]).assert_bad_input(&[&format!(
+        "posegauge: error: {}: a topic (/odom) applies to ROS 2 bags only",
+        good.display()
+    )]);
+}
+
+#[test]
 fn a_kitti_reference_with_a_tum_estimate_is_rejected_as_mixed_stamps() {
     let s = Scratch::new("mixed_stamps");
     let kitti = s.file("kitti.txt", &text(&kitti_lines()));
@@ -559,6 +569,9 @@ fn help_exits_0_and_lists_every_option() {
         "--est-format",
         "--kitti-times",
         "--sort",
+        "--ref-topic",
+        "--est-topic",
+        "--bag-stamps",
         "--associate",
         "--max-dt",
         "--max-gap",

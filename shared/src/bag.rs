@@ -172,7 +172,7 @@ pub enum BagErrorKind {
         name: String,
     },
     /// A folder without any `*.mcap` file.
-    #[error("no .mcap file in this folder (expected a rosbag2 folder with MCAP storage)")]
+    #[error("is a directory with no .mcap file (expected a trajectory file, or a rosbag2 folder with MCAP storage)")]
     NoMcapFiles,
     /// No topic was given for a bag.
     #[error("is a ROS 2 bag: give --ref-topic/--est-topic; topics: {topics}")]
