@@ -19,7 +19,7 @@ use posegauge_publisher::replay::{Delivery, Pacing, ReplayError, ReplayOptions, 
 use posegauge_publisher::scenario::{ScenarioConfig, ScenarioName, generate};
 use posegauge_shared::Trajectory;
 use posegauge_shared::clock::MonotonicClock;
-use posegauge_shared::formats::{Format, ReadOptions, read_trajectory};
+use posegauge_shared::formats::{BagStamps, Format, ReadOptions, read_trajectory};
 use posegauge_shared::spline::SplineKind;
 use posegauge_shared::time::{ns_to_s, parse_seconds_ns};
 use posegauge_shared::wire::validate_topic;
@@ -208,16 +208,40 @@ struct InputArgs {
     /// Accept files whose stamps are not in order by sorting them first.
     #[arg(long)]
     sort: bool,
+    /// Topic to read when the reference is a ROS 2 bag (a rosbag2 folder or an .mcap file):
+    /// nav_msgs/Odometry, geometry_msgs/PoseStamped, PoseWithCovarianceStamped or
+    /// TransformStamped; for tf2_msgs/TFMessage `/tf:PARENT.CHILD`.
+    #[arg(long, value_name = "TOPIC")]
+    ref_topic: Option<String>,
+    /// Topic to read when the estimate is a ROS 2 bag (as --ref-topic).
+    #[arg(long, value_name = "TOPIC")]
+    est_topic: Option<String>,
+    /// Stamps of poses read from a ROS 2 bag: header (header.stamp, sensor time) or log (when
+    /// the bag recorded the message).
+    #[arg(long, value_name = "header|log", default_value = "header")]
+    bag_stamps: BagStamps,
 }
 
 impl InputArgs {
-    fn read(&self, path: &Path, format: Option<FormatArg>) -> Result<Trajectory, Failure> {
+    fn read(&self, path: &Path, format: Option<FormatArg>, topic: Option<&String>) -> Result<Trajectory, Failure> {
         let opts = ReadOptions {
             format: format.unwrap_or(self.format).format(),
             kitti_times: self.kitti_times.clone(),
             sort: self.sort,
+            topic: topic.cloned(),
+            bag_stamps: self.bag_stamps,
         };
         read_trajectory(path, &opts).map_err(bad_input)
+    }
+
+    /// Reads a reference with its format and topic options.
+    fn read_reference(&self, path: &Path) -> Result<Trajectory, Failure> {
+        self.read(path, self.ref_format, self.ref_topic.as_ref())
+    }
+
+    /// Reads an estimate with its format and topic options.
+    fn read_estimate(&self, path: &Path) -> Result<Trajectory, Failure> {
+        self.read(path, self.est_format, self.est_topic.as_ref())
     }
 
     /// Reads the two files on two threads (they are independent).
@@ -227,8 +251,8 @@ impl InputArgs {
         estimate: Option<&Path>,
     ) -> Result<(Option<Trajectory>, Option<Trajectory>), Failure> {
         std::thread::scope(|s| {
-            let est = s.spawn(|| estimate.map(|p| self.read(p, self.est_format)).transpose());
-            let reference = reference.map(|p| self.read(p, self.ref_format)).transpose();
+            let est = s.spawn(|| estimate.map(|p| self.read_estimate(p)).transpose());
+            let reference = reference.map(|p| self.read_reference(p)).transpose();
             let est = est.join().unwrap_or_else(|_| Err(other(anyhow::anyhow!("the estimate reader panicked"))));
             Ok((reference?, est?))
         })
@@ -608,7 +632,7 @@ fn run_eval(args: &EvalArgs) -> Result<ExitCode, Failure> {
         return Ok(ExitCode::SUCCESS);
     }
 
-    let reference = args.input.read(&args.reference, args.input.ref_format)?;
+    let reference = args.input.read_reference(&args.reference)?;
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(args.jobs.map_or(0, |n| n as usize))
         .build()
@@ -629,7 +653,7 @@ fn run_eval(args: &EvalArgs) -> Result<ExitCode, Failure> {
             .map(|path| {
                 let result = args
                     .input
-                    .read(path, args.input.est_format)
+                    .read_estimate(path)
                     .map_err(|f| f.error)
                     .and_then(|estimate| evaluate_one(&reference, &estimate, path));
                 progress.set_message(path.file_name().map_or_else(String::new, |n| n.to_string_lossy().into_owned()));
