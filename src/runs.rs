@@ -4,6 +4,7 @@
 //! (schema `posegauge.runs/1`).
 
 use posegauge_evaluator::report::Report;
+use posegauge_shared::formats::natural_cmp;
 use serde::Serialize;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -59,39 +60,6 @@ pub fn expand_estimates(estimates: &[PathBuf], reference: &Path) -> anyhow::Resu
 /// A rosbag2 folder is one estimate, not a folder of estimates.
 fn is_rosbag2_folder(path: &Path) -> bool {
     path.join("metadata.yaml").is_file()
-}
-
-/// Compares strings with runs of ASCII digits compared as numbers.
-fn natural_cmp(a: &str, b: &str) -> std::cmp::Ordering {
-    let (mut a, mut b) = (a.as_bytes(), b.as_bytes());
-    loop {
-        match (a.first(), b.first()) {
-            (None, None) => return std::cmp::Ordering::Equal,
-            (None, Some(_)) => return std::cmp::Ordering::Less,
-            (Some(_), None) => return std::cmp::Ordering::Greater,
-            (Some(x), Some(y)) if x.is_ascii_digit() && y.is_ascii_digit() => {
-                let da = a.iter().take_while(|c| c.is_ascii_digit()).count();
-                let db = b.iter().take_while(|c| c.is_ascii_digit()).count();
-                let (na, nb) = (trim_zeros(&a[..da]), trim_zeros(&b[..db]));
-                let order = na.len().cmp(&nb.len()).then_with(|| na.cmp(nb)).then_with(|| da.cmp(&db));
-                if order.is_ne() {
-                    return order;
-                }
-                (a, b) = (&a[da..], &b[db..]);
-            }
-            (Some(x), Some(y)) => {
-                if x != y {
-                    return x.cmp(y);
-                }
-                (a, b) = (&a[1..], &b[1..]);
-            }
-        }
-    }
-}
-
-fn trim_zeros(digits: &[u8]) -> &[u8] {
-    let zeros = digits.iter().take_while(|&&c| c == b'0').count();
-    &digits[zeros.min(digits.len().saturating_sub(1))..]
 }
 
 /// The default `run.sequence`: the reference's parent folder (a rosbag2 folder names itself).

@@ -38,7 +38,6 @@
 
 pub mod cdr;
 
-use std::cmp::Ordering;
 use std::collections::{BTreeMap, BTreeSet, HashMap};
 use std::fmt;
 use std::fs::File;
@@ -52,7 +51,7 @@ use nalgebra::Vector3;
 
 use self::cdr::{CdrError, PoseType, StampedPose};
 use crate::formats::{
-    Format, ReadError, ReadErrorKind, RowKind, TrajectoryBuilder, finish_stamps, unit_quaternion_pose,
+    Format, ReadError, ReadErrorKind, RowKind, TrajectoryBuilder, finish_stamps, natural_cmp, unit_quaternion_pose,
 };
 use crate::time::NANOS_PER_SEC;
 use crate::trajectory::Trajectory;
@@ -347,40 +346,6 @@ pub fn bag_files(path: &Path) -> Result<Vec<PathBuf>, ReadError> {
     }
     mcap.sort_by(|a, b| natural_cmp(&a.0, &b.0));
     Ok(mcap.into_iter().map(|(_, p)| p).collect())
-}
-
-/// Name order with digit runs compared as numbers: `b_2` < `b_10`.
-fn natural_cmp(a: &str, b: &str) -> Ordering {
-    let (mut a, mut b) = (a.as_bytes(), b.as_bytes());
-    loop {
-        match (a.first(), b.first()) {
-            (None, None) => return Ordering::Equal,
-            (None, Some(_)) => return Ordering::Less,
-            (Some(_), None) => return Ordering::Greater,
-            (Some(x), Some(y)) if x.is_ascii_digit() && y.is_ascii_digit() => {
-                let run = |s: &[u8]| s.iter().take_while(|c| c.is_ascii_digit()).count();
-                let (na, nb) = (run(a), run(b));
-                let (da, db) = (&a[..na], &b[..nb]);
-                let trim = |d: &[u8]| {
-                    let zeros = d.iter().take_while(|&&c| c == b'0').count();
-                    d.len() - zeros
-                };
-                // More significant digits is larger; then digit by digit; then fewer zeros first.
-                let order = trim(da).cmp(&trim(db)).then_with(|| da[na - trim(da)..].cmp(&db[nb - trim(db)..]));
-                let order = order.then_with(|| na.cmp(&nb));
-                if order != Ordering::Equal {
-                    return order;
-                }
-                (a, b) = (&a[na..], &b[nb..]);
-            }
-            (Some(x), Some(y)) => {
-                if x != y {
-                    return x.cmp(y);
-                }
-                (a, b) = (&a[1..], &b[1..]);
-            }
-        }
-    }
 }
 
 /// Every topic of the bag with its types.

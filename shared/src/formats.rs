@@ -915,6 +915,41 @@ fn sort_by_stamp(stamps: &mut Vec<i64>, poses: &mut Vec<Pose>, lines: &mut Vec<u
     true
 }
 
+/// File-name order with digit runs compared as numbers: `b_2` < `b_10` (the files of a bag
+/// folder, the trials in an estimate folder).
+pub fn natural_cmp(a: &str, b: &str) -> std::cmp::Ordering {
+    let (mut a, mut b) = (a.as_bytes(), b.as_bytes());
+    loop {
+        match (a.first(), b.first()) {
+            (None, None) => return std::cmp::Ordering::Equal,
+            (None, Some(_)) => return std::cmp::Ordering::Less,
+            (Some(_), None) => return std::cmp::Ordering::Greater,
+            (Some(x), Some(y)) if x.is_ascii_digit() && y.is_ascii_digit() => {
+                let run = |s: &[u8]| s.iter().take_while(|c| c.is_ascii_digit()).count();
+                let (na, nb) = (run(a), run(b));
+                let (da, db) = (&a[..na], &b[..nb]);
+                let trim = |d: &[u8]| {
+                    let zeros = d.iter().take_while(|&&c| c == b'0').count();
+                    d.len() - zeros
+                };
+                // More significant digits is larger; then digit by digit; then fewer zeros first.
+                let order = trim(da).cmp(&trim(db)).then_with(|| da[na - trim(da)..].cmp(&db[nb - trim(db)..]));
+                let order = order.then_with(|| na.cmp(&nb));
+                if order != std::cmp::Ordering::Equal {
+                    return order;
+                }
+                (a, b) = (&a[na..], &b[nb..]);
+            }
+            (Some(x), Some(y)) => {
+                if x != y {
+                    return x.cmp(y);
+                }
+                (a, b) = (&a[1..], &b[1..]);
+            }
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
