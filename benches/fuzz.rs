@@ -6,6 +6,11 @@
 //!   truncation, comments, byte-order marks, `\r\n`);
 //! * `files`: [`read_trajectory`] on such files written to a temporary folder, with random
 //!   [`ReadOptions`] (format forced or detected, `--sort`, a random KITTI times file);
+//! * `bags`: [`read_trajectory`] on ROS 2 MCAP bags written by the `mcap` crate (random chunk
+//!   compression and size, the five pose types and odd ones, valid CDR of either byte order with
+//!   interesting numbers and stamps, or random bytes), then mutated (bytes flipped, cut, inserted,
+//!   a region repeated), read with a random topic (present, missing, `/tf:PARENT.CHILD`) and stamp
+//!   source;
 //! * `validator`: [`StreamValidator::check`] on [`PoseSample`]s built from random `u64`/`f64` bit
 //!   patterns for every field, mixed with mutated valid samples (sessions of 1000 checks sharing
 //!   one validator, so that sequence and stamp state are exercised);
@@ -23,9 +28,10 @@
 //! `POSEGAUGE_FUZZ_REPRO=<target>:<seed> cargo bench --bench fuzz` (the input is printed and the
 //! panic is not caught).
 //!
-//! * `POSEGAUGE_FUZZ_CASES`: cases per target (default 1 000 000; `files` runs a fiftieth of it);
+//! * `POSEGAUGE_FUZZ_CASES`: cases per target (default 1 000 000; `files` and `bags` run a
+//!   fiftieth of it);
 //! * `POSEGAUGE_FUZZ_SEED`: master seed (default `0x9E3779B97F4A7C15`);
-//! * `POSEGAUGE_FUZZ_TARGETS`: comma-separated subset of `lines,files,validator,engine`.
+//! * `POSEGAUGE_FUZZ_TARGETS`: comma-separated subset of `lines,files,bags,validator,engine`.
 //!
 //! `cargo bench --bench fuzz` runs it optimized; `cargo test --bench fuzz` runs the same cases
 //! with debug assertions and overflow checks on (slower; integer overflow then panics instead of
@@ -38,13 +44,14 @@ use posegauge_evaluator::relative::{DeltaUnit, PairOptions};
 use posegauge_evaluator::robustness::{AngularFrame, RobustnessOptions, Thresholds};
 use posegauge_evaluator::stream::{StreamEngine, StreamKind};
 use posegauge_evaluator::validate::{MAX_POSITION_M, MAX_STAMP_NS, StreamValidator, Verdict};
-use posegauge_shared::Pose;
+use posegauge_shared::bag::BagStamps;
 use posegauge_shared::formats::{
     Format, ROTATION_TOLERANCE, ReadOptions, RecordReader, detect_format_from, read_trajectory,
 };
 use posegauge_shared::rng::SplitMix64;
 use posegauge_shared::spline::SplineKind;
 use posegauge_shared::wire::{POSE_MAGIC, PoseSample, WIRE_VERSION, flags};
+use posegauge_shared::{Pose, Trajectory};
 use std::cell::RefCell;
 use std::io::Cursor;
 use std::panic::{AssertUnwindSafe, catch_unwind};
@@ -399,30 +406,233 @@ fn target_files(seed: u64, log: bool, dir: &Path) -> (u64, Vec<Finding>) {
     if log {
         eprintln!("options {opts:?}, file {:?}", String::from_utf8_lossy(&text));
     }
-    let mut findings = Vec::new();
     let result = read_trajectory(&path, &opts);
     let _ = std::fs::remove_file(&path);
     let _ = std::fs::remove_file(&times);
-    if let Ok(t) = result {
-        if t.is_empty() {
-            findings.push("read_trajectory returned an empty trajectory".into());
+    (1, trajectory_findings(result.ok().as_ref(), opts.sort))
+}
+
+/// What a successful read must never return: no pose, a non-finite one, stamps out of order or
+/// counts that do not match.
+fn trajectory_findings(t: Option<&Trajectory>, sort: bool) -> Vec<Finding> {
+    let mut findings = Vec::new();
+    let Some(t) = t else { return findings };
+    if t.is_empty() {
+        findings.push("read_trajectory returned an empty trajectory".into());
+    }
+    if t.poses.iter().any(|p| !pose_is_finite(p)) {
+        findings.push("read_trajectory returned a non-finite pose".into());
+    }
+    if let Some(stamps) = &t.stamps_ns {
+        if stamps.len() != t.poses.len() {
+            findings.push(format!("{} stamps for {} poses", stamps.len(), t.poses.len()));
         }
-        if t.poses.iter().any(|p| !pose_is_finite(p)) {
-            findings.push("read_trajectory returned a non-finite pose".into());
-        }
-        if let Some(stamps) = &t.stamps_ns {
-            if stamps.len() != t.poses.len() {
-                findings.push(format!("{} stamps for {} poses", stamps.len(), t.poses.len()));
-            }
-            if stamps.windows(2).any(|w| w[1] < w[0]) {
-                findings.push(format!("stamps out of order after a successful read (sort {})", opts.sort));
-            }
-        }
-        if t.lines.len() != t.poses.len() {
-            findings.push(format!("{} line numbers for {} poses", t.lines.len(), t.poses.len()));
+        if stamps.windows(2).any(|w| w[1] < w[0]) {
+            findings.push(format!("stamps out of order after a successful read (sort {sort})"));
         }
     }
-    (1, findings)
+    if t.lines.len() != t.poses.len() {
+        findings.push(format!("{} line numbers for {} poses", t.lines.len(), t.poses.len()));
+    }
+    findings
+}
+
+/// CDR (ROS 2's encoding) of one message, aligned from the end of the 4-byte header.
+struct Cdr {
+    out: Vec<u8>,
+    little: bool,
+}
+
+impl Cdr {
+    fn new(little: bool) -> Self {
+        Self { out: vec![0, u8::from(little), 0, 0], little }
+    }
+    fn align(&mut self, n: usize) {
+        while (self.out.len() - 4) % n != 0 {
+            self.out.push(0);
+        }
+    }
+    fn u32(&mut self, v: u32) {
+        self.align(4);
+        self.out.extend_from_slice(&if self.little { v.to_le_bytes() } else { v.to_be_bytes() });
+    }
+    fn f64(&mut self, v: f64) {
+        self.align(8);
+        self.out.extend_from_slice(&if self.little { v.to_le_bytes() } else { v.to_be_bytes() });
+    }
+    fn string(&mut self, s: &str) {
+        self.u32(s.len() as u32 + 1);
+        self.out.extend_from_slice(s.as_bytes());
+        self.out.push(0);
+    }
+    fn header(&mut self, r: &mut Rng, stamp_ns: i64, odd: f64) {
+        let (sec, nanosec) = if r.chance(odd) {
+            (r.next() as u32, r.next() as u32)
+        } else {
+            (stamp_ns.div_euclid(1_000_000_000) as u32, stamp_ns.rem_euclid(1_000_000_000) as u32)
+        };
+        self.u32(sec);
+        self.u32(nanosec);
+        let frame = FRAMES[r.index(FRAMES.len())];
+        self.string(frame);
+    }
+    fn pose(&mut self, r: &mut Rng, odd: f64) {
+        for _ in 0..3 {
+            self.f64(if r.chance(odd) { interesting_f64(r) } else { r.unit() * 100.0 });
+        }
+        // Undamaged messages get a unit quaternion; the others any of `quaternion`'s norms.
+        let q = quaternion(r);
+        let n = if odd > 0.0 { 1.0 } else { q.iter().map(|c| c * c).sum::<f64>().sqrt().max(1e-300) };
+        for v in q.map(|c| c / n) {
+            self.f64(v);
+        }
+    }
+}
+
+/// Frame names of the bags (with a `.` and a `/`, which `/tf:PARENT.CHILD` must cope with).
+const FRAMES: [&str; 5] = ["map", "odom", "base_link", "a.b", "cam/optical"];
+
+/// Message types of the bags: the five posegauge reads and one it refuses.
+const BAG_TYPES: [&str; 6] = [
+    "geometry_msgs/msg/PoseStamped",
+    "geometry_msgs/msg/PoseWithCovarianceStamped",
+    "nav_msgs/msg/Odometry",
+    "geometry_msgs/msg/TransformStamped",
+    "tf2_msgs/msg/TFMessage",
+    "std_msgs/msg/String",
+];
+
+/// One message of type `BAG_TYPES[type_index]`; `odd` is the chance of each kind of damage.
+fn bag_message(r: &mut Rng, type_index: usize, stamp_ns: i64, odd: f64) -> Vec<u8> {
+    if r.chance(odd / 2.0) {
+        let n = r.index(200);
+        return (0..n).map(|_| r.next() as u8).collect();
+    }
+    let mut c = Cdr::new(r.chance(0.8));
+    match type_index {
+        0 => {
+            c.header(r, stamp_ns, odd);
+            c.pose(r, odd);
+        }
+        1 | 2 => {
+            c.header(r, stamp_ns, odd);
+            if type_index == 2 {
+                c.string(FRAMES[r.index(FRAMES.len())]);
+            }
+            c.pose(r, odd);
+            for _ in 0..36 {
+                c.f64(0.0);
+            }
+            if type_index == 2 {
+                for _ in 0..42 {
+                    c.f64(r.unit());
+                }
+            }
+        }
+        3 | 4 => {
+            let n = if type_index == 3 { 1 } else { r.index(4) };
+            if type_index == 4 {
+                c.u32(n as u32);
+            }
+            for _ in 0..n {
+                c.header(r, stamp_ns, odd);
+                c.string(FRAMES[r.index(FRAMES.len())]);
+                c.pose(r, odd);
+            }
+        }
+        _ => c.string("hello"),
+    }
+    if r.chance(odd) {
+        let cut = r.index(c.out.len() + 1);
+        c.out.truncate(cut);
+    }
+    c.out
+}
+
+/// A bag; half of them have no damaged message (`odd` = 0), so that reads also succeed.
+fn bag_bytes(r: &mut Rng) -> Result<(Vec<u8>, Vec<String>), mcap::McapError> {
+    let odd = if r.chance(0.5) { 0.0 } else { 0.05 };
+    let compression = *r.pick(&[None, Some(mcap::Compression::Zstd), Some(mcap::Compression::Lz4)]);
+    let chunk = *r.pick(&[64u64, 1024, 1 << 20]);
+    let options = mcap::WriteOptions::new().compression(compression).chunk_size(Some(chunk)).profile("ros2");
+    let mut writer = options.create(Cursor::new(Vec::new()))?;
+    let mut channels = Vec::new();
+    let mut topics = Vec::new();
+    for (k, ty) in BAG_TYPES.iter().enumerate() {
+        if r.chance(0.6) {
+            let schema = writer.add_schema(ty, "ros2msg", b"")?;
+            let encoding = if r.chance(1.0 - odd) { "cdr" } else { "json" };
+            let topic = if k == 4 { "/tf".to_string() } else { format!("/t{k}") };
+            channels.push((k, writer.add_channel(schema, &topic, encoding, &std::collections::BTreeMap::new())?));
+            topics.push(if k == 4 { format!("/tf:{}.{}", r.pick(&FRAMES), r.pick(&FRAMES)) } else { topic });
+        }
+    }
+    let mut stamp_ns: i64 = r.index(2_000_000_000_000) as i64;
+    for sequence in 0..r.index(60) as u32 {
+        if channels.is_empty() {
+            break;
+        }
+        let (k, channel_id) = channels[r.index(channels.len())];
+        stamp_ns = if r.chance(odd) { stamp_ns - r.index(1_000_000_000) as i64 } else { stamp_ns + 10_000_000 };
+        let log_time = if r.chance(odd) { r.next() } else { stamp_ns.max(0) as u64 };
+        let header = mcap::records::MessageHeader { channel_id, sequence, log_time, publish_time: log_time };
+        writer.write_to_known_channel(&header, &bag_message(r, k, stamp_ns, odd))?;
+    }
+    writer.finish()?;
+    Ok((writer.into_inner().into_inner(), topics))
+}
+
+fn target_bags(seed: u64, log: bool, dir: &Path) -> (u64, Vec<Finding>) {
+    let mut r = Rng::new(seed);
+    let Ok((mut bytes, topics)) = bag_bytes(&mut r) else { return (0, vec!["the mcap writer failed".into()]) };
+    match r.below(10) {
+        0..=4 => {}
+        5 | 6 => {
+            for _ in 0..1 + r.index(8) {
+                if !bytes.is_empty() {
+                    let i = r.index(bytes.len());
+                    bytes[i] ^= 1 << r.below(8);
+                }
+            }
+        }
+        7 => {
+            let cut = r.index(bytes.len() + 1);
+            bytes.truncate(cut);
+        }
+        8 => {
+            let at = r.index(bytes.len() + 1);
+            let insert: Vec<u8> = (0..1 + r.index(16)).map(|_| r.next() as u8).collect();
+            bytes.splice(at..at, insert);
+        }
+        _ => {
+            let a = r.index(bytes.len() + 1);
+            let b = (a + r.index(64)).min(bytes.len());
+            let region = bytes[a..b].to_vec();
+            bytes.splice(b..b, region);
+        }
+    }
+    let path = dir.join(format!("case-{seed:016x}.mcap"));
+    std::fs::write(&path, &bytes).expect("write a fuzz bag");
+    let topic = if !topics.is_empty() && r.chance(0.7) {
+        r.pick(&topics).clone()
+    } else {
+        r.pick(&["/t0", "/t5", "/missing", "/tf:map.base_link", "/tf:odom.a.b", "/tf", "/tf:"]).to_string()
+    };
+    let opts = ReadOptions {
+        topic: Some(topic),
+        bag_stamps: if r.chance(0.5) { BagStamps::Header } else { BagStamps::Log },
+        sort: r.chance(0.3),
+        ..ReadOptions::default()
+    };
+    if log {
+        eprintln!("options {opts:?}, {} bytes", bytes.len());
+    }
+    let result = read_trajectory(&path, &opts);
+    let _ = std::fs::remove_file(&path);
+    if result.is_ok() {
+        BAGS_READ.fetch_add(1, Ordering::Relaxed);
+    }
+    (1, trajectory_findings(result.ok().as_ref(), opts.sort))
 }
 
 /// A sample for the validator: random bits, a valid header over random bits, or a mutated valid
@@ -805,6 +1015,7 @@ fn run_case(target: &str, seed: u64, log: bool, dir: &Path) -> (u64, Vec<Finding
     match target {
         "lines" => target_lines(seed, log),
         "files" => target_files(seed, log, dir),
+        "bags" => target_bags(seed, log, dir),
         "validator" => target_validator(seed, log),
         "engine" => target_engine(seed, log),
         _ => panic!("unknown target {target}"),
@@ -892,12 +1103,14 @@ fn worker(target: String, generation: u64, sessions: u64, cases: u64, p: Arc<Pro
 static MASTER: AtomicU64 = AtomicU64::new(0);
 /// Engine sessions whose options `StreamEngine::new` refused.
 static REFUSED: AtomicU64 = AtomicU64::new(0);
+/// Bag cases whose read returned a trajectory (the rest were refused with an error).
+static BAGS_READ: AtomicU64 = AtomicU64::new(0);
 
 /// Runs every case of `target`; returns its tally and how many workers had to be abandoned.
 fn run_target(target: &str, cases: u64, budget_ms: u64, dir: &Path, hangs_so_far: usize) -> (Tally, usize) {
     // Sessions of the stateful targets hold many executions each.
     let sessions = match target {
-        "files" => (cases / 50).max(1),
+        "files" | "bags" => (cases / 50).max(1),
         "validator" => cases.div_ceil(1000),
         "engine" => cases.div_ceil(10_000),
         _ => cases,
@@ -976,7 +1189,8 @@ fn main() {
     let master = env_u64("POSEGAUGE_FUZZ_SEED", 0x9E37_79B9_7F4A_7C15);
     MASTER.store(master, Ordering::SeqCst);
     let budget_ms = env_u64("POSEGAUGE_FUZZ_CASE_BUDGET_S", 20) * 1000;
-    let targets = std::env::var("POSEGAUGE_FUZZ_TARGETS").unwrap_or_else(|_| "lines,files,validator,engine".into());
+    let targets =
+        std::env::var("POSEGAUGE_FUZZ_TARGETS").unwrap_or_else(|_| "lines,files,bags,validator,engine".into());
     std::panic::set_hook(Box::new(|info| {
         let message = info.to_string();
         LAST_PANIC.with(|l| *l.borrow_mut() = Some(message));
@@ -993,6 +1207,9 @@ fn main() {
         let start = Instant::now();
         let (tally, abandoned) = run_target(target, cases, budget_ms, &dir, hangs);
         hangs += abandoned;
+        if target == "bags" {
+            println!("  (bags: {} of the reads returned a trajectory)", BAGS_READ.load(Ordering::Relaxed));
+        }
         if target == "engine" {
             println!(
                 "  (engine: {} of the sessions had options StreamEngine::new refused)",
