@@ -4,7 +4,8 @@
 //! Data path: two [`posegauge_shared::Trajectory`] → [`associate`] (matched pairs) →
 //! [`align`] (Umeyama from sufficient statistics) → [`relative`] (APE/RPE errors) and
 //! [`drift`] → [`stats`]; in parallel, each trajectory → [`robustness`] (knots → spline window →
-//! accumulator). [`eval::evaluate`] runs the whole batch into a [`report::Report`];
+//! accumulator). [`eval::evaluate`] runs the whole batch into a [`report::Report`] ([`eval::evaluate_with_series`]
+//! also keeps the per-sample values for the figures, [`series`]);
 //! [`stream::StreamEngine`] computes the same metrics one sample at a time in bounded memory
 //! (the live evaluator), into the same report with its `stream` section; [`live`] runs it on
 //! iceoryx2 subscribers and [`timing`] records where every microsecond goes (the `timing` section).
@@ -17,6 +18,7 @@ pub mod live;
 pub mod relative;
 pub mod report;
 pub mod robustness;
+pub mod series;
 pub mod stats;
 pub mod stream;
 pub mod timing;
