@@ -3,6 +3,7 @@
 //! Exit status: 0 success; 2 bad usage or bad input (with the message); 1 any other failure.
 
 mod bench;
+mod plot;
 
 use anyhow::Context as _;
 use clap::{Args, Parser, Subcommand, ValueEnum};
@@ -46,6 +47,8 @@ enum Command {
     Listen(ListenArgs),
     /// Run a live evaluation of a built-in scenario: an evaluator and a publisher process.
     Demo(DemoArgs),
+    /// Draw figures (PNG, SVG): trajectories, APE/RPE, velocity errors, motion, robustness curves, latency.
+    Plot(PlotArgs),
     /// Measure the pipeline's latency against bare iceoryx2, side by side, and its throughput.
     Bench(BenchArgs),
     /// One side of `posegauge bench`'s bare iceoryx2 measurement (started by `bench`).
@@ -480,6 +483,64 @@ struct ListenArgs {
     simulate_load_us: u32,
     #[command(flatten)]
     timing: TimingArgs,
+    /// After the stream ends, write the robustness curve of the final report and the latency
+    /// figure to DIR (the .hgrm files go to DIR/hgrm/ unless --hgrm names a folder).
+    #[arg(long, value_name = "DIR")]
+    plot: Option<PathBuf>,
+    /// Image format of --plot.
+    #[arg(long, value_enum, default_value = "png", requires = "plot")]
+    plot_format: PlotFormatArg,
+}
+
+/// Image formats of the figures.
+#[derive(ValueEnum, Clone, Copy, Debug)]
+enum PlotFormatArg {
+    Png,
+    Svg,
+    Both,
+}
+
+impl PlotFormatArg {
+    fn formats(self) -> Vec<plot::ImageFormat> {
+        match self {
+            PlotFormatArg::Png => vec![plot::ImageFormat::Png],
+            PlotFormatArg::Svg => vec![plot::ImageFormat::Svg],
+            PlotFormatArg::Both => vec![plot::ImageFormat::Png, plot::ImageFormat::Svg],
+        }
+    }
+}
+
+#[derive(Args, Debug)]
+#[command(
+    group(clap::ArgGroup::new("plot_source").required(true).multiple(true).args(["estimate", "hgrm", "reports"])),
+    after_help = "Figures: with --ref/--est, per estimate LABEL_trajectory_top (LABEL_trajectory_side when the reference climbs at least 2 m and 10 % of its width), LABEL_ape, LABEL_rpe, LABEL_velocity_error, LABEL_motion, and for all estimates robustness and (two or more) motion_band; with --hgrm, latency; with REPORT.json files, robustness. LABEL is the estimate's file stem.\n\nExit status: 0 success, 2 bad usage or bad input, 1 other failure."
+)]
+struct PlotArgs {
+    /// Folder for the figures (created when missing).
+    #[arg(long, value_name = "DIR")]
+    out: PathBuf,
+    /// Image format.
+    #[arg(long, value_enum, default_value = "png")]
+    plot_format: PlotFormatArg,
+    /// Reference (ground-truth) trajectory file.
+    #[arg(long = "ref", value_name = "REF", requires = "estimate")]
+    reference: Option<PathBuf>,
+    /// Estimated trajectory file, evaluated against --ref as `eval` does; repeat it for several
+    /// runs of one sequence (combined robustness curves and motion band).
+    #[arg(long = "est", value_name = "EST", requires = "reference")]
+    estimate: Vec<PathBuf>,
+    #[command(flatten)]
+    input: InputArgs,
+    #[command(flatten)]
+    metrics: MetricArgs,
+    /// An HdrHistogram percentile distribution (`--hgrm` output of listen or publish), or a
+    /// folder of `.hgrm` files; repeatable. All series go into one latency figure.
+    #[arg(long, value_name = "FILE|DIR")]
+    hgrm: Vec<PathBuf>,
+    /// JSON reports (`eval --json`, `listen --json`): their robustness curves in one figure,
+    /// labelled by file stem.
+    #[arg(value_name = "REPORT.json")]
+    reports: Vec<PathBuf>,
 }
 
 #[derive(Args, Debug)]
@@ -590,6 +651,9 @@ fn run_listen(args: &ListenArgs) -> Result<ExitCode, Failure> {
     opts.json = args.json.clone();
     opts.hgrm = args.timing.hgrm.clone();
     opts.hlog = args.timing.hlog.clone();
+    if let (Some(dir), None) = (&args.plot, &opts.hgrm) {
+        opts.hgrm = Some(dir.join("hgrm"));
+    }
     let outcome = listen(&opts).map_err(|e| match e {
         ListenError::Config(_) => bad_input(e),
         other_error => other(other_error),
@@ -598,11 +662,127 @@ fn run_listen(args: &ListenArgs) -> Result<ExitCode, Failure> {
     if !json_to_stdout {
         print!("{}", outcome.report.summary());
     }
+    if let (Some(dir), Some(hgrm)) = (&args.plot, &opts.hgrm) {
+        let formats = args.plot_format.formats();
+        let mut written = Vec::new();
+        if outcome.report.robustness.is_some() {
+            let report = serde_json::to_value(&outcome.report).map_err(other)?;
+            written.extend(plot::curve_figures(dir, &[(args.topic.clone(), report)], &formats).map_err(plot_failure)?);
+        } else {
+            eprintln!("posegauge: no robustness curve to plot: the stream gave the reference no valid velocity");
+        }
+        written.extend(plot::latency_figures(dir, &hgrm_files(hgrm)?, &formats).map_err(plot_failure)?);
+        if !json_to_stdout {
+            for path in &written {
+                println!("wrote {}", path.display());
+            }
+        }
+    }
     Ok(match outcome.transport.end_reason {
         EndReason::EndOfStream => ExitCode::SUCCESS,
         EndReason::PublisherDied | EndReason::IdleTimeout => ExitCode::from(3),
         EndReason::Interrupted => ExitCode::from(130),
     })
+}
+
+/// A figure that could not be drawn: exit 2 when its input was bad, 1 otherwise.
+fn plot_failure(error: anyhow::Error) -> Failure {
+    let status = if error.is::<plot::PlotInputError>() { 2 } else { 1 };
+    Failure { status, error }
+}
+
+/// `.hgrm` files of a file or folder argument (a folder's, sorted by name).
+fn hgrm_files(path: &Path) -> Result<Vec<PathBuf>, Failure> {
+    if !path.is_dir() {
+        return Ok(vec![path.to_path_buf()]);
+    }
+    let entries = std::fs::read_dir(path)
+        .with_context(|| format!("listing the hgrm folder {}", path.display()))
+        .map_err(bad_input)?;
+    let mut files: Vec<PathBuf> = entries
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|x| x == "hgrm") && p.is_file())
+        .collect();
+    files.sort();
+    if files.is_empty() {
+        return Err(bad_input(anyhow::anyhow!("no .hgrm file in {}", path.display())));
+    }
+    Ok(files)
+}
+
+/// File stems as labels; stems that repeat get their folder's name in front (`seq/stem`).
+fn plot_labels(paths: &[PathBuf]) -> Vec<String> {
+    let stem =
+        |p: &PathBuf| p.file_stem().map_or_else(|| p.display().to_string(), |s| s.to_string_lossy().into_owned());
+    let stems: Vec<String> = paths.iter().map(stem).collect();
+    paths
+        .iter()
+        .zip(&stems)
+        .map(|(p, s)| {
+            let parent = p.parent().and_then(|d| d.file_name()).map(|d| d.to_string_lossy().into_owned());
+            match parent {
+                Some(d) if stems.iter().filter(|t| *t == s).count() > 1 => format!("{d}/{s}"),
+                _ => s.clone(),
+            }
+        })
+        .collect()
+}
+
+fn run_plot(args: &PlotArgs) -> Result<(), Failure> {
+    let formats = args.plot_format.formats();
+    let mut written = Vec::new();
+    let mut run_reports = Vec::new();
+    if let (Some(reference_path), false) = (&args.reference, args.estimate.is_empty()) {
+        let reference = args.input.read(reference_path, args.input.ref_format)?;
+        let opts = args.metrics.options();
+        let labels = plot_labels(&args.estimate);
+        let mut evaluated = Vec::new();
+        for est_path in &args.estimate {
+            let est = args.input.read(est_path, args.input.est_format)?;
+            let (report, series) = posegauge_evaluator::eval::evaluate_with_series(&reference, &est, &opts)
+                .with_context(|| format!("evaluating {} against {}", est_path.display(), reference_path.display()))
+                .map_err(bad_input)?;
+            evaluated.push((report, series));
+        }
+        let runs: Vec<plot::RunData<'_>> = labels
+            .iter()
+            .zip(&evaluated)
+            .map(|(label, (report, series))| plot::RunData { label, report, series })
+            .collect();
+        written.extend(plot::run_figures(&args.out, &runs, &formats).map_err(plot_failure)?);
+        if !args.reports.is_empty() {
+            for (label, (report, _)) in labels.iter().zip(&evaluated) {
+                run_reports.push((label.clone(), serde_json::to_value(report).map_err(other)?));
+            }
+        }
+    }
+    if !args.hgrm.is_empty() {
+        let mut files = Vec::new();
+        for path in &args.hgrm {
+            files.extend(hgrm_files(path)?);
+        }
+        written.extend(plot::latency_figures(&args.out, &files, &formats).map_err(plot_failure)?);
+    }
+    if !args.reports.is_empty() {
+        // With --est as well, one robustness figure holds the evaluated runs and the reports.
+        for (label, path) in plot_labels(&args.reports).into_iter().zip(&args.reports) {
+            let text = std::fs::read_to_string(path)
+                .with_context(|| format!("reading the report {}", path.display()))
+                .map_err(bad_input)?;
+            let value: serde_json::Value = serde_json::from_str(&text)
+                .with_context(|| format!("{} is not a JSON report", path.display()))
+                .map_err(bad_input)?;
+            run_reports.push((label, value));
+        }
+        written.extend(plot::curve_figures(&args.out, &run_reports, &formats).map_err(plot_failure)?);
+    }
+    let mut seen = std::collections::HashSet::new();
+    written.retain(|p| seen.insert(p.clone()));
+    let mut out = std::io::stdout().lock();
+    for path in &written {
+        writeln!(out, "wrote {}", path.display()).map_err(other)?;
+    }
+    Ok(())
 }
 
 fn run_demo(args: &DemoArgs) -> Result<ExitCode, Failure> {
@@ -653,6 +833,7 @@ fn main() -> ExitCode {
         Command::Publish(args) => run_publish(args).map(|()| ExitCode::SUCCESS),
         Command::Listen(args) => run_listen(args),
         Command::Demo(args) => run_demo(args),
+        Command::Plot(args) => run_plot(args).map(|()| ExitCode::SUCCESS),
         Command::Bench(args) => bench::run(&bench::BenchOptions {
             samples: args.samples,
             rate_hz: args.rate,

@@ -1,0 +1,173 @@
+//! The robustness curves (the seed's Figures 11–13): the F-score of the linear (`R_p`) and angular
+//! (`R_r`) velocity errors against `x = exp(−κτ)`, several runs in one figure, each run's area
+//! under the curve in the legend.
+
+use super::style::{self, FONT};
+use super::{DrawResult, Figure};
+use anyhow::Context as _;
+use plotters::coord::Shift;
+use plotters::prelude::*;
+use plotters::style::text_anchor::{HPos, Pos, VPos};
+use posegauge_evaluator::report::Report;
+
+/// One run's curve.
+pub(crate) struct CurveRun {
+    label: String,
+    kappa: f64,
+    x: Vec<f64>,
+    f_p: Vec<f64>,
+    f_r: Vec<f64>,
+    r_p: f64,
+    r_r: f64,
+}
+
+impl CurveRun {
+    /// From a report; `None` when it has no robustness section (no stamps).
+    pub(crate) fn of_report(label: &str, report: &Report) -> Option<Self> {
+        let r = report.robustness.as_ref()?;
+        Some(Self {
+            label: label.to_string(),
+            kappa: r.kappa,
+            x: r.curve.x.clone(),
+            f_p: r.curve.f_p.clone(),
+            f_r: r.curve.f_r.clone(),
+            r_p: r.r_p,
+            r_r: r.r_r,
+        })
+    }
+
+    /// From a JSON report (`posegauge.report/1`): `robustness.{kappa, r_p, r_r, curve.{x, f_p, f_r}}`.
+    pub(crate) fn of_json(label: &str, v: &serde_json::Value) -> anyhow::Result<Self> {
+        let r = &v["robustness"];
+        anyhow::ensure!(
+            r.is_object(),
+            "{label}: the report has no robustness section (the files had no stamps, or this is not a posegauge report)"
+        );
+        let number = |key: &str| {
+            r[key]
+                .as_f64()
+                .filter(|x| x.is_finite())
+                .with_context(|| format!("{label}: robustness.{key} is not a number"))
+        };
+        let array = |key: &str| -> anyhow::Result<Vec<f64>> {
+            let a =
+                r["curve"][key].as_array().with_context(|| format!("{label}: robustness.curve.{key} is missing"))?;
+            a.iter()
+                .map(|x| x.as_f64().filter(|x| x.is_finite()))
+                .collect::<Option<Vec<f64>>>()
+                .with_context(|| format!("{label}: robustness.curve.{key} holds something other than numbers"))
+        };
+        let (x, f_p, f_r) = (array("x")?, array("f_p")?, array("f_r")?);
+        anyhow::ensure!(
+            !x.is_empty() && x.len() == f_p.len() && x.len() == f_r.len(),
+            "{label}: robustness.curve.x, f_p and f_r differ in length or are empty"
+        );
+        Ok(Self {
+            label: label.to_string(),
+            kappa: number("kappa")?,
+            x,
+            f_p,
+            f_r,
+            r_p: number("r_p")?,
+            r_r: number("r_r")?,
+        })
+    }
+}
+
+/// All runs' curves: two panels (`R_p`, `R_r`) and one legend beside them.
+pub(crate) struct RobustnessFigure {
+    pub(crate) runs: Vec<CurveRun>,
+}
+
+const LEGEND_WIDTH: u32 = 330;
+
+impl Figure for RobustnessFigure {
+    fn size(&self) -> (u32, u32) {
+        // Each legend entry takes two lines; the figure grows when there are many runs.
+        let legend = 80 + 46 * self.runs.len() as u32;
+        (1500, legend.max(640))
+    }
+
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>, vector: bool) -> DrawResult<DB> {
+        let area = root.titled(
+            "Robustness: F-score of the spline velocity errors against exp(−κτ); area under the curve (AUC) in the legend",
+            (FONT, 21).into_font().style(FontStyle::Bold).color(&BLACK),
+        )?;
+        let (w, _) = area.dim_in_pixel();
+        let (panels, legend) = area.split_horizontally(w - LEGEND_WIDTH);
+        let (_, panel_h) = panels.dim_in_pixel();
+        // Square-ish panels at the top; a tall figure (many runs) leaves room below them.
+        let panels = panels.split_vertically(panel_h.min(600)).0;
+        let cells = panels.split_evenly((1, 2));
+        let kappa = self.runs[0].kappa;
+        let same_kappa = self.runs.iter().all(|r| r.kappa == kappa);
+        let sides = [
+            ("R_p: linear velocity", "m/s", (|r: &CurveRun| &r.f_p) as fn(&CurveRun) -> &Vec<f64>),
+            ("R_r: angular velocity", "rad/s", |r: &CurveRun| &r.f_r),
+        ];
+        for (cell, (name, unit, f)) in cells.iter().zip(sides) {
+            let x_desc = if same_kappa {
+                format!(
+                    "exp(−{}·τ), τ the error threshold in {unit} (top)",
+                    style::sig(kappa).trim_end_matches('0').trim_end_matches('.')
+                )
+            } else {
+                format!("exp(−κ·τ), τ the error threshold in {unit}")
+            };
+            let mut chart = ChartBuilder::on(cell)
+                .caption(name, style::label_font())
+                .margin(12)
+                .margin_right(24)
+                .x_label_area_size(52)
+                .y_label_area_size(64)
+                .build_cartesian_2d(0.0..1.0, 0.0..1.1)?;
+            chart
+                .configure_mesh()
+                .x_desc(x_desc)
+                .y_desc("F-score")
+                .x_labels(6)
+                .y_labels(6)
+                .x_label_formatter(&|v| style::tick(*v, 1.0))
+                .y_label_formatter(&|v| if *v <= 1.0 + 1e-9 { style::tick(*v, 1.0) } else { String::new() })
+                .label_style(style::tick_font())
+                .axis_desc_style(style::label_font())
+                .light_line_style(RGBColor(240, 240, 240))
+                .bold_line_style(RGBColor(215, 215, 215))
+                .draw()?;
+            if same_kappa {
+                // τ along the top: where common thresholds fall on the exp(−κτ) axis.
+                for tau in [0.01, 0.02, 0.05, 0.1, 0.2, 0.3] {
+                    let x = (-kappa * tau).exp();
+                    if !(0.03..=0.97).contains(&x) {
+                        continue;
+                    }
+                    style::polyline(chart.plotting_area(), &[(x, 0.0), (x, 1.0)], RGBColor(200, 200, 200), 1, vector)?;
+                    chart.draw_series(std::iter::once(Text::new(
+                        format!("τ {}", style::tick(tau, 1.0)),
+                        (x, 1.07),
+                        style::tick_font().pos(Pos::new(HPos::Center, VPos::Center)),
+                    )))?;
+                }
+            }
+            for (k, run) in self.runs.iter().enumerate() {
+                let points: Vec<(f64, f64)> = run.x.iter().copied().zip(f(run).iter().copied()).collect();
+                style::polyline(chart.plotting_area(), &points, style::run_color(k), 3, vector)?;
+            }
+        }
+        draw_legend(&legend, &self.runs)
+    }
+}
+
+fn draw_legend<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, runs: &[CurveRun]) -> DrawResult<DB> {
+    let bold = (FONT, 17).into_font().style(FontStyle::Bold).color(&BLACK);
+    area.draw(&Text::new("run: AUC", (10, 30), bold))?;
+    for (k, run) in runs.iter().enumerate() {
+        let y = 70 + 46 * k as i32;
+        let color = style::run_color(k);
+        area.draw(&PathElement::new(vec![(10, y + 9), (40, y + 9)], color.stroke_width(4)))?;
+        area.draw(&Text::new(run.label.clone(), (48, y), style::tick_font()))?;
+        let auc = format!("R_p {}   R_r {}", style::sig(run.r_p), style::sig(run.r_r));
+        area.draw(&Text::new(auc, (48, y + 20), style::tick_font()))?;
+    }
+    Ok(())
+}
