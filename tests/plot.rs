@@ -1,0 +1,469 @@
+//! `posegauge plot` and `listen --plot` on real data: every figure kind is written, decodes as an
+//! image of the expected size (PNG) or parses as SVG, and holds real content: many colours and
+//! inked pixels in the plot, the APE colours on the trajectory, long polylines, the axis units.
+
+mod common;
+
+use common::{Scratch, posegauge, shared_data, unique_topic, wait_or_kill};
+use std::collections::HashSet;
+use std::path::{Path, PathBuf};
+use std::process::{Output, Stdio};
+use std::time::Duration;
+
+const HANG_GUARD: Duration = Duration::from_secs(300);
+
+fn run(args: &[&std::ffi::OsStr]) -> Output {
+    posegauge().args(args).output().expect("posegauge")
+}
+
+/// Runs `posegauge plot ARGS` and asserts it succeeded; returns the files it says it wrote.
+fn plot(args: &[&std::ffi::OsStr]) -> Vec<PathBuf> {
+    let mut all: Vec<&std::ffi::OsStr> = vec!["plot".as_ref()];
+    all.extend_from_slice(args);
+    let out = run(&all);
+    assert!(out.status.success(), "plot failed: {}", String::from_utf8_lossy(&out.stderr));
+    String::from_utf8_lossy(&out.stdout).lines().filter_map(|l| l.strip_prefix("wrote ")).map(PathBuf::from).collect()
+}
+
+fn os<'a>(v: &'a [&'a str]) -> Vec<&'a std::ffi::OsStr> {
+    v.iter().map(|s| s.as_ref()).collect()
+}
+
+/// A decoded PNG: size and RGB pixels.
+struct Png {
+    width: u32,
+    height: u32,
+    rgb: Vec<[u8; 3]>,
+}
+
+fn decode_png(path: &Path) -> Png {
+    let file = std::fs::File::open(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let decoder = png::Decoder::new(std::io::BufReader::new(file));
+    let mut reader = decoder.read_info().unwrap_or_else(|e| panic!("{}: not a PNG: {e}", path.display()));
+    let mut buf = vec![0; reader.output_buffer_size()];
+    let info = reader.next_frame(&mut buf).unwrap_or_else(|e| panic!("{}: bad PNG data: {e}", path.display()));
+    let channels = info.color_type.samples();
+    assert!(channels >= 3, "{}: {:?} is not RGB", path.display(), info.color_type);
+    let rgb = buf[..info.buffer_size()].chunks(channels).map(|c| [c[0], c[1], c[2]]).collect();
+    Png { width: info.width, height: info.height, rgb }
+}
+
+impl Png {
+    fn pixel(&self, x: u32, y: u32) -> [u8; 3] {
+        self.rgb[(y * self.width + x) as usize]
+    }
+
+    fn distinct_colours(&self) -> usize {
+        self.rgb.iter().collect::<HashSet<_>>().len()
+    }
+
+    /// Distinct strongly coloured pixels (not grey, not white): data, not axes and text.
+    fn saturated_colours(&self) -> usize {
+        self.rgb
+            .iter()
+            .filter(|c| c.iter().max().unwrap_or(&0) - c.iter().min().unwrap_or(&0) > 60)
+            .collect::<HashSet<_>>()
+            .len()
+    }
+
+    /// Fraction of non-white pixels in the central region (where the plots are).
+    fn inked_fraction_in_middle(&self) -> f64 {
+        let (x0, x1, y0, y1) = (self.width / 8, self.width * 7 / 8, self.height / 8, self.height * 7 / 8);
+        let mut inked = 0u64;
+        for y in y0..y1 {
+            for x in x0..x1 {
+                if self.pixel(x, y) != [255, 255, 255] {
+                    inked += 1;
+                }
+            }
+        }
+        inked as f64 / ((x1 - x0) as f64 * (y1 - y0) as f64)
+    }
+}
+
+/// Asserts a PNG figure holds real content and returns it.
+fn check_png(path: &Path, width: u32) -> Png {
+    let img = decode_png(path);
+    assert_eq!(img.width, width, "{}: width", path.display());
+    assert!((400..=4000).contains(&img.height), "{}: height {}", path.display(), img.height);
+    assert!(img.distinct_colours() >= 20, "{}: only {} colours", path.display(), img.distinct_colours());
+    let ink = img.inked_fraction_in_middle();
+    assert!(ink > 0.02, "{}: only {:.1} % of the plot area inked", path.display(), 100.0 * ink);
+    img
+}
+
+/// A parsed SVG figure: its size, the texts and the point counts of its polylines and polygons.
+struct Svg {
+    width: u32,
+    height: u32,
+    texts: Vec<String>,
+    polyline_points: Vec<usize>,
+    polygons: usize,
+}
+
+fn parse_svg(path: &Path) -> Svg {
+    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let doc = roxmltree::Document::parse(&text).unwrap_or_else(|e| panic!("{}: not XML: {e}", path.display()));
+    let root = doc.root_element();
+    assert_eq!(root.tag_name().name(), "svg", "{}", path.display());
+    let dim = |key: &str| root.attribute(key).and_then(|v| v.parse().ok()).unwrap_or_else(|| panic!("svg {key}"));
+    let mut svg =
+        Svg { width: dim("width"), height: dim("height"), texts: vec![], polyline_points: vec![], polygons: 0 };
+    for node in root.descendants().filter(|n| n.is_element()) {
+        match node.tag_name().name() {
+            "text" => svg.texts.push(node.text().unwrap_or("").trim().to_string()),
+            "polyline" | "path" => {
+                let points = node.attribute("points").or(node.attribute("d")).unwrap_or("");
+                svg.polyline_points.push(points.split_whitespace().count());
+            }
+            "polygon" => svg.polygons += 1,
+            _ => {}
+        }
+    }
+    svg
+}
+
+impl Svg {
+    fn has_text(&self, needle: &str) -> bool {
+        self.texts.iter().any(|t| t.contains(needle))
+    }
+
+    fn longest_polyline(&self) -> usize {
+        self.polyline_points.iter().copied().max().unwrap_or(0)
+    }
+}
+
+/// Asserts an SVG figure parses, has the PNG's size, long lines and every unit given.
+fn check_svg(path: &Path, png: &Png, units: &[&str], min_points: usize) -> Svg {
+    let svg = parse_svg(path);
+    assert_eq!((svg.width, svg.height), (png.width, png.height), "{}: SVG and PNG sizes differ", path.display());
+    assert!(svg.longest_polyline() >= min_points, "{}: longest polyline {}", path.display(), svg.longest_polyline());
+    for unit in units {
+        assert!(svg.has_text(unit), "{}: no text with {unit:?} in {:?}", path.display(), svg.texts);
+    }
+    svg
+}
+
+/// The legend's four significant digits (as the figures print AUC values).
+fn sig(v: f64) -> String {
+    let decimals = (3 - v.abs().log10().floor() as i32).clamp(0, 12) as usize;
+    format!("{v:.decimals$}")
+}
+
+fn figure(dir: &Path, stem: &str, ext: &str) -> PathBuf {
+    let path = dir.join(format!("{stem}.{ext}"));
+    assert!(path.is_file(), "{} was not written", path.display());
+    path
+}
+
+#[test]
+fn every_run_figure_of_a_real_tum_pair_is_a_valid_image_with_content_and_units() {
+    let Some(data) = shared_data() else { return };
+    let scratch = Scratch::new("plot-fr2");
+    let out = scratch.path("figures");
+    let (reference, estimate) = (data.join("evo/fr2_desk_groundtruth.txt"), data.join("evo/fr2_desk_ORB.txt"));
+    let written = plot(&[
+        "--out".as_ref(),
+        out.as_os_str(),
+        "--plot-format".as_ref(),
+        "both".as_ref(),
+        "--ref".as_ref(),
+        reference.as_os_str(),
+        "--est".as_ref(),
+        estimate.as_os_str(),
+    ]);
+    let label = "fr2_desk_ORB";
+    let kinds: [(&str, u32, &[&str], usize); 6] = [
+        ("trajectory_top", 1250, &["x (m)", "y (m)", "APE translation (m)"], 300),
+        ("ape", 1200, &["APE translation (m)", "APE rotation (deg)", "(s)"], 300),
+        ("rpe", 1200, &["RPE translation (m)", "RPE rotation (deg)", "(s)"], 300),
+        ("velocity_error", 1200, &["(m/s)", "(rad/s)", "(s)", "dropout"], 300),
+        ("motion", 1200, &["speed (m/s)", "angular rate (deg/s)", "acceleration (m/s²)", "(s)"], 300),
+        ("robustness", 1500, &["F-score", "m/s", "rad/s", label], 50),
+    ];
+    for (kind, width, units, min_points) in kinds {
+        let stem = if kind == "robustness" { kind.to_string() } else { format!("{label}_{kind}") };
+        let png = check_png(&figure(&out, &stem, "png"), width);
+        check_svg(&figure(&out, &stem, "svg"), &png, units, min_points);
+        assert!(written.contains(&out.join(format!("{stem}.png"))), "{stem} missing from the list written");
+    }
+    // The desk scene is flat (0.6 m of height): no side view.
+    assert!(!out.join(format!("{label}_trajectory_side.png")).exists(), "a flat trajectory got a side view");
+    assert_eq!(written.len(), 12, "{written:?}");
+
+    // The estimate is drawn in the colour map: many distinct strong colours along the path.
+    let top = decode_png(&out.join(format!("{label}_trajectory_top.png")));
+    assert!(top.saturated_colours() >= 30, "only {} APE colours on the trajectory", top.saturated_colours());
+}
+
+#[test]
+fn long_kitti_and_euroc_runs_draw_every_figure_with_their_own_vertical_axis() {
+    let Some(data) = shared_data() else { return };
+    let scratch = Scratch::new("plot-long");
+    let evo = data.join("evo");
+    let (kitti_out, euroc_out) = (scratch.path("kitti"), scratch.path("euroc"));
+    let times = evo.join("KITTI_00_gt_times.txt");
+    let (gt, est) = (evo.join("KITTI_00_gt.txt"), evo.join("KITTI_00_ORB.txt"));
+    plot(&[
+        "--out".as_ref(),
+        kitti_out.as_os_str(),
+        "--plot-format".as_ref(),
+        "svg".as_ref(),
+        "--ref".as_ref(),
+        gt.as_os_str(),
+        "--est".as_ref(),
+        est.as_os_str(),
+        "--kitti-times".as_ref(),
+        times.as_os_str(),
+    ]);
+    // KITTI's camera frame has y down: the top view is x–z, and 25 m of climb over 560 m is flat.
+    let top = parse_svg(&figure(&kitti_out, "KITTI_00_ORB_trajectory_top", "svg"));
+    assert!(top.has_text("x (m)") && top.has_text("z (m)"), "{:?}", top.texts);
+    assert!(!kitti_out.join("KITTI_00_ORB_trajectory_side.svg").exists());
+    for kind in ["ape", "rpe", "velocity_error", "motion"] {
+        let svg = parse_svg(&figure(&kitti_out, &format!("KITTI_00_ORB_{kind}"), "svg"));
+        assert!(svg.longest_polyline() >= 1000, "{kind}: {}", svg.longest_polyline());
+        // Decimated: 4541 poses never make a polyline longer than the cap.
+        assert!(svg.longest_polyline() <= 4000, "{kind}: {} points drawn", svg.longest_polyline());
+    }
+
+    let (gt, est) = (evo.join("V102_groundtruth.csv"), evo.join("V102.txt"));
+    plot(&[
+        "--out".as_ref(),
+        euroc_out.as_os_str(),
+        "--ref".as_ref(),
+        gt.as_os_str(),
+        "--est".as_ref(),
+        est.as_os_str(),
+    ]);
+    for kind in ["trajectory_top", "ape", "rpe", "velocity_error", "motion"] {
+        check_png(
+            &figure(&euroc_out, &format!("V102_{kind}"), "png"),
+            if kind == "trajectory_top" { 1250 } else { 1200 },
+        );
+    }
+    check_png(&figure(&euroc_out, "robustness", "png"), 1500);
+    assert!(!euroc_out.join("V102_trajectory_side.png").exists(), "1.2 m of height over 5 m is not a floor");
+}
+
+#[test]
+fn three_trials_of_one_sequence_share_a_robustness_figure_and_a_motion_band() {
+    let Some(data) = shared_data() else { return };
+    let dir = data.join("rpg_trajectory_evaluation/results/euroc_vislam_mono/laptop/vislam_rp/laptop_vislam_rp_MH_04");
+    let scratch = Scratch::new("plot-trials");
+    let out = scratch.path("figures");
+    let gt = dir.join("stamped_groundtruth.txt");
+    let trials: Vec<PathBuf> = (0..3).map(|k| dir.join(format!("stamped_traj_estimate{k}.txt"))).collect();
+    let mut args: Vec<&std::ffi::OsStr> = vec![
+        "--out".as_ref(),
+        out.as_os_str(),
+        "--plot-format".as_ref(),
+        "both".as_ref(),
+        "--ref".as_ref(),
+        gt.as_os_str(),
+    ];
+    for t in &trials {
+        args.extend(["--est".as_ref(), t.as_os_str()]);
+    }
+    plot(&args);
+
+    let png = check_png(&figure(&out, "robustness", "png"), 1500);
+    let svg = check_svg(&figure(&out, "robustness", "svg"), &png, &["F-score"], 50);
+    for (k, trial) in trials.iter().enumerate() {
+        let label = format!("stamped_traj_estimate{k}");
+        assert!(svg.texts.iter().any(|t| *t == label), "legend lacks {label}: {:?}", svg.texts);
+        // The AUC in the legend is the report's R_p and R_r.
+        let json = scratch.path(&format!("{label}.json"));
+        let status = posegauge()
+            .args(["eval", "--ref"])
+            .arg(&gt)
+            .arg("--est")
+            .arg(trial)
+            .arg("--json")
+            .arg(&json)
+            .stdout(Stdio::null())
+            .status()
+            .expect("eval");
+        assert!(status.success());
+        let report: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&json).expect("report")).expect("json");
+        let (r_p, r_r) =
+            (report["robustness"]["r_p"].as_f64().expect("r_p"), report["robustness"]["r_r"].as_f64().expect("r_r"));
+        let auc = format!("R_p {}   R_r {}", sig(r_p), sig(r_r));
+        assert!(svg.texts.contains(&auc), "legend lacks {auc:?} for {label}: {:?}", svg.texts);
+    }
+    let curves = svg.polyline_points.iter().filter(|&&n| n == 101).count();
+    assert_eq!(curves, 6, "three runs × (R_p, R_r) curves of 101 points");
+
+    let band_png = check_png(&figure(&out, "motion_band", "png"), 1200);
+    let band = check_svg(
+        &figure(&out, "motion_band", "svg"),
+        &band_png,
+        &["speed (m/s)", "angular rate (deg/s)", "acceleration (m/s²)", "std", "(s)"],
+        300,
+    );
+    assert!(band.polygons >= 3, "no variance band: {} polygons", band.polygons);
+    // MH_04 climbs 3.3 m over 19 m of hall: a side view per trial.
+    for k in 0..3 {
+        check_png(&figure(&out, &format!("stamped_traj_estimate{k}_trajectory_side"), "png"), 1250);
+    }
+
+    // The same curves from saved reports: one figure, labelled by file stem.
+    let from_reports = scratch.path("from-reports");
+    let jsons: Vec<PathBuf> = (0..3).map(|k| scratch.path(&format!("stamped_traj_estimate{k}.json"))).collect();
+    let mut args: Vec<&std::ffi::OsStr> =
+        vec!["--out".as_ref(), from_reports.as_os_str(), "--plot-format".as_ref(), "svg".as_ref()];
+    args.extend(jsons.iter().map(|j| j.as_os_str()));
+    plot(&args);
+    let again = parse_svg(&figure(&from_reports, "robustness", "svg"));
+    for k in 0..3 {
+        assert!(again.has_text(&format!("stamped_traj_estimate{k}")));
+    }
+    assert_eq!(again.polyline_points.iter().filter(|&&n| n == 101).count(), 6);
+}
+
+/// `stamp x y z qx qy qz qw` lines of a trajectory.
+fn tum_text(t: &posegauge_shared::Trajectory) -> String {
+    let stamps = t.stamps_ns.as_ref().expect("stamps");
+    let mut out = String::new();
+    for (s, p) in stamps.iter().zip(&t.poses) {
+        let q = p.unit_quaternion();
+        let c = q.coords;
+        let v = p.translation;
+        out.push_str(&format!(
+            "{}.{:09} {:.9} {:.9} {:.9} {:.12} {:.12} {:.12} {:.12}\n",
+            s / 1_000_000_000,
+            s % 1_000_000_000,
+            v.x,
+            v.y,
+            v.z,
+            c[0],
+            c[1],
+            c[2],
+            c[3]
+        ));
+    }
+    out
+}
+
+#[test]
+fn a_multi_floor_run_gets_a_side_view_and_a_flat_corridor_does_not() {
+    use posegauge_publisher::scenario::{ScenarioConfig, ScenarioName, generate};
+    let scratch = Scratch::new("plot-side");
+    for (name, scenario, side) in
+        [("floors", ScenarioName::MultiFloor, true), ("corridor", ScenarioName::Corridor, false)]
+    {
+        let s = generate(&ScenarioConfig::new(scenario, 60_000_000_000, 3)).expect("scenario");
+        let reference = scratch.file(&format!("{name}_gt.txt"), &tum_text(&s.reference));
+        let estimate = scratch.file(&format!("{name}.txt"), &tum_text(&s.estimate));
+        let out = scratch.path(name);
+        plot(&[
+            "--out".as_ref(),
+            out.as_os_str(),
+            "--plot-format".as_ref(),
+            "both".as_ref(),
+            "--ref".as_ref(),
+            reference.as_os_str(),
+            "--est".as_ref(),
+            estimate.as_os_str(),
+        ]);
+        let stem = format!("{name}_trajectory_side");
+        assert_eq!(out.join(format!("{stem}.png")).exists(), side, "{name}: side view");
+        if side {
+            let png = check_png(&figure(&out, &stem, "png"), 1250);
+            check_svg(&figure(&out, &stem, "svg"), &png, &["z (m)", "APE translation (m)", "vertical"], 100);
+        }
+        check_png(&figure(&out, &format!("{name}_trajectory_top"), "png"), 1250);
+    }
+}
+
+#[test]
+fn a_live_run_with_plot_writes_its_robustness_curve_and_latency_percentiles() {
+    let scratch = Scratch::new("plot-live");
+    let out = scratch.path("figures");
+    let topic = unique_topic("plot-live");
+    let mut listener = posegauge()
+        .args(["listen", "--topic", &topic, "--quiet", "--idle-timeout", "60", "--plot-format", "both"])
+        .arg("--plot")
+        .arg(&out)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("listen");
+    let publisher = posegauge()
+        .args(["publish", "--topic", &topic, "--lossless", "--rate", "4", "--scenario", "dropout"])
+        .args(["--duration", "12", "--seed", "5"])
+        .stderr(Stdio::piped())
+        .output()
+        .expect("publish");
+    assert!(publisher.status.success(), "publisher: {}", String::from_utf8_lossy(&publisher.stderr));
+    let status = wait_or_kill(&mut listener, HANG_GUARD);
+    let mut stderr = String::new();
+    if let Some(mut e) = listener.stderr.take() {
+        let _ = std::io::Read::read_to_string(&mut e, &mut stderr);
+    }
+    assert!(status.is_some_and(|s| s.success()), "listener {status:?}: {stderr}");
+
+    // listen wrote its .hgrm files under DIR/hgrm/ (no --hgrm given) and plotted them.
+    let hgrm: Vec<PathBuf> = std::fs::read_dir(out.join("hgrm"))
+        .expect("DIR/hgrm")
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|x| x == "hgrm"))
+        .collect();
+    assert!(hgrm.len() >= 5, "{hgrm:?}");
+    let png = check_png(&figure(&out, "latency", "png"), 1450);
+    let svg =
+        check_svg(&figure(&out, "latency", "svg"), &png, &["latency (µs)", "99%", "99.9%", "50%", "transport"], 20);
+    assert!(svg.has_text("compute") && svg.has_text("end_to_end"), "{:?}", svg.texts);
+    let png = check_png(&figure(&out, "robustness", "png"), 1500);
+    check_svg(&figure(&out, "robustness", "svg"), &png, &["F-score", &topic], 50);
+
+    // The same files through `posegauge plot --hgrm DIR`.
+    let again = scratch.path("again");
+    let hgrm_dir = out.join("hgrm");
+    plot(&["--out".as_ref(), again.as_os_str(), "--hgrm".as_ref(), hgrm_dir.as_os_str()]);
+    check_png(&figure(&again, "latency", "png"), 1450);
+}
+
+#[test]
+fn plot_without_a_source_or_with_a_bad_hgrm_file_exits_2_naming_it() {
+    let scratch = Scratch::new("plot-bad");
+    let out = scratch.path("figures");
+    let none = run(&["plot".as_ref(), "--out".as_ref(), out.as_os_str()]);
+    assert_eq!(none.status.code(), Some(2), "{}", String::from_utf8_lossy(&none.stderr));
+
+    let missing = scratch.path("nowhere.hgrm");
+    let gone = run(&os(&["plot", "--out"])
+        .into_iter()
+        .chain([out.as_os_str(), "--hgrm".as_ref(), missing.as_os_str()])
+        .collect::<Vec<_>>());
+    assert_eq!(gone.status.code(), Some(2));
+    assert!(
+        String::from_utf8_lossy(&gone.stderr).contains("nowhere.hgrm"),
+        "{}",
+        String::from_utf8_lossy(&gone.stderr)
+    );
+
+    let garbage =
+        scratch.file("garbage.hgrm", "       Value     Percentile TotalCount 1/(1-Percentile)\n\n  12.0 zero 1 1.0\n");
+    let bad = run(&os(&["plot", "--out"])
+        .into_iter()
+        .chain([out.as_os_str(), "--hgrm".as_ref(), garbage.as_os_str()])
+        .collect::<Vec<_>>());
+    assert_eq!(bad.status.code(), Some(2));
+    let stderr = String::from_utf8_lossy(&bad.stderr);
+    assert!(stderr.contains("garbage.hgrm:3"), "{stderr}");
+
+    let not_json = scratch.file("report.json", "{ not json");
+    let bad =
+        run(&os(&["plot", "--out"]).into_iter().chain([out.as_os_str(), not_json.as_os_str()]).collect::<Vec<_>>());
+    assert_eq!(bad.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("report.json"));
+
+    let no_curve = scratch.file("empty.json", "{\"schema\": \"posegauge.report/1\", \"robustness\": null}");
+    let bad =
+        run(&os(&["plot", "--out"]).into_iter().chain([out.as_os_str(), no_curve.as_os_str()]).collect::<Vec<_>>());
+    assert_eq!(bad.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("empty"), "{}", String::from_utf8_lossy(&bad.stderr));
+    assert!(!out.join("robustness.png").exists(), "a figure was written from bad input");
+}
