@@ -271,7 +271,7 @@ fn three_trials_of_one_sequence_share_a_robustness_figure_and_a_motion_band() {
     let svg = check_svg(&figure(&out, "robustness", "svg"), &png, &["F-score"], 50);
     for (k, trial) in trials.iter().enumerate() {
         let label = format!("stamped_traj_estimate{k}");
-        assert!(svg.texts.iter().any(|t| *t == label), "legend lacks {label}: {:?}", svg.texts);
+        assert!(svg.texts.contains(&label), "legend lacks {label}: {:?}", svg.texts);
         // The AUC in the legend is the report's R_p and R_r.
         let json = scratch.path(&format!("{label}.json"));
         let status = posegauge()

@@ -6,8 +6,8 @@
 //!
 //! * [`run_figures`]: per run `<label>_trajectory_top`, `<label>_trajectory_side` (only for runs
 //!   with a vertical extent, see [`trajectory::needs_side_view`]), `<label>_ape`, `<label>_rpe`,
-//!   `<label>_velocity_error`, `<label>_motion`; for all runs together `robustness` and, with two
-//!   runs or more, `motion_band`.
+//!   `<label>_velocity_error`, `<label>_motion` (these two need stamps); for all runs together
+//!   `robustness` (of the runs with stamps) and, with two runs or more, `motion_band`.
 //! * [`latency_figures`]: `latency`, every `.hgrm` percentile distribution in one figure.
 //! * [`curve_figures`]: `robustness` from saved JSON reports.
 //!

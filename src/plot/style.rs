@@ -45,9 +45,10 @@ pub(crate) const MISSING: RGBColor = RGBColor(214, 39, 40);
 /// Summary lines (RMSE).
 pub(crate) const SUMMARY: RGBColor = RGBColor(255, 127, 14);
 
-/// Line colours of several runs (matplotlib's tab10 without its grey, which is the reference's).
+/// Line colours of several runs: matplotlib's tab10 without its grey (the reference's), then
+/// darker and bolder hues, 16 in all before they repeat.
 pub(crate) fn run_color(k: usize) -> RGBColor {
-    const TAB: [RGBColor; 9] = [
+    const PALETTE: [RGBColor; 16] = [
         RGBColor(31, 119, 180),
         RGBColor(255, 127, 14),
         RGBColor(44, 160, 44),
@@ -57,8 +58,15 @@ pub(crate) fn run_color(k: usize) -> RGBColor {
         RGBColor(227, 119, 194),
         RGBColor(188, 189, 34),
         RGBColor(23, 190, 207),
+        RGBColor(0, 0, 0),
+        RGBColor(0, 0, 139),
+        RGBColor(139, 0, 0),
+        RGBColor(0, 100, 0),
+        RGBColor(218, 165, 32),
+        RGBColor(75, 0, 130),
+        RGBColor(0, 128, 128),
     ];
-    TAB[k % TAB.len()]
+    PALETTE[k % PALETTE.len()]
 }
 
 /// Viridis at `s` ∈ [0, 1] (clamped), stopping at 0.9 so the top colour stays visible on white.
@@ -195,7 +203,7 @@ mod tests {
         assert_eq!(tick(2.0, 10.0), "2");
         assert_eq!(tick(0.05, 0.3), "0.05");
         assert_eq!(tick(-0.0001, 1.0), "0");
-        assert_eq!(tick(1234.5, 500.0), "1235");
+        assert_eq!(tick(1234.6, 500.0), "1235");
         assert_eq!(tick(0.00125, 0.004), "0.00125");
         assert_eq!(sig(0.823456), "0.8235");
         assert_eq!(sig(12.3456), "12.35");

@@ -276,14 +276,17 @@ fn draw_colorbar<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, (lo, hi): (f
     area.draw(&Text::new("APE translation (m)", (124, (top + bottom) / 2), desc))
 }
 
-/// About `n` round values (1, 2 or 5 × 10^k apart) in `[lo, hi]`.
+/// About `n` round values (1, 2 or 5 × 10^k apart) in `[lo, hi]`, so from about `n/1.6` to `1.6·n`.
 fn nice_ticks(lo: f64, hi: f64, n: usize) -> Vec<f64> {
     let raw = (hi - lo) / n.max(1) as f64;
     if !(raw > 0.0 && raw.is_finite()) {
         return vec![lo];
     }
     let mag = 10f64.powf(raw.log10().floor());
-    let step = [1.0, 2.0, 5.0, 10.0].into_iter().map(|m| m * mag).find(|s| *s >= raw).unwrap_or(10.0 * mag);
+    // The round step nearest to `raw` on a log scale.
+    let off = |s: &f64| (s / raw).ln().abs();
+    let step =
+        [1.0, 2.0, 5.0, 10.0].map(|m| m * mag).into_iter().min_by(|a, b| off(a).total_cmp(&off(b))).unwrap_or(mag);
     let first = (lo / step).ceil() as i64;
     let last = (hi / step).floor() as i64;
     (first..=last).map(|k| k as f64 * step).collect()
@@ -292,13 +295,14 @@ fn nice_ticks(lo: f64, hi: f64, n: usize) -> Vec<f64> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use nalgebra::Vector3;
 
     fn points(f: impl Fn(f64) -> [f64; 3]) -> Vec<PositionSample> {
         (0..1000)
             .map(|i| {
                 let p = f(i as f64 / 1000.0);
-                PositionSample { at: i, position_m: Vector3::new(p[0], p[1], p[2]) }
+                let mut position_m = posegauge_shared::Pose::IDENTITY.translation;
+                (position_m.x, position_m.y, position_m.z) = (p[0], p[1], p[2]);
+                PositionSample { at: i, position_m }
             })
             .collect()
     }
