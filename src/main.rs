@@ -3,6 +3,7 @@
 //! Exit status: 0 success; 2 bad usage or bad input (with the message); 1 any other failure.
 
 mod bench;
+mod plot;
 mod runs;
 mod table;
 
@@ -10,11 +11,12 @@ use anyhow::Context as _;
 use clap::{Args, Parser, Subcommand, ValueEnum};
 use posegauge_evaluator::align::AlignMethod;
 use posegauge_evaluator::associate::{AssociationMethod, AssociationOptions};
-use posegauge_evaluator::eval::{EvalOptions, RobustnessAlign, evaluate};
+use posegauge_evaluator::eval::{EvalOptions, RobustnessAlign, evaluate, evaluate_with_series};
 use posegauge_evaluator::live::{ListenError, ListenOptions, listen};
 use posegauge_evaluator::relative::{DeltaUnit, PairOptions};
 use posegauge_evaluator::report::{EndReason, Report, RunSection, WaitMode};
 use posegauge_evaluator::robustness::{AngularFrame, RobustnessOptions, Thresholds};
+use posegauge_evaluator::series::PlotSeries;
 use posegauge_publisher::replay::{Delivery, Pacing, ReplayError, ReplayOptions, replay};
 use posegauge_publisher::scenario::{ScenarioConfig, ScenarioName, generate};
 use posegauge_shared::Trajectory;
@@ -50,6 +52,8 @@ enum Command {
     Listen(ListenArgs),
     /// Run a live evaluation of a built-in scenario: an evaluator and a publisher process.
     Demo(DemoArgs),
+    /// Draw figures (PNG, SVG): trajectories, APE/RPE, velocity errors, motion, robustness curves, latency.
+    Plot(PlotArgs),
     /// Measure the pipeline's latency against bare iceoryx2, side by side, and its throughput.
     Bench(BenchArgs),
     /// One side of `posegauge bench`'s bare iceoryx2 measurement (started by `bench`).
@@ -352,6 +356,12 @@ struct EvalArgs {
     /// Threads for several runs (default: one per core).
     #[arg(long, value_name = "N", value_parser = clap::value_parser!(u32).range(1..=1024))]
     jobs: Option<u32>,
+    /// Also write the figures of every run to DIR (as `posegauge plot --ref … --est …`).
+    #[arg(long, value_name = "DIR")]
+    plot: Option<PathBuf>,
+    /// Image format of --plot.
+    #[arg(long, value_enum, default_value = "png", requires = "plot")]
+    plot_format: PlotFormatArg,
 }
 
 #[derive(Args, Debug)]
@@ -557,6 +567,69 @@ struct ListenArgs {
     simulate_load_us: u32,
     #[command(flatten)]
     timing: TimingArgs,
+    /// After the stream ends, write the robustness curve of the final report and the latency
+    /// figure to DIR (the .hgrm files go to DIR/hgrm/ unless --hgrm names a folder).
+    #[arg(long, value_name = "DIR")]
+    plot: Option<PathBuf>,
+    /// Image format of --plot.
+    #[arg(long, value_enum, default_value = "png", requires = "plot")]
+    plot_format: PlotFormatArg,
+}
+
+/// Image formats of the figures.
+#[derive(ValueEnum, Clone, Copy, Debug)]
+enum PlotFormatArg {
+    Png,
+    Svg,
+    Both,
+}
+
+impl PlotFormatArg {
+    fn formats(self) -> Vec<plot::ImageFormat> {
+        match self {
+            PlotFormatArg::Png => vec![plot::ImageFormat::Png],
+            PlotFormatArg::Svg => vec![plot::ImageFormat::Svg],
+            PlotFormatArg::Both => vec![plot::ImageFormat::Png, plot::ImageFormat::Svg],
+        }
+    }
+}
+
+#[derive(Args, Debug)]
+#[command(
+    group(clap::ArgGroup::new("plot_source").required(true).multiple(true).args(["estimate", "hgrm", "reports"])),
+    after_help = "Figures: with --ref/--est, per estimate LABEL_trajectory_top (LABEL_trajectory_side when the reference climbs at least 2 m and 10 % of its width), LABEL_ape, LABEL_rpe, LABEL_velocity_error, LABEL_motion, and for all estimates robustness and (two or more) motion_band; with --hgrm, latency; with REPORT.json files, robustness. LABEL is the estimate's file stem.\n\nExit status: 0 success, 2 bad usage or bad input, 1 other failure."
+)]
+struct PlotArgs {
+    /// Folder for the figures (created when missing).
+    #[arg(long, value_name = "DIR")]
+    out: PathBuf,
+    /// Image format.
+    #[arg(long, value_enum, default_value = "png")]
+    plot_format: PlotFormatArg,
+    /// Reference (ground-truth) trajectory file.
+    #[arg(long = "ref", value_name = "REF", requires = "estimate")]
+    reference: Option<PathBuf>,
+    /// Estimated trajectory file or folder, evaluated against --ref as `eval` does; repeat it for
+    /// several runs of one sequence (combined robustness curves and motion band).
+    #[arg(long = "est", value_name = "EST", requires = "reference")]
+    estimate: Vec<PathBuf>,
+    #[command(flatten)]
+    input: InputArgs,
+    #[command(flatten)]
+    metrics: MetricArgs,
+    #[command(flatten)]
+    names: RunNameArgs,
+    /// Threads for several runs (default: one per core).
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u32).range(1..=1024))]
+    jobs: Option<u32>,
+    /// An HdrHistogram percentile distribution (`--hgrm` output of listen or publish), or a
+    /// folder of `.hgrm` files; repeatable. All series go into one latency figure.
+    #[arg(long, value_name = "FILE|DIR")]
+    hgrm: Vec<PathBuf>,
+    /// JSON reports (`eval --json`, `listen --json`): their robustness curves in one figure,
+    /// labelled by file stem.
+    #[arg(value_name = "REPORT.json")]
+    reports: Vec<PathBuf>,
 }
 
 #[derive(Args, Debug)]
@@ -596,84 +669,144 @@ fn write_json(report: &impl serde::Serialize, path: &Path) -> Result<(), Failure
     }
 }
 
+/// One estimate's evaluation: its report, and the per-sample series when figures are wanted.
+type Evaluated = anyhow::Result<(Report, Option<PlotSeries>)>;
+
+/// What `eval` and `plot` share: how each estimate becomes a report with its `run` names.
+struct Evaluator<'a> {
+    reference_path: &'a Path,
+    opts: EvalOptions,
+    names: &'a RunNameArgs,
+    sequence: String,
+    series: bool,
+}
+
+impl<'a> Evaluator<'a> {
+    fn new(reference_path: &'a Path, metrics: &MetricArgs, names: &'a RunNameArgs, series: bool) -> Self {
+        let sequence = names.sequence.clone().unwrap_or_else(|| runs::default_sequence(reference_path));
+        Self { reference_path, opts: metrics.options(), names, sequence, series }
+    }
+
+    fn run_of(&self, estimate: &Path) -> RunSection {
+        RunSection {
+            method: self.names.method.clone().unwrap_or_else(|| runs::default_method(estimate)),
+            sequence: self.sequence.clone(),
+            reference: Some(self.reference_path.display().to_string()),
+            estimate: Some(estimate.display().to_string()),
+        }
+    }
+
+    fn evaluate(&self, reference: &Trajectory, estimate: &Trajectory, path: &Path) -> Evaluated {
+        let context = || format!("evaluating {} against {}", path.display(), self.reference_path.display());
+        let (mut report, series) = if self.series {
+            let (report, series) = evaluate_with_series(reference, estimate, &self.opts).with_context(context)?;
+            (report, Some(series))
+        } else {
+            (evaluate(reference, estimate, &self.opts).with_context(context)?, None)
+        };
+        report.run = self.run_of(path);
+        Ok((report, series))
+    }
+
+    /// Reads and evaluates every estimate on `jobs` threads (default one per core), in order,
+    /// with a progress bar that is drawn only when stderr is a terminal.
+    fn evaluate_all(
+        &self,
+        input: &InputArgs,
+        reference: &Trajectory,
+        estimates: &[PathBuf],
+        jobs: Option<u32>,
+    ) -> Result<Vec<Evaluated>, Failure> {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(jobs.map_or(0, |n| n as usize))
+            .build()
+            .context("starting the worker threads")
+            .map_err(other)?;
+        let progress = indicatif::ProgressBar::new(estimates.len() as u64).with_style(
+            indicatif::ProgressStyle::with_template(
+                "{spinner} {pos}/{len} runs [{bar:30}] {elapsed} (eta {eta}) {wide_msg}",
+            )
+            .map_err(other)?
+            .progress_chars("=> "),
+        );
+        let results = pool.install(|| {
+            use rayon::prelude::*;
+            estimates
+                .par_iter()
+                .map(|path| {
+                    let result = input
+                        .read_estimate(path)
+                        .map_err(|f| f.error)
+                        .and_then(|estimate| self.evaluate(reference, &estimate, path));
+                    progress
+                        .set_message(path.file_name().map_or_else(String::new, |n| n.to_string_lossy().into_owned()));
+                    progress.inc(1);
+                    result
+                })
+                .collect()
+        });
+        progress.finish_and_clear();
+        Ok(results)
+    }
+}
+
+/// Writes the run figures of `runs` (label, report, series) to `dir`, and says which files.
+fn write_run_figures(
+    dir: &Path,
+    format: PlotFormatArg,
+    runs: &[(&str, &Report, &PlotSeries)],
+    quiet: bool,
+) -> Result<(), Failure> {
+    let data: Vec<plot::RunData<'_>> =
+        runs.iter().map(|&(label, report, series)| plot::RunData { label, report, series }).collect();
+    let written = plot::run_figures(dir, &data, &format.formats()).map_err(plot_failure)?;
+    if !quiet {
+        let mut out = std::io::stdout().lock();
+        for path in &written {
+            writeln!(out, "wrote {}", path.display()).map_err(other)?;
+        }
+    }
+    Ok(())
+}
+
 fn run_eval(args: &EvalArgs) -> Result<ExitCode, Failure> {
     let estimates = runs::expand_estimates(&args.estimates, &args.reference).map_err(bad_input)?;
-    let sequence = args.names.sequence.clone().unwrap_or_else(|| runs::default_sequence(&args.reference));
-    let run_of = |estimate: &Path| RunSection {
-        method: args.names.method.clone().unwrap_or_else(|| runs::default_method(estimate)),
-        sequence: sequence.clone(),
-        reference: Some(args.reference.display().to_string()),
-        estimate: Some(estimate.display().to_string()),
-    };
+    let evaluator = Evaluator::new(&args.reference, &args.metrics, &args.names, args.plot.is_some());
     let json_to_stdout = args.json.as_deref().is_some_and(|p| p.as_os_str() == "-");
     let several = estimates.len() > 1 || args.estimates.iter().any(|e| e.is_dir() && estimates.first() != Some(e));
-    let opts = args.metrics.options();
-    let evaluate_one = |reference: &Trajectory, estimate: &Trajectory, path: &Path| {
-        evaluate(reference, estimate, &opts)
-            .with_context(|| format!("evaluating {} against {}", path.display(), args.reference.display()))
-            .map(|mut report| {
-                report.run = run_of(path);
-                report
-            })
-    };
+    let labels = runs::labels(&estimates);
     if !several {
-        let estimate_path = &estimates[0];
-        let (reference, estimate) = args.input.read_pair(Some(&args.reference), Some(estimate_path))?;
+        // One pair: both files are read at once, on two threads.
+        let (reference, estimate) = args.input.read_pair(Some(&args.reference), Some(&estimates[0]))?;
         let (Some(reference), Some(estimate)) = (reference, estimate) else {
             return Err(other(anyhow::anyhow!("both files were read but one is missing")));
         };
-        let report = evaluate_one(&reference, &estimate, estimate_path).map_err(bad_input)?;
+        let (report, series) = evaluator.evaluate(&reference, &estimate, &estimates[0]).map_err(bad_input)?;
         if !json_to_stdout {
             print!("{}", report.summary());
         }
         if let Some(path) = &args.json {
             write_json(&report, path)?;
         }
+        if let (Some(dir), Some(series)) = (&args.plot, &series) {
+            write_run_figures(dir, args.plot_format, &[(&labels[0], &report, series)], json_to_stdout)?;
+        }
         return Ok(ExitCode::SUCCESS);
     }
 
     let reference = args.input.read_reference(&args.reference)?;
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(args.jobs.map_or(0, |n| n as usize))
-        .build()
-        .context("starting the worker threads")
-        .map_err(other)?;
-    // Drawn only when stderr is a terminal: piped output stays machine-readable.
-    let progress = indicatif::ProgressBar::new(estimates.len() as u64).with_style(
-        indicatif::ProgressStyle::with_template(
-            "{spinner} {pos}/{len} runs [{bar:30}] {elapsed} (eta {eta}) {wide_msg}",
-        )
-        .map_err(other)?
-        .progress_chars("=> "),
-    );
-    let results: Vec<anyhow::Result<Report>> = pool.install(|| {
-        use rayon::prelude::*;
-        estimates
-            .par_iter()
-            .map(|path| {
-                let result = args
-                    .input
-                    .read_estimate(path)
-                    .map_err(|f| f.error)
-                    .and_then(|estimate| evaluate_one(&reference, &estimate, path));
-                progress.set_message(path.file_name().map_or_else(String::new, |n| n.to_string_lossy().into_owned()));
-                progress.inc(1);
-                result
-            })
-            .collect()
-    });
-    progress.finish_and_clear();
+    let results = evaluator.evaluate_all(&args.input, &reference, &estimates, args.jobs)?;
     let mut reports = Vec::new();
     let mut kept = Vec::new();
     let mut failed = Vec::new();
-    for ((path, label), result) in estimates.iter().zip(runs::labels(&estimates)).zip(results) {
+    for ((path, label), result) in estimates.iter().zip(labels).zip(results) {
         match result {
-            Ok(report) => {
-                reports.push(report);
+            Ok(run) => {
+                reports.push(run);
                 kept.push(label);
             }
             Err(error) => {
-                let run = run_of(path);
+                let run = evaluator.run_of(path);
                 failed.push(runs::FailedRun {
                     estimate: path.display().to_string(),
                     method: run.method,
@@ -683,6 +816,7 @@ fn run_eval(args: &EvalArgs) -> Result<ExitCode, Failure> {
             }
         }
     }
+    let (reports, series): (Vec<Report>, Vec<Option<PlotSeries>>) = reports.into_iter().unzip();
     let aggregate = runs::Aggregate::of(&reports, &failed);
     if !json_to_stdout {
         print!("{}", aggregate.summary(&kept, &reports, &failed));
@@ -691,6 +825,17 @@ fn run_eval(args: &EvalArgs) -> Result<ExitCode, Failure> {
         let doc =
             runs::RunsDocument { schema: runs::RUNS_SCHEMA, aggregate: &aggregate, runs: &reports, failed: &failed };
         write_json(&doc, path)?;
+    }
+    if let Some(dir) = &args.plot {
+        let runs: Vec<(&str, &Report, &PlotSeries)> = kept
+            .iter()
+            .zip(&reports)
+            .zip(&series)
+            .filter_map(|((label, report), series)| Some((label.as_str(), report, series.as_ref()?)))
+            .collect();
+        if !runs.is_empty() {
+            write_run_figures(dir, args.plot_format, &runs, json_to_stdout)?;
+        }
     }
     if !failed.is_empty() {
         let first = &failed[0];
@@ -774,6 +919,9 @@ fn run_listen(args: &ListenArgs) -> Result<ExitCode, Failure> {
     }
     opts.hgrm = args.timing.hgrm.clone();
     opts.hlog = args.timing.hlog.clone();
+    if let (Some(dir), None) = (&args.plot, &opts.hgrm) {
+        opts.hgrm = Some(dir.join("hgrm"));
+    }
     let outcome = listen(&opts).map_err(|e| match e {
         ListenError::Config(_) => bad_input(e),
         other_error => other(other_error),
@@ -782,11 +930,110 @@ fn run_listen(args: &ListenArgs) -> Result<ExitCode, Failure> {
     if !json_to_stdout {
         print!("{}", outcome.report.summary());
     }
+    if let (Some(dir), Some(hgrm)) = (&args.plot, &opts.hgrm) {
+        let formats = args.plot_format.formats();
+        let mut written = Vec::new();
+        if outcome.report.robustness.is_some() {
+            let report = serde_json::to_value(&outcome.report).map_err(other)?;
+            written.extend(plot::curve_figures(dir, &[(args.topic.clone(), report)], &formats).map_err(plot_failure)?);
+        } else {
+            eprintln!("posegauge: no robustness curve to plot: the stream gave the reference no valid velocity");
+        }
+        written.extend(plot::latency_figures(dir, &hgrm_files(hgrm)?, &formats).map_err(plot_failure)?);
+        if !json_to_stdout {
+            for path in &written {
+                println!("wrote {}", path.display());
+            }
+        }
+    }
     Ok(match outcome.transport.end_reason {
         EndReason::EndOfStream => ExitCode::SUCCESS,
         EndReason::PublisherDied | EndReason::IdleTimeout => ExitCode::from(3),
         EndReason::Interrupted => ExitCode::from(130),
     })
+}
+
+/// A figure that could not be drawn: exit 2 when its input was bad, 1 otherwise.
+fn plot_failure(error: anyhow::Error) -> Failure {
+    let status = if error.is::<plot::PlotInputError>() { 2 } else { 1 };
+    Failure { status, error }
+}
+
+/// `.hgrm` files of a file or folder argument (a folder's, sorted by name).
+fn hgrm_files(path: &Path) -> Result<Vec<PathBuf>, Failure> {
+    if !path.is_dir() {
+        return Ok(vec![path.to_path_buf()]);
+    }
+    let entries = std::fs::read_dir(path)
+        .with_context(|| format!("listing the hgrm folder {}", path.display()))
+        .map_err(bad_input)?;
+    let mut files: Vec<PathBuf> = entries
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|x| x == "hgrm") && p.is_file())
+        .collect();
+    files.sort();
+    if files.is_empty() {
+        return Err(bad_input(anyhow::anyhow!("no .hgrm file in {}", path.display())));
+    }
+    Ok(files)
+}
+
+fn run_plot(args: &PlotArgs) -> Result<(), Failure> {
+    let formats = args.plot_format.formats();
+    let mut written = Vec::new();
+    let mut run_reports = Vec::new();
+    if let (Some(reference_path), false) = (&args.reference, args.estimate.is_empty()) {
+        let estimates = runs::expand_estimates(&args.estimate, reference_path).map_err(bad_input)?;
+        let reference = args.input.read_reference(reference_path)?;
+        let evaluator = Evaluator::new(reference_path, &args.metrics, &args.names, true);
+        let mut evaluated = Vec::new();
+        for result in evaluator.evaluate_all(&args.input, &reference, &estimates, args.jobs)? {
+            match result {
+                Ok((report, Some(series))) => evaluated.push((report, series)),
+                Ok((_, None)) => return Err(other(anyhow::anyhow!("an evaluation returned no series"))),
+                Err(error) => return Err(bad_input(error)),
+            }
+        }
+        let labels = runs::labels(&estimates);
+        let runs: Vec<plot::RunData<'_>> = labels
+            .iter()
+            .zip(&evaluated)
+            .map(|(label, (report, series))| plot::RunData { label, report, series })
+            .collect();
+        written.extend(plot::run_figures(&args.out, &runs, &formats).map_err(plot_failure)?);
+        if !args.reports.is_empty() {
+            for (label, (report, _)) in labels.iter().zip(&evaluated) {
+                run_reports.push((label.clone(), serde_json::to_value(report).map_err(other)?));
+            }
+        }
+    }
+    if !args.hgrm.is_empty() {
+        let mut files = Vec::new();
+        for path in &args.hgrm {
+            files.extend(hgrm_files(path)?);
+        }
+        written.extend(plot::latency_figures(&args.out, &files, &formats).map_err(plot_failure)?);
+    }
+    if !args.reports.is_empty() {
+        // With --est as well, one robustness figure holds the evaluated runs and the reports.
+        for (label, path) in runs::labels(&args.reports).into_iter().zip(&args.reports) {
+            let text = std::fs::read_to_string(path)
+                .with_context(|| format!("reading the report {}", path.display()))
+                .map_err(bad_input)?;
+            let value: serde_json::Value = serde_json::from_str(&text)
+                .with_context(|| format!("{} is not a JSON report", path.display()))
+                .map_err(bad_input)?;
+            run_reports.push((label, value));
+        }
+        written.extend(plot::curve_figures(&args.out, &run_reports, &formats).map_err(plot_failure)?);
+    }
+    let mut seen = std::collections::HashSet::new();
+    written.retain(|p| seen.insert(p.clone()));
+    let mut out = std::io::stdout().lock();
+    for path in &written {
+        writeln!(out, "wrote {}", path.display()).map_err(other)?;
+    }
+    Ok(())
 }
 
 fn run_demo(args: &DemoArgs) -> Result<ExitCode, Failure> {
@@ -838,6 +1085,7 @@ fn main() -> ExitCode {
         Command::Publish(args) => run_publish(args).map(|()| ExitCode::SUCCESS),
         Command::Listen(args) => run_listen(args),
         Command::Demo(args) => run_demo(args),
+        Command::Plot(args) => run_plot(args).map(|()| ExitCode::SUCCESS),
         Command::Bench(args) => bench::run(&bench::BenchOptions {
             samples: args.samples,
             rate_hz: args.rate,
