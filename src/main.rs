@@ -642,6 +642,9 @@ struct DemoArgs {
     /// Also write the final JSON report to FILE.
     #[arg(long, value_name = "FILE")]
     json: Option<PathBuf>,
+    /// Also write the evaluator's figures (robustness curves, latency percentiles) to DIR.
+    #[arg(long, value_name = "DIR")]
+    plot: Option<PathBuf>,
 }
 
 /// A failure with its exit status.
@@ -1053,6 +1056,9 @@ fn run_demo(args: &DemoArgs) -> Result<ExitCode, Failure> {
     listen.args(["listen", "--topic", &topic, "--idle-timeout", "30"]);
     if let Some(path) = &json {
         listen.arg("--json").arg(path);
+    }
+    if let Some(dir) = &args.plot {
+        listen.arg("--plot").arg(dir);
     }
     let mut listener = listen.spawn().context("starting the evaluator process").map_err(other)?;
     let publisher = std::process::Command::new(&exe)
