@@ -518,3 +518,26 @@ fn eval_with_plot_writes_the_figures_plot_writes_for_a_folder_of_trials() {
         assert!(svg.has_text(&format!("stamped_ba_estimate{k}")), "legend lacks trial {k}");
     }
 }
+
+#[test]
+fn the_demo_runs_both_processes_and_writes_its_report_and_figures() {
+    let scratch = Scratch::new("plot-demo");
+    let (out, json) = (scratch.path("figures"), scratch.path("demo.json"));
+    let mut demo = posegauge()
+        .args(["demo", "--duration", "6", "--rate", "6", "--scenario", "drone", "--json"])
+        .arg(&json)
+        .arg("--plot")
+        .arg(&out)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("demo");
+    let status = wait_or_kill(&mut demo, HANG_GUARD);
+    assert!(status.is_some_and(|s| s.success()), "demo {status:?}");
+    let report: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).expect("report")).expect("json");
+    assert_eq!(report["stream"]["transport"]["complete"], true);
+    let topic = report["run"]["method"].as_str().expect("run.method").to_string();
+    assert!(topic.starts_with("demo-"), "the live default method is the topic: {topic}");
+    check_png(&figure(&out, "latency", "png"), 1450);
+    check_png(&figure(&out, "robustness", "png"), 1500);
+}
