@@ -325,7 +325,8 @@ struct MetricArgs {
 /// The names a report's `run` section carries (shared by `eval` and `listen`).
 #[derive(Args, Debug, Clone)]
 struct RunNameArgs {
-    /// Method name in the report's run.method (default: the estimate file's stem; live: the topic).
+    /// Method name in the report's run.method (default: the estimate file's stem, or the folder's
+    /// name for the files of an estimate folder; live: the topic).
     #[arg(long, value_name = "NAME")]
     method: Option<String>,
     /// Sequence name in the report's run.sequence (default: the reference file's folder; live: the topic).
@@ -678,6 +679,8 @@ type Evaluated = anyhow::Result<(Report, Option<PlotSeries>)>;
 /// What `eval` and `plot` share: how each estimate becomes a report with its `run` names.
 struct Evaluator<'a> {
     reference_path: &'a Path,
+    /// The estimates as given (files and folders), for the default method names.
+    given: &'a [PathBuf],
     opts: EvalOptions,
     names: &'a RunNameArgs,
     sequence: String,
@@ -685,14 +688,20 @@ struct Evaluator<'a> {
 }
 
 impl<'a> Evaluator<'a> {
-    fn new(reference_path: &'a Path, metrics: &MetricArgs, names: &'a RunNameArgs, series: bool) -> Self {
+    fn new(
+        reference_path: &'a Path,
+        given: &'a [PathBuf],
+        metrics: &MetricArgs,
+        names: &'a RunNameArgs,
+        series: bool,
+    ) -> Self {
         let sequence = names.sequence.clone().unwrap_or_else(|| runs::default_sequence(reference_path));
-        Self { reference_path, opts: metrics.options(), names, sequence, series }
+        Self { reference_path, given, opts: metrics.options(), names, sequence, series }
     }
 
     fn run_of(&self, estimate: &Path) -> RunSection {
         RunSection {
-            method: self.names.method.clone().unwrap_or_else(|| runs::default_method(estimate)),
+            method: self.names.method.clone().unwrap_or_else(|| runs::default_method(estimate, self.given)),
             sequence: self.sequence.clone(),
             reference: Some(self.reference_path.display().to_string()),
             estimate: Some(estimate.display().to_string()),
@@ -774,7 +783,7 @@ fn write_run_figures(
 
 fn run_eval(args: &EvalArgs) -> Result<ExitCode, Failure> {
     let estimates = runs::expand_estimates(&args.estimates, &args.reference).map_err(bad_input)?;
-    let evaluator = Evaluator::new(&args.reference, &args.metrics, &args.names, args.plot.is_some());
+    let evaluator = Evaluator::new(&args.reference, &args.estimates, &args.metrics, &args.names, args.plot.is_some());
     let json_to_stdout = args.json.as_deref().is_some_and(|p| p.as_os_str() == "-");
     let several = estimates.len() > 1 || args.estimates.iter().any(|e| e.is_dir() && estimates.first() != Some(e));
     let labels = runs::labels(&estimates);
@@ -854,7 +863,12 @@ fn run_eval(args: &EvalArgs) -> Result<ExitCode, Failure> {
 
 fn run_table(args: &TableArgs) -> Result<(), Failure> {
     let paths: Vec<&Path> = args.reports.iter().map(PathBuf::as_path).collect();
-    let text = table::table(&paths, args.metric, args.format, usize::from(args.digits)).map_err(bad_input)?;
+    let mut warnings = Vec::new();
+    let text =
+        table::table(&paths, args.metric, args.format, usize::from(args.digits), &mut warnings).map_err(bad_input)?;
+    for warning in &warnings {
+        eprintln!("posegauge: warning: {warning}");
+    }
     match &args.output {
         Some(path) => std::fs::write(path, &text)
             .with_context(|| format!("writing the table to {}", path.display()))
@@ -988,7 +1002,7 @@ fn run_plot(args: &PlotArgs) -> Result<(), Failure> {
     if let (Some(reference_path), false) = (&args.reference, args.estimate.is_empty()) {
         let estimates = runs::expand_estimates(&args.estimate, reference_path).map_err(bad_input)?;
         let reference = args.input.read_reference(reference_path)?;
-        let evaluator = Evaluator::new(reference_path, &args.metrics, &args.names, true);
+        let evaluator = Evaluator::new(reference_path, &args.estimate, &args.metrics, &args.names, true);
         let mut evaluated = Vec::new();
         for result in evaluator.evaluate_all(&args.input, &reference, &estimates, args.jobs)? {
             match result {

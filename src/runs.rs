@@ -76,9 +76,24 @@ pub fn default_sequence(reference: &Path) -> String {
         })
 }
 
-/// The default `run.method`: the estimate file's stem.
-pub fn default_method(estimate: &Path) -> String {
-    estimate.file_stem().map_or_else(|| estimate.display().to_string(), |s| s.to_string_lossy().into_owned())
+/// The default `run.method`: the estimate file's stem, or for a file found in an estimate
+/// folder given as `--est FOLDER`, the folder's name (its files are trials of one method, as
+/// rpg_trajectory_evaluation's `stamped_traj_estimate{0..9}.txt`).
+pub fn default_method(estimate: &Path, given: &[PathBuf]) -> String {
+    let from_folder = !given.iter().any(|g| g == estimate)
+        && estimate.parent().is_some_and(|parent| given.iter().any(|g| g.is_dir() && same_path(g, parent)));
+    let name = if from_folder { estimate.parent().and_then(|p| file_name(&canonical(p))) } else { None };
+    name.unwrap_or_else(|| {
+        estimate.file_stem().map_or_else(|| estimate.display().to_string(), |s| s.to_string_lossy().into_owned())
+    })
+}
+
+fn canonical(path: &Path) -> PathBuf {
+    std::fs::canonicalize(path).unwrap_or_else(|_| path.to_path_buf())
+}
+
+fn same_path(a: &Path, b: &Path) -> bool {
+    a == b || canonical(a) == canonical(b)
 }
 
 fn file_name(path: &Path) -> Option<String> {
@@ -139,8 +154,10 @@ impl OverRuns {
             return None;
         }
         let n = values.len() as f64;
-        let mean = values.iter().sum::<f64>() / n;
+        let mean = crate::table::mean(values);
         let var = values.iter().map(|v| (v - mean) * (v - mean)).sum::<f64>() / n;
+        // Deviations near f64::MAX overflow their squares: scaled first then.
+        let var = if var.is_finite() { var } else { values.iter().map(|v| ((v - mean) / n.sqrt()).powi(2)).sum() };
         Some(Self {
             count: values.len(),
             mean,
@@ -284,13 +301,6 @@ pub struct RunsDocument<'a> {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn natural_order_compares_digit_runs_as_numbers() {
-        let mut v = vec!["e10.txt", "e2.txt", "e1.txt", "e02.txt", "a.txt"];
-        v.sort_by(|a, b| natural_cmp(a, b));
-        assert_eq!(v, ["a.txt", "e1.txt", "e2.txt", "e02.txt", "e10.txt"]);
-    }
 
     #[test]
     fn labels_grow_until_they_are_unique() {

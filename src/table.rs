@@ -51,12 +51,25 @@ impl TableMetric {
         }
     }
 
-    fn value(self, report: &Value) -> Option<f64> {
+    /// The metric of one report: `None` when the report has none (`robustness: null` without
+    /// stamps), an error when it holds something no posegauge report holds.
+    fn value(self, report: &Value) -> Result<Option<f64>, String> {
+        let keys: Vec<&str> = self.path().into_iter().filter(|k| !k.is_empty()).collect();
         let mut v = report;
-        for key in self.path().into_iter().filter(|k| !k.is_empty()) {
-            v = v.get(key)?;
+        for key in &keys {
+            match v.get(key) {
+                Some(next) => v = next,
+                None => return Ok(None),
+            }
         }
-        v.as_f64().filter(|x| x.is_finite())
+        if v.is_null() {
+            return Ok(None);
+        }
+        let range = if self.higher_is_better() { 0.0..=1.0 } else { 0.0..=f64::MAX };
+        match v.as_f64() {
+            Some(x) if range.contains(&x) => Ok(Some(x)),
+            _ => Err(format!("{} is {v}, not a value a posegauge report holds", keys.join("."))),
+        }
     }
 }
 
@@ -141,25 +154,42 @@ fn names_of(run: &Value, path: &str, what: &str) -> Result<(String, String), Tab
     }
 }
 
-fn collect(paths: &[&Path], metric: TableMetric) -> Result<Runs, TableError> {
+/// The identity of a run, its whole report: the same report given twice (the same file, or a
+/// single report also inside a runs document) counts once; two runs never compare equal.
+fn run_key(run: &Value) -> String {
+    run.to_string()
+}
+
+fn collect(paths: &[&Path], metric: TableMetric, warnings: &mut Vec<String>) -> Result<Runs, TableError> {
     let mut runs = Runs::default();
+    let mut seen = std::collections::HashSet::new();
     for path in paths {
         let shown = path.display().to_string();
         let text = std::fs::read_to_string(path).map_err(|error| TableError::Read { path: shown.clone(), error })?;
         let doc: Value =
             serde_json::from_str(&text).map_err(|error| TableError::Json { path: shown.clone(), error })?;
-        match doc.get("schema").and_then(Value::as_str) {
-            Some(s) if s == SCHEMA => {
-                let (m, s) = names_of(&doc, &shown, "the report")?;
-                add(runs.cell(&m, &s), metric.value(&doc));
+        let not = |why: &str| TableError::NotReport { path: shown.clone(), why: why.into() };
+        let mut add = |runs: &mut Runs, report: &Value, what: &str| -> Result<(), TableError> {
+            let (m, s) = names_of(report, &shown, what)?;
+            if !seen.insert(run_key(report)) {
+                warnings.push(format!("{shown}: {what} ({m} on {s}) was given before: counted once"));
+                return Ok(());
             }
+            let value = metric.value(report).map_err(|why| not(&format!("{what}: {why}")))?;
+            let cell = runs.cell(&m, &s);
+            match value {
+                Some(v) => cell.values.push(v),
+                None => cell.missing += 1,
+            }
+            Ok(())
+        };
+        match doc.get("schema").and_then(Value::as_str) {
+            Some(s) if s == SCHEMA => add(&mut runs, &doc, "the report")?,
             Some(s) if s == RUNS_SCHEMA => {
-                let not = |why: &str| TableError::NotReport { path: shown.clone(), why: why.into() };
                 let reports = doc.get("runs").and_then(Value::as_array).ok_or_else(|| not("no `runs` array"))?;
                 let failed = doc.get("failed").and_then(Value::as_array).ok_or_else(|| not("no `failed` array"))?;
                 for (k, report) in reports.iter().enumerate() {
-                    let (m, s) = names_of(report, &shown, &format!("run {k}"))?;
-                    add(runs.cell(&m, &s), metric.value(report));
+                    add(&mut runs, report, &format!("run {k}"))?;
                 }
                 for (k, f) in failed.iter().enumerate() {
                     let name = |key: &str| f.get(key).and_then(Value::as_str).map(str::to_string);
@@ -170,13 +200,10 @@ fn collect(paths: &[&Path], metric: TableMetric) -> Result<Runs, TableError> {
                 }
             }
             other => {
-                return Err(TableError::NotReport {
-                    path: shown,
-                    why: format!(
-                        "not a posegauge report (schema {}; expected {SCHEMA} or {RUNS_SCHEMA})",
-                        other.map_or_else(|| "missing".to_string(), |s| format!("{s:?}"))
-                    ),
-                });
+                return Err(not(&format!(
+                    "not a posegauge report (schema {}; expected {SCHEMA} or {RUNS_SCHEMA})",
+                    other.map_or_else(|| "missing".to_string(), |s| format!("{s:?}"))
+                )));
             }
         }
     }
@@ -184,13 +211,6 @@ fn collect(paths: &[&Path], metric: TableMetric) -> Result<Runs, TableError> {
         return Err(TableError::NotReport { path: "(none)".into(), why: "no report given".into() });
     }
     Ok(runs)
-}
-
-fn add(cell: &mut Cell, value: Option<f64>) {
-    match value {
-        Some(v) => cell.values.push(v),
-        None => cell.missing += 1,
-    }
 }
 
 /// One row of the leaderboard.
@@ -227,7 +247,7 @@ fn rows(runs: &Runs, metric: TableMetric) -> Vec<Row> {
             (0..n_seq)
                 .map(|s| {
                     let c = runs.cells.get(&(m, s))?;
-                    (!c.values.is_empty()).then(|| c.values.iter().sum::<f64>() / c.values.len() as f64)
+                    (!c.values.is_empty()).then(|| mean(&c.values))
                 })
                 .collect()
         })
@@ -243,7 +263,7 @@ fn rows(runs: &Runs, metric: TableMetric) -> Vec<Row> {
         .iter()
         .map(|row| {
             let have: Vec<f64> = row.iter().flatten().copied().collect();
-            (!have.is_empty()).then(|| have.iter().sum::<f64>() / have.len() as f64)
+            (!have.is_empty()).then(|| mean(&have))
         })
         .collect();
     let overall = ranks(&averages, metric.higher_is_better(), &complete);
@@ -263,8 +283,15 @@ fn rows(runs: &Runs, metric: TableMetric) -> Vec<Row> {
 
 /// Builds the leaderboard of `metric` over the reports in `paths`, rendered in `format` with
 /// `digits` decimals (CSV keeps full precision).
-pub fn table(paths: &[&Path], metric: TableMetric, format: TableFormat, digits: usize) -> Result<String, TableError> {
-    let runs = collect(paths, metric)?;
+/// Warnings (runs given twice) are pushed to `warnings`.
+pub fn table(
+    paths: &[&Path],
+    metric: TableMetric,
+    format: TableFormat,
+    digits: usize,
+    warnings: &mut Vec<String>,
+) -> Result<String, TableError> {
+    let runs = collect(paths, metric, warnings)?;
     let rows = rows(&runs, metric);
     let runs_per_entry: Vec<usize> = {
         let mut v: Vec<usize> = runs.cells.values().map(|c| c.values.len() + c.missing).collect();
@@ -279,12 +306,24 @@ pub fn table(paths: &[&Path], metric: TableMetric, format: TableFormat, digits: 
     })
 }
 
+/// The mean, also for values near `f64::MAX` (whose sum overflows).
+pub(crate) fn mean(values: &[f64]) -> f64 {
+    let n = values.len() as f64;
+    let m = values.iter().sum::<f64>() / n;
+    if m.is_finite() { m } else { values.iter().map(|v| v / n).sum() }
+}
+
+/// `digits` decimals, in exponent notation from 10⁶ on (a fixed-point 1e300 has 300 digits).
+fn number(v: f64, digits: usize) -> String {
+    if v.abs() >= 1e6 { format!("{v:.digits$e}") } else { format!("{v:.digits$}") }
+}
+
 fn rank_text(rank: usize) -> String {
     if rank == 0 { "-".into() } else { rank.to_string() }
 }
 
 fn markdown(sequences: &[String], rows: &[Row], metric: TableMetric, digits: usize, per_entry: &[usize]) -> String {
-    let esc = |s: &str| s.replace('\\', "\\\\").replace('|', "\\|");
+    let esc = |s: &str| s.replace('\\', "\\\\").replace('|', "\\|").replace(['\r', '\n'], " ");
     let mut o = String::new();
     let _ = write!(o, "| Rank | Method |");
     for s in sequences {
@@ -298,14 +337,14 @@ fn markdown(sequences: &[String], rows: &[Row], metric: TableMetric, digits: usi
         for e in &r.entries {
             match e {
                 Some((v, rank)) => {
-                    let _ = write!(o, " {v:.digits$} ({rank}) |");
+                    let _ = write!(o, " {} ({rank}) |", number(*v, digits));
                 }
                 None => o.push_str(" - |"),
             }
         }
         match r.average {
             Some(a) => {
-                let _ = writeln!(o, " {a:.digits$}{star} |");
+                let _ = writeln!(o, " {}{star} |", number(a, digits));
             }
             None => o.push_str(" - |\n"),
         }
@@ -356,6 +395,7 @@ fn latex_escape(s: &str) -> String {
             '\\' => o.push_str("\\textbackslash{}"),
             '~' => o.push_str("\\textasciitilde{}"),
             '^' => o.push_str("\\textasciicircum{}"),
+            '\r' | '\n' => o.push(' '),
             '&' | '%' | '$' | '#' | '_' | '{' | '}' => {
                 o.push('\\');
                 o.push(c);
@@ -389,14 +429,14 @@ fn latex(sequences: &[String], rows: &[Row], metric: TableMetric, digits: usize)
         for e in &r.entries {
             match e {
                 Some((v, rank)) => {
-                    let _ = write!(o, " & {v:.digits$}\\textsuperscript{{{rank}}}");
+                    let _ = write!(o, " & {}\\textsuperscript{{{rank}}}", number(*v, digits));
                 }
                 None => o.push_str(" & --"),
             }
         }
         match r.average {
             Some(a) => {
-                let _ = writeln!(o, " & {a:.digits$}{star} \\\\");
+                let _ = writeln!(o, " & {}{star} \\\\", number(a, digits));
             }
             None => o.push_str(" & -- \\\\\n"),
         }

@@ -541,3 +541,51 @@ fn the_demo_runs_both_processes_and_writes_its_report_and_figures() {
     check_png(&figure(&out, "latency", "png"), 1450);
     check_png(&figure(&out, "robustness", "png"), 1500);
 }
+
+#[test]
+fn labels_with_dots_keep_their_own_files_and_values_beyond_plotting_are_bad_input() {
+    let Some(data) = shared_data() else { return };
+    let scratch = Scratch::new("plot-dots");
+    let folder = scratch.path("runs");
+    std::fs::create_dir_all(&folder).expect("folder");
+    for name in ["orb.v1.txt", "orb.v2.txt"] {
+        std::fs::copy(data.join("evo/fr2_desk_ORB.txt"), folder.join(name)).expect("copy");
+    }
+    let out = scratch.path("figures");
+    plot(&[
+        "--out".as_ref(),
+        out.as_os_str(),
+        "--ref".as_ref(),
+        data.join("evo/fr2_desk_groundtruth.txt").as_os_str(),
+        "--est".as_ref(),
+        folder.as_os_str(),
+    ]);
+    for label in ["orb.v1", "orb.v2"] {
+        for (kind, width) in [("trajectory_top", 1250), ("ape", 1200), ("rpe", 1200), ("velocity_error", 1200)] {
+            check_png(&figure(&out, &format!("{label}_{kind}"), "png"), width);
+        }
+    }
+
+    // KITTI rows 1e308 m apart: every axis range would overflow to infinity.
+    let rows: String =
+        (0..20).map(|i| format!("1 0 0 {}e308 0 1 0 0 0 0 1 0\n", if i % 2 == 0 { 1 } else { -1 })).collect();
+    let huge = scratch.file("huge.txt", &rows);
+    let mut child = posegauge()
+        .args(["plot", "--align", "none", "--out"])
+        .arg(scratch.path("huge"))
+        .arg("--ref")
+        .arg(&huge)
+        .arg("--est")
+        .arg(&huge)
+        .stderr(Stdio::piped())
+        .stdout(Stdio::null())
+        .spawn()
+        .expect("plot");
+    let status = wait_or_kill(&mut child, HANG_GUARD);
+    let mut stderr = String::new();
+    if let Some(mut e) = child.stderr.take() {
+        let _ = std::io::Read::read_to_string(&mut e, &mut stderr);
+    }
+    assert_eq!(status.and_then(|s| s.code()), Some(2), "{stderr}");
+    assert!(stderr.contains("too large to plot"), "{stderr}");
+}

@@ -41,7 +41,14 @@ fn a_folder_of_trials_is_every_trajectory_in_it_in_natural_order_without_the_ref
         assert_eq!(r["run"]["sequence"], "laptop_vislam_rp_MH_04", "default sequence: the reference's folder");
         assert_eq!(r["run"]["reference"], gt.display().to_string());
     }
-    assert_eq!(runs[3]["run"]["method"], "stamped_traj_estimate3", "default method: the estimate's stem");
+    for r in runs {
+        assert_eq!(r["run"]["method"], "laptop_vislam_rp_MH_04", "default method of a folder's trials: the folder");
+    }
+    assert_eq!(doc["aggregate"]["method"], "laptop_vislam_rp_MH_04");
+    // Files given one by one keep their stems.
+    let two: Vec<PathBuf> = (0..2).map(|k| folder.join(format!("stamped_traj_estimate{k}.txt"))).collect();
+    let doc = json_of(&mut eval(&gt, &two));
+    assert_eq!(doc["runs"][1]["run"]["method"], "stamped_traj_estimate1", "default method: the estimate's stem");
 }
 
 #[test]

@@ -176,3 +176,44 @@ fn files_that_are_not_reports_are_refused_with_their_name() {
     let out = posegauge().args(["table"]).output().expect("run");
     assert_eq!(out.status.code(), Some(2), "no report is a usage error");
 }
+
+#[test]
+fn a_report_given_twice_counts_once_with_a_warning() {
+    let s = Scratch::new("table-twice");
+    let a = report(&s, "a.json", "A", "s1", 1.0, None);
+    let b = report(&s, "b.json", "A", "s1", 3.0, None);
+    let out = posegauge().arg("table").args([&a, &b, &a]).args(["--format", "csv"]).output().expect("run");
+    assert!(out.status.success());
+    let csv = String::from_utf8_lossy(&out.stdout);
+    assert!(csv.contains("1,A,true,2,1,2\r\n"), "mean of 1 and 3, not of 1, 3 and 1: {csv}");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("warning") && err.contains("a.json") && err.contains("counted once"), "{err}");
+}
+
+#[test]
+fn values_no_report_holds_are_refused_and_huge_ones_print_as_exponents() {
+    let s = Scratch::new("table-values");
+    let text = |v: &str| {
+        format!(
+            r#"{{"schema": "posegauge.report/1", "run": {{"method": "m", "sequence": "s"}}, "ape": {{"translation_m": {{"rmse": {v}}}}}, "robustness": {{"r_p": 1.5}}}}"#
+        )
+    };
+    for (name, v) in [("string.json", "\"0.5\""), ("negative.json", "-1.0"), ("object.json", "{}")] {
+        let path = s.file(name, &text(v));
+        let out = posegauge().arg("table").arg(&path).output().expect("run");
+        assert_eq!(out.status.code(), Some(2), "{name}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains(name) && err.contains("ape.translation_m.rmse"), "{name}: {err}");
+    }
+    let path = s.file("rp.json", &text("1.0"));
+    let out = posegauge().arg("table").arg(&path).args(["--metric", "r_p"]).output().expect("run");
+    assert_eq!(out.status.code(), Some(2), "R_p 1.5 is outside [0, 1]");
+    let huge = s.file("huge.json", &text("1.5e300"));
+    let md = table(&[huge], &["--digits", "2"]);
+    assert!(md.contains("| 1.50e300 (1) | 1.50e300 |"), "{md}");
+    let multiline = report(&s, "nl.json", "line one\nline two", "s", 1.0, None);
+    let md = table(std::slice::from_ref(&multiline), &[]);
+    assert!(md.contains("| line one line two |"), "{md}");
+    let tex = table(&[multiline], &["--format", "latex"]);
+    assert!(tex.contains("line one line two"), "{tex}");
+}

@@ -33,8 +33,11 @@
 //! text file. [`crate::Trajectory::lines`] holds the 1-based message index within the topic,
 //! and errors read `bag.mcap: topic /odom message 17 (log time 12.5 s): ...`.
 //!
-//! The whole file is read in one pass with memory bounded by the largest chunk (at most
-//! [`RECORD_LENGTH_LIMIT`]); messages of other topics are skipped without being copied.
+//! The whole file is read in one pass; messages of other topics are skipped without being copied.
+//! Memory beyond the trajectory is bounded by one chunk as stored plus, when compressed, as
+//! decompressed: no record is read that is longer than the file or than [`RECORD_LENGTH_LIMIT`],
+//! a declared decompressed size is believed up to 1024 times the compressed one (at least
+//! 16 MiB), and names kept for messages are cut to 256 bytes.
 
 pub mod cdr;
 
@@ -65,6 +68,13 @@ pub const RECORD_LENGTH_LIMIT: usize = 256 << 20;
 
 /// Frame pairs remembered for error messages (a bound on memory for hostile `/tf` topics).
 const MAX_FRAME_PAIRS: usize = 256;
+/// Longest topic, type or frame name kept for messages (longer ones are cut, marked `…`): the
+/// names come from the file, and a compressed chunk can hold megabytes of them.
+const MAX_NAME_BYTES: usize = 256;
+/// Largest ratio of a chunk's declared uncompressed size to its compressed size that is believed
+/// (above a 16 MiB floor): rosbag2's pose topics compress by far less, and a corrupt size must not
+/// make a tiny file allocate [`RECORD_LENGTH_LIMIT`].
+const MAX_COMPRESSION_RATIO: usize = 1024;
 /// Frame pairs or topics listed in one message.
 const MAX_LISTED: usize = 30;
 
@@ -360,9 +370,12 @@ pub fn list_topics(path: &Path) -> Result<TopicList, ReadError> {
 
 /// A channel as the reader needs it.
 struct ChannelInfo {
+    /// The topic, cut to [`MAX_NAME_BYTES`] (for messages).
     topic: String,
     type_name: Option<String>,
     encoding: String,
+    /// The topic, in full, is the one asked for.
+    wanted: bool,
 }
 
 /// A failure while scanning one file: of the container, or one the visitor returned.
@@ -427,8 +440,12 @@ fn scan(
     wanted: Option<&str>,
     visit: impl FnMut(&ChannelInfo, u64, &[u8]) -> Result<(), ReadError>,
 ) -> Result<(), ScanError> {
-    let source = BufReader::with_capacity(1 << 16, File::open(file).map_err(ScanError::Io)?);
-    let options = LinearReaderOptions::default().with_emit_chunks(true).with_record_length_limit(RECORD_LENGTH_LIMIT);
+    let handle = File::open(file).map_err(ScanError::Io)?;
+    // No record is longer than the file: a corrupt length in a small file allocates nothing big.
+    let file_len = handle.metadata().map_or(u64::MAX, |m| m.len());
+    let limit = usize::try_from(file_len).map_or(RECORD_LENGTH_LIMIT, |n| n.min(RECORD_LENGTH_LIMIT));
+    let source = BufReader::with_capacity(1 << 16, handle);
+    let options = LinearReaderOptions::default().with_emit_chunks(true).with_record_length_limit(limit);
     let mut scanner = Scanner { topics, wanted, visit, schemas: HashMap::new(), channels: HashMap::new() };
     drive(LinearReader::new_with_options(options), source, &mut |opcode, data| {
         if opcode != op::CHUNK {
@@ -457,11 +474,12 @@ fn scan(
             p[1..].copy_from_slice(&len.to_le_bytes());
             p
         };
+        let believed = data.len().saturating_mul(MAX_COMPRESSION_RATIO).max(16 << 20);
         let options = LinearReaderOptions::default()
             .with_skip_start_magic(true)
             .with_skip_end_magic(true)
             .with_validate_chunk_crcs(true)
-            .with_record_length_limit(RECORD_LENGTH_LIMIT);
+            .with_record_length_limit(believed.min(RECORD_LENGTH_LIMIT));
         drive(LinearReader::new_with_options(options), prefix.chain(data), &mut |opcode, data| {
             scanner.record(opcode, data)
         })
@@ -523,7 +541,7 @@ impl<V: FnMut(&ChannelInfo, u64, &[u8]) -> Result<(), ReadError>> Scanner<'_, '_
         match opcode {
             op::SCHEMA => {
                 if let Record::Schema { header, .. } = mcap::parse_record(op::SCHEMA, data).map_err(ScanError::Mcap)? {
-                    self.schemas.insert(header.id, header.name);
+                    self.schemas.insert(header.id, lossy(header.name.as_bytes()));
                 }
             }
             op::CHANNEL => {
@@ -538,7 +556,7 @@ impl<V: FnMut(&ChannelInfo, u64, &[u8]) -> Result<(), ReadError>> Scanner<'_, '_
                     )));
                 }
                 if let Some(known) = self.channels.get(&c.id) {
-                    if known.topic != c.topic || known.type_name != type_name {
+                    if known.topic != lossy(c.topic.as_bytes()) || known.type_name != type_name {
                         return Err(ScanError::Channel(format!(
                             "conflicting Channel records for channel {}: {} and {}",
                             c.id, known.topic, c.topic
@@ -547,11 +565,16 @@ impl<V: FnMut(&ChannelInfo, u64, &[u8]) -> Result<(), ReadError>> Scanner<'_, '_
                     return Ok(());
                 }
                 let shown = type_name.clone().unwrap_or_else(|| "(no schema)".into());
-                self.topics.0.entry(c.topic.clone()).or_default().insert(shown);
-                self.channels.insert(c.id, ChannelInfo { topic: c.topic, type_name, encoding: c.message_encoding });
+                let topic = lossy(c.topic.as_bytes());
+                self.topics.0.entry(topic.clone()).or_default().insert(shown);
+                let wanted = self.wanted.is_some_and(|w| w == c.topic);
+                let encoding = lossy(c.message_encoding.as_bytes());
+                self.channels.insert(c.id, ChannelInfo { topic, type_name, encoding, wanted });
             }
             op::MESSAGE => {
-                let Some(wanted) = self.wanted else { return Ok(()) };
+                if self.wanted.is_none() {
+                    return Ok(());
+                }
                 // The channel id leads the record: skip other topics without parsing them.
                 let Some(&id) = data.first_chunk::<2>() else {
                     return Err(ScanError::Mcap(mcap::McapError::UnexpectedEoc));
@@ -562,7 +585,7 @@ impl<V: FnMut(&ChannelInfo, u64, &[u8]) -> Result<(), ReadError>> Scanner<'_, '_
                         "a message on channel {id}, which no Channel record before it defines"
                     )));
                 };
-                if channel.topic != wanted {
+                if !channel.wanted {
                     return Ok(());
                 }
                 if let Record::Message { header, data } =
@@ -672,7 +695,9 @@ pub fn read_bag(path: &Path, topic_arg: &str, stamps: BagStamps, sort: bool) -> 
             .map_err(|e| e.into_read_error(file, Some(&progress)))?;
     }
     let fail = |kind: BagErrorKind| Err(ReadError::in_bag(path, Some(topic_arg), None, None, kind));
-    let Some(types) = topics.0.get(selection.topic) else {
+    // The list holds names as cut for messages (two topics alike in their first 256 bytes share
+    // an entry there; messages are still selected by the full name).
+    let Some(types) = topics.0.get(&lossy(selection.topic.as_bytes())) else {
         return fail(BagErrorKind::NoTopic { topics });
     };
     let Some(kind) = kind else {
@@ -782,8 +807,14 @@ fn visit_tf(
     Ok(())
 }
 
+/// A name from the file for messages: lossy UTF-8, cut to [`MAX_NAME_BYTES`].
 fn lossy(bytes: &[u8]) -> String {
-    String::from_utf8_lossy(bytes).into_owned()
+    let cut = bytes.len() > MAX_NAME_BYTES;
+    let mut name = String::from_utf8_lossy(&bytes[..bytes.len().min(MAX_NAME_BYTES)]).into_owned();
+    if cut {
+        name.push('…');
+    }
+    name
 }
 
 /// `(stamp, pose, quaternion norm)` of a decoded pose, with the input rules applied. `transform`
@@ -968,6 +999,40 @@ mod tests {
             matches!(e.kind, ReadErrorKind::Bag(ref b) if matches!(**b, BagErrorKind::FramesForNonTf { .. })),
             "{e:?}"
         );
+    }
+
+    #[test]
+    fn names_from_the_bag_are_cut_in_messages_and_the_full_topic_still_selects() {
+        let long = format!("/{}", "n".repeat(100_000));
+        let options = mcap::WriteOptions::new().compression(Some(mcap::Compression::Zstd)).profile("ros2");
+        let mut writer = options.create(Cursor::new(Vec::new())).expect("writer");
+        let schema = writer.add_schema("geometry_msgs/msg/PoseStamped", "ros2msg", b"").expect("schema");
+        let channel = writer.add_channel(schema, &long, "cdr", &BTreeMap::new()).expect("channel");
+        for k in 0..3 {
+            let stamp_ns = (k + 1) * NANOS_PER_SEC;
+            let header =
+                mcap::records::MessageHeader { channel_id: channel, sequence: 0, log_time: 0, publish_time: 0 };
+            writer.write_to_known_channel(&header, &pose_stamped(stamp_ns, 0.0)).expect("message");
+        }
+        writer.finish().expect("finish");
+        let dir = TempDir::new();
+        let path = dir.write("long.mcap", &writer.into_inner().into_inner());
+        let e = read_bag(&path, "/odom", BagStamps::Header, false).expect_err("missing");
+        let message = e.to_string();
+        assert!(message.len() < 1000 && message.contains("/nnnn") && message.contains('…'), "{}", message.len());
+        assert_eq!(read_bag(&path, &long, BagStamps::Header, false).map(|t| t.len()).ok(), Some(3));
+    }
+
+    #[test]
+    fn a_small_file_declaring_a_huge_record_is_cut_short_not_allocated() {
+        let mut bytes = b"\x89MCAP0\r\n".to_vec();
+        bytes.push(0x01); // a Header record claiming 250 MiB
+        bytes.extend_from_slice(&(250u64 << 20).to_le_bytes());
+        bytes.extend_from_slice(&[0; 40]);
+        let dir = TempDir::new();
+        let path = dir.write("huge.mcap", &bytes);
+        let e = read_bag(&path, "/pose", BagStamps::Header, false).expect_err("refused");
+        assert!(e.to_string().contains("exceeds limit"), "{e}");
     }
 
     #[test]

@@ -42,7 +42,8 @@ fn read_hgrm(path: &Path) -> anyhow::Result<Distribution> {
         }
         let bad = || format!("{}:{}: expected `Value Percentile TotalCount [1/(1-Percentile)]`", path.display(), n + 1);
         anyhow::ensure!(header && (3..=4).contains(&fields.len()), bad());
-        let value: f64 = fields[0].parse().ok().filter(|v: &f64| v.is_finite() && *v >= 0.0).with_context(bad)?;
+        let value: f64 =
+            fields[0].parse().ok().filter(|v: &f64| (0.0..=super::LARGEST_PLOTTED).contains(v)).with_context(bad)?;
         let p: f64 = fields[1].parse().ok().filter(|p| (0.0..=1.0).contains(p)).with_context(bad)?;
         count = fields[2].parse().with_context(bad)?;
         max_us = max_us.max(value);

@@ -31,6 +31,10 @@ use std::path::{Path, PathBuf};
 /// Largest number of points drawn per polyline (after [`decimate::decimate`]).
 pub const MAX_POINTS: usize = 4000;
 
+/// Largest magnitude a figure draws (metres, seconds, m/s, µs, …): beyond it the axis arithmetic
+/// (ranges, padding, equal aspect) could overflow to infinity, on which plotters never returns.
+const LARGEST_PLOTTED: f64 = 1e100;
+
 /// An image file format (`--plot-format png|svg|both`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum ImageFormat {
@@ -66,6 +70,9 @@ pub struct RunData<'a> {
 /// files written, in `formats` order per figure.
 pub fn run_figures(dir: &Path, runs: &[RunData<'_>], formats: &[ImageFormat]) -> anyhow::Result<Vec<PathBuf>> {
     anyhow::ensure!(!runs.is_empty(), "no run to plot");
+    for run in runs {
+        plottable(run).map_err(input_error)?;
+    }
     let mut out = Vec::new();
     let stems = file_stems(runs.iter().map(|r| r.label));
     for (run, stem) in runs.iter().zip(&stems) {
@@ -87,6 +94,27 @@ pub fn run_figures(dir: &Path, runs: &[RunData<'_>], formats: &[ImageFormat]) ->
         }
     }
     Ok(out)
+}
+
+/// Every value of a run's figures is at most [`LARGEST_PLOTTED`] in magnitude.
+fn plottable(run: &RunData<'_>) -> anyhow::Result<()> {
+    let s = run.series;
+    let positions = s.reference.iter().map(|p| &p.position_m).chain(s.ape.iter().map(|a| &a.position_m));
+    let values = positions
+        .flat_map(|p| p.iter().copied())
+        .chain(s.ape.iter().flat_map(|a| [a.translation_m, a.rotation_deg]))
+        .chain(s.rpe.iter().flat_map(|r| [r.translation_m, r.rotation_deg]))
+        .chain(s.velocity_error.iter().flat_map(|v| [v.linear_m_per_s, v.angular_rad_per_s]))
+        .chain(
+            s.motion_reference
+                .iter()
+                .chain(&s.motion_estimate)
+                .flat_map(|m| [m.speed_m_per_s, m.angular_rate_deg_per_s, m.acceleration_m_per_s2]),
+        );
+    match values.map(f64::abs).find(|v| *v > LARGEST_PLOTTED) {
+        Some(v) => anyhow::bail!("{}: a value of {v:e} is too large to plot (at most {LARGEST_PLOTTED:e})", run.label),
+        None => Ok(()),
+    }
 }
 
 /// The HdrHistogram percentile plot of `.hgrm` files (as `posegauge listen/publish --hgrm DIR`
@@ -154,7 +182,11 @@ fn write_paths(path_stem: &Path, fig: &impl Figure, formats: &[ImageFormat]) -> 
     style::register_fonts();
     let mut written = Vec::new();
     for &format in formats {
-        let path = path_stem.with_extension(format.extension());
+        // Appended, not `with_extension`: a label may hold a `.` (`run.v1`).
+        let mut name = path_stem.as_os_str().to_owned();
+        name.push(".");
+        name.push(format.extension());
+        let path = PathBuf::from(name);
         let size = fig.size();
         let drawn = match format {
             ImageFormat::Png => draw_on(BitMapBackend::new(&path, size).into_drawing_area(), fig, false),
