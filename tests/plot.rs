@@ -25,6 +25,21 @@ fn plot(args: &[&std::ffi::OsStr]) -> Vec<PathBuf> {
     String::from_utf8_lossy(&out.stdout).lines().filter_map(|l| l.strip_prefix("wrote ")).map(PathBuf::from).collect()
 }
 
+/// `posegauge plot --out OUT --plot-format FORMAT --ref REFERENCE --est ESTIMATE`.
+fn plot_pair(out: &Path, reference: &Path, estimate: &Path, format: &str) -> Vec<PathBuf> {
+    let args: [&std::ffi::OsStr; 8] = [
+        "--out".as_ref(),
+        out.as_os_str(),
+        "--plot-format".as_ref(),
+        format.as_ref(),
+        "--ref".as_ref(),
+        reference.as_os_str(),
+        "--est".as_ref(),
+        estimate.as_os_str(),
+    ];
+    plot(&args)
+}
+
 fn os<'a>(v: &'a [&'a str]) -> Vec<&'a std::ffi::OsStr> {
     v.iter().map(|s| s.as_ref()).collect()
 }
@@ -162,16 +177,7 @@ fn every_run_figure_of_a_real_tum_pair_is_a_valid_image_with_content_and_units()
     let scratch = Scratch::new("plot-fr2");
     let out = scratch.path("figures");
     let (reference, estimate) = (data.join("evo/fr2_desk_groundtruth.txt"), data.join("evo/fr2_desk_ORB.txt"));
-    let written = plot(&[
-        "--out".as_ref(),
-        out.as_os_str(),
-        "--plot-format".as_ref(),
-        "both".as_ref(),
-        "--ref".as_ref(),
-        reference.as_os_str(),
-        "--est".as_ref(),
-        estimate.as_os_str(),
-    ]);
+    let written = plot_pair(&out, &reference, &estimate, "both");
     let label = "fr2_desk_ORB";
     let kinds: [(&str, u32, &[&str], usize); 6] = [
         ("trajectory_top", 1250, &["x (m)", "y (m)", "APE translation (m)"], 300),
@@ -357,16 +363,7 @@ fn a_multi_floor_run_gets_a_side_view_and_a_flat_corridor_does_not() {
         let reference = scratch.file(&format!("{name}_gt.txt"), &tum_text(&s.reference));
         let estimate = scratch.file(&format!("{name}.txt"), &tum_text(&s.estimate));
         let out = scratch.path(name);
-        plot(&[
-            "--out".as_ref(),
-            out.as_os_str(),
-            "--plot-format".as_ref(),
-            "both".as_ref(),
-            "--ref".as_ref(),
-            reference.as_os_str(),
-            "--est".as_ref(),
-            estimate.as_os_str(),
-        ]);
+        plot_pair(&out, &reference, &estimate, "both");
         let stem = format!("{name}_trajectory_side");
         assert_eq!(out.join(format!("{stem}.png")).exists(), side, "{name}: side view");
         if side {
@@ -495,16 +492,7 @@ fn eval_with_plot_writes_the_figures_plot_writes_for_a_folder_of_trials() {
         names.sort();
         names
     };
-    plot(&[
-        "--out".as_ref(),
-        from_plot.as_os_str(),
-        "--plot-format".as_ref(),
-        "svg".as_ref(),
-        "--ref".as_ref(),
-        gt.as_os_str(),
-        "--est".as_ref(),
-        dir.as_os_str(),
-    ]);
+    plot_pair(&from_plot, &gt, &dir, "svg");
     let names = listed(&from_eval);
     assert_eq!(names, listed(&from_plot));
     // Ten trials: five run figures each (V1_02 is flat: no side view), the robustness curves and the band.
