@@ -762,16 +762,14 @@ impl<'a> Evaluator<'a> {
     }
 }
 
-/// Writes the run figures of `runs` (label, report, series) to `dir`, and says which files.
+/// Writes the run figures of `runs` to `dir`, and says which files.
 fn write_run_figures(
     dir: &Path,
     format: PlotFormatArg,
-    runs: &[(&str, &Report, &PlotSeries)],
+    runs: &[plot::RunData<'_>],
     quiet: bool,
 ) -> Result<(), Failure> {
-    let data: Vec<plot::RunData<'_>> =
-        runs.iter().map(|&(label, report, series)| plot::RunData { label, report, series }).collect();
-    let written = plot::run_figures(dir, &data, &format.formats()).map_err(plot_failure)?;
+    let written = plot::run_figures(dir, runs, &format.formats()).map_err(plot_failure)?;
     if !quiet {
         let mut out = std::io::stdout().lock();
         for path in &written {
@@ -801,7 +799,8 @@ fn run_eval(args: &EvalArgs) -> Result<ExitCode, Failure> {
             write_json(&report, path)?;
         }
         if let (Some(dir), Some(series)) = (&args.plot, &series) {
-            write_run_figures(dir, args.plot_format, &[(&labels[0], &report, series)], json_to_stdout)?;
+            let run = plot::RunData { label: &labels[0], report: &report, series };
+            write_run_figures(dir, args.plot_format, &[run], json_to_stdout)?;
         }
         return Ok(ExitCode::SUCCESS);
     }
@@ -839,11 +838,11 @@ fn run_eval(args: &EvalArgs) -> Result<ExitCode, Failure> {
         write_json(&doc, path)?;
     }
     if let Some(dir) = &args.plot {
-        let runs: Vec<(&str, &Report, &PlotSeries)> = kept
+        let runs: Vec<plot::RunData<'_>> = kept
             .iter()
             .zip(&reports)
             .zip(&series)
-            .filter_map(|((label, report), series)| Some((label.as_str(), report, series.as_ref()?)))
+            .filter_map(|((label, report), series)| Some(plot::RunData { label, report, series: series.as_ref()? }))
             .collect();
         if !runs.is_empty() {
             write_run_figures(dir, args.plot_format, &runs, json_to_stdout)?;

@@ -29,12 +29,13 @@ pub enum TableMetric {
 }
 
 impl TableMetric {
-    fn path(self) -> [&'static str; 3] {
+    /// Keys of the metric in a report.
+    fn path(self) -> &'static [&'static str] {
         match self {
-            TableMetric::Ate => ["ape", "translation_m", "rmse"],
-            TableMetric::Rpe => ["rpe", "translation_m", "rmse"],
-            TableMetric::RP => ["robustness", "r_p", ""],
-            TableMetric::RR => ["robustness", "r_r", ""],
+            TableMetric::Ate => &["ape", "translation_m", "rmse"],
+            TableMetric::Rpe => &["rpe", "translation_m", "rmse"],
+            TableMetric::RP => &["robustness", "r_p"],
+            TableMetric::RR => &["robustness", "r_r"],
         }
     }
 
@@ -54,9 +55,9 @@ impl TableMetric {
     /// The metric of one report: `None` when the report has none (`robustness: null` without
     /// stamps), an error when it holds something no posegauge report holds.
     fn value(self, report: &Value) -> Result<Option<f64>, String> {
-        let keys: Vec<&str> = self.path().into_iter().filter(|k| !k.is_empty()).collect();
+        let keys = self.path();
         let mut v = report;
-        for key in &keys {
+        for key in keys {
             match v.get(key) {
                 Some(next) => v = next,
                 None => return Ok(None),
