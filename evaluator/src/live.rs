@@ -420,6 +420,8 @@ pub fn listen(opts: &ListenOptions) -> Result<ListenOutcome, ListenError> {
                     timing.record_updated(k, &s, reset, received_ns, monotonic_now_ns());
                 }
                 Verdict::EndOfStream if !was_ended => {
+                    // The producer keeps its port until a snapshot shows its stream ended: send one now.
+                    next_tick_ns = i64::MIN;
                     match inlet.kind {
                         StreamKind::Reference => engine.end_reference(),
                         StreamKind::Estimate => engine.end_estimate(),
@@ -440,7 +442,7 @@ pub fn listen(opts: &ListenOptions) -> Result<ListenOutcome, ListenError> {
         if now >= next_tick_ns {
             next_tick_ns = now + SNAPSHOT_PERIOD_NS;
             timing.tick(now);
-            let status = Status::of(engine.snapshot(), &inlets, &timing, last_estimate_stamp_ns, 0);
+            let status = Status::of(engine.snapshot(), &inlets, &timing, last_estimate_stamp_ns, ended_flags(&inlets));
             // Never block the hot path: a full channel drops this status, the next one follows.
             if let Err(TrySendError::Disconnected(_)) = tx.try_send(ReporterMessage::Status(status)) {
                 break EndReason::Interrupted;
@@ -510,15 +512,8 @@ pub fn listen(opts: &ListenOptions) -> Result<ListenOutcome, ListenError> {
         };
         write.map_err(|source| ListenError::Write { path: path.clone(), source })?;
     }
-    let final_status = Status::of(
-        live,
-        &inlets,
-        &timing,
-        last_estimate_stamp_ns,
-        metrics_flags::FINAL
-            | if inlets[0].validator.ended { metrics_flags::REFERENCE_ENDED } else { 0 }
-            | if inlets[1].validator.ended { metrics_flags::ESTIMATE_ENDED } else { 0 },
-    );
+    let final_status =
+        Status::of(live, &inlets, &timing, last_estimate_stamp_ns, metrics_flags::FINAL | ended_flags(&inlets));
     let _ = tx.send(ReporterMessage::Final(final_status));
     drop(tx);
     match reporter.join() {
@@ -527,6 +522,12 @@ pub fn listen(opts: &ListenOptions) -> Result<ListenOutcome, ListenError> {
     }
     timing_written?;
     Ok(ListenOutcome { report, transport })
+}
+
+/// `REFERENCE_ENDED` / `ESTIMATE_ENDED` for the streams whose end of stream was consumed.
+fn ended_flags(inlets: &[Inlet; 2]) -> u32 {
+    (if inlets[0].validator.ended { metrics_flags::REFERENCE_ENDED } else { 0 })
+        | if inlets[1].validator.ended { metrics_flags::ESTIMATE_ENDED } else { 0 }
 }
 
 /// Busy-waits `ns` (`--simulate-load-us`), 0 in normal use.

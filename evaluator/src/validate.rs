@@ -8,11 +8,7 @@ use posegauge_shared::trajectory::{QUATERNION_NORM_MIN, QUATERNION_NORM_WARN};
 use posegauge_shared::wire::{POSE_MAGIC, PoseSample, WIRE_VERSION, flags};
 use serde::Serialize;
 
-/// Largest accepted position component, metres: beyond any Earth-bound frame (UTM northings are
-/// below 1e7 m) a coordinate is corrupt, and its square would swamp every sum it enters.
-pub const MAX_POSITION_M: f64 = 1e8;
-/// Largest accepted |stamp|, nanoseconds (±146 years: leaves room for offsets without overflow).
-pub const MAX_STAMP_NS: i64 = 1 << 62;
+pub use posegauge_shared::wire::{MAX_POSITION_M, MAX_STAMP_NS};
 
 /// Samples rejected, by reason.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]

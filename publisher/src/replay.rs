@@ -18,17 +18,13 @@
 //!   late, and each records its own lateness (`v`, then `v − T`, `v − 2T`, … by itself); adding
 //!   HdrHistogram's synthetic `v − T, v − 2T, …` would count every stall twice.
 
-use iceoryx2::port::update_connections::UpdateConnections as _;
-use iceoryx2::prelude::*;
+use crate::producer::{OutPose, Producer, ProducerError, ProducerOptions};
 use posegauge_shared::Trajectory;
 use posegauge_shared::clock::{Clock, monotonic_now_ns};
 use posegauge_shared::pose::Pose;
 use posegauge_shared::timing::{IntervalLog, Series, SeriesSummary, TimingWriteError, write_hgrm};
-use posegauge_shared::wire::{
-    MetricsSnapshot, PoseSample, Stream, WireError, create_node, events, metrics_channel, metrics_flags, pose_channel,
-};
+use posegauge_shared::wire::{Stream, WireError};
 use std::path::PathBuf;
-use std::time::Duration;
 
 /// How fast samples go out.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -136,16 +132,20 @@ pub enum ReplayError {
     /// A lossless replay lost its evaluator.
     #[error("the evaluator of {0} went away during a lossless replay")]
     EvaluatorGone(String),
-    /// iceoryx2 refused a port operation.
-    #[error("{what} on {service}: {detail}")]
-    Port {
-        /// What was attempted.
-        what: &'static str,
-        /// Service.
-        service: String,
-        /// iceoryx2's error.
-        detail: String,
-    },
+    /// A stream's producer failed.
+    #[error(transparent)]
+    Producer(ProducerError),
+}
+
+impl From<ProducerError> for ReplayError {
+    fn from(e: ProducerError) -> Self {
+        match e {
+            ProducerError::NoEvaluator(s) => ReplayError::NoEvaluator(s),
+            ProducerError::EvaluatorGone(s) => ReplayError::EvaluatorGone(s),
+            ProducerError::Wire(w) => ReplayError::Wire(w),
+            other => ReplayError::Producer(other),
+        }
+    }
 }
 
 /// One sample of the merged stream.
@@ -193,129 +193,6 @@ pub fn merged<'a>(
     }))
 }
 
-fn port_error(what: &'static str, service: &str, e: impl core::fmt::Debug) -> ReplayError {
-    ReplayError::Port { what, service: service.to_string(), detail: format!("{e:?}") }
-}
-
-/// The ports of one stream.
-struct Outlet {
-    stream: Stream,
-    service: String,
-    channel: posegauge_shared::wire::Channel<PoseSample>,
-    publisher: iceoryx2::port::publisher::Publisher<ipc::Service, PoseSample, ()>,
-    notifier: iceoryx2::port::notifier::Notifier<ipc::Service>,
-    sequence: u64,
-    unnotified: u32,
-}
-
-impl Outlet {
-    /// Sends with the next sequence number; returns how many subscribers received it.
-    fn send(&mut self, mut sample: PoseSample) -> Result<usize, ReplayError> {
-        sample.sequence = self.sequence;
-        sample.publish_ns = monotonic_now_ns();
-        let loan = self.publisher.loan_uninit().map_err(|e| port_error("loan", &self.service, e))?;
-        let delivered = loan.write_payload(sample).send().map_err(|e| port_error("send", &self.service, e))?;
-        self.sequence += 1;
-        self.unnotified += 1;
-        Ok(delivered)
-    }
-
-    /// Sends until every subscriber has the sample (backpressure). The publisher discards
-    /// rather than blocks in iceoryx2, so a full buffer shows as a delivery count below the
-    /// subscriber count, and the same sample (same sequence number) is sent again after a short
-    /// back-off. This also covers a subscriber that has not attached its side of the connection
-    /// yet. Every ~0.1 s of waiting, dead nodes are cleaned up: a killed evaluator's subscriber
-    /// then disappears and the replay fails with `EvaluatorGone` instead of waiting for ever.
-    /// Returns `Ok(false)` when a signal interrupted the wait.
-    fn send_lossless(
-        &mut self,
-        sample: PoseSample,
-        node: &Node<ipc::Service>,
-        await_new_ns: Option<i64>,
-    ) -> Result<bool, ReplayError> {
-        let sequence = self.sequence;
-        let mut waits = 0u32;
-        loop {
-            self.sequence = sequence;
-            let delivered = self.send(sample)?;
-            let subscribers = self.subscribers();
-            if delivered >= subscribers && subscribers > 0 {
-                return Ok(true);
-            }
-            if subscribers == 0 {
-                let Some(timeout_ns) = await_new_ns else {
-                    return Err(ReplayError::EvaluatorGone(self.service.clone()));
-                };
-                // Wait for a new evaluator, then send this sample again.
-                let deadline = monotonic_now_ns() + timeout_ns;
-                while self.subscribers() == 0 {
-                    if monotonic_now_ns() > deadline {
-                        return Err(ReplayError::EvaluatorGone(self.service.clone()));
-                    }
-                    if node.wait(Duration::from_millis(5)).is_err() {
-                        return Ok(false);
-                    }
-                }
-                continue;
-            }
-            // Wake the evaluator so that it attaches and drains, then back off briefly.
-            self.notify();
-            waits += 1;
-            if waits % 2048 == 0 {
-                if node.wait(Duration::ZERO).is_err() {
-                    return Ok(false);
-                }
-                let _ = node.try_cleanup_dead_nodes();
-            }
-            std::thread::sleep(Duration::from_micros(50));
-        }
-    }
-
-    /// Sends end of stream until every subscriber has it (a lossy publisher's samples are
-    /// dropped while a buffer is full, and end of stream must not be), or until `deadline_ns`.
-    fn send_end_of_stream(
-        &mut self,
-        node: &Node<ipc::Service>,
-        clock: &impl Clock,
-        deadline_ns: i64,
-        interrupted: bool,
-    ) -> Result<(), ReplayError> {
-        let sequence = self.sequence;
-        let mut marker = PoseSample::end_of_stream(0);
-        if interrupted {
-            marker.flags |= posegauge_shared::wire::flags::INTERRUPTED;
-        }
-        loop {
-            self.sequence = sequence;
-            let delivered = self.send(marker)?;
-            self.notify();
-            if delivered >= self.subscribers()
-                || clock.now_ns() > deadline_ns
-                || node.wait(Duration::from_millis(1)).is_err()
-            {
-                return Ok(());
-            }
-        }
-    }
-
-    fn notify(&mut self) {
-        if self.unnotified > 0 {
-            // A failed notification only delays the evaluator's wake-up to its next deadline.
-            let _ = self.notifier.notify_with_custom_event_id(events::DATA);
-            self.unnotified = 0;
-        }
-    }
-
-    fn subscribers(&self) -> usize {
-        self.channel.pubsub.dynamic_config().number_of_subscribers()
-    }
-}
-
-fn quaternion_xyzw(pose: &Pose) -> [f64; 4] {
-    let q = pose.unit_quaternion();
-    [q.i, q.j, q.k, q.w]
-}
-
 /// Replays `reference` and/or `estimate` on `opts.topic`, paced on `clock`.
 pub fn replay(
     reference: Option<&Trajectory>,
@@ -329,53 +206,40 @@ pub fn replay(
         return Err(ReplayError::InvalidRate(r));
     }
     let items = merged(reference, estimate)?;
-    let node = create_node("posegauge-publish")?;
-    let mut outlets = Vec::new();
+    let paced = matches!(opts.pacing, Pacing::Rate(_));
+    let producer_opts = ProducerOptions {
+        delivery: opts.delivery,
+        connect_timeout_ns: opts.connect_timeout_ns,
+        await_new_evaluator: opts.await_new_evaluator,
+        linger_ns: opts.linger_ns,
+        // Every paced sample is notified; at full speed, one wake-up per batch.
+        notify_every: if paced { 1 } else { opts.notify_every.max(1) },
+        handle_signals: true,
+        node_name: "posegauge-publish".into(),
+    };
+    let mut producers: Vec<Producer> = Vec::new();
     for (stream, present) in [(Stream::Reference, reference.is_some()), (Stream::Estimate, estimate.is_some())] {
-        if !present {
-            continue;
+        if present {
+            producers.push(Producer::open(&opts.topic, stream, producer_opts.clone())?);
         }
-        let channel = pose_channel(&node, &opts.topic, stream)?;
-        let service = channel.name.clone();
-        // Never block inside iceoryx2: a lossless replay retries itself (send_lossless), so
-        // that it can notice a dead evaluator instead of waiting on its full buffer for ever.
-        let publisher = channel
-            .pubsub
-            .publisher_builder()
-            .backpressure_strategy(BackpressureStrategy::DiscardData)
-            .create()
-            .map_err(|e| port_error("create publisher", &service, e))?;
-        let notifier =
-            channel.event.notifier_builder().create().map_err(|e| port_error("create notifier", &service, e))?;
-        outlets.push(Outlet { stream, service, channel, publisher, notifier, sequence: 0, unnotified: 0 });
     }
-    // Subscribe to the evaluator's snapshots now, so that its final one cannot be missed.
-    let metrics = metrics_channel(&node, &opts.topic)?;
-    let metrics_sub = metrics
-        .pubsub
-        .subscriber_builder()
-        .create()
-        .map_err(|e| port_error("create metrics subscriber", &metrics.name, e))?;
-
     let mut report = ReplayReport::default();
     if opts.delivery == Delivery::Lossless || opts.wait_for_evaluator {
+        // Every stream has its evaluator before the first sample of any.
         let deadline = clock.now_ns() + opts.connect_timeout_ns;
-        while let Some(o) = outlets.iter().find(|o| o.subscribers() == 0) {
-            if clock.now_ns() > deadline {
-                return Err(ReplayError::NoEvaluator(o.service.clone()));
+        for p in producers.iter_mut() {
+            match p.wait_for_evaluator((deadline - clock.now_ns()).max(0)) {
+                Ok(true) => {}
+                Ok(false) => return Err(ReplayError::NoEvaluator(p.service().to_string())),
+                Err(ProducerError::Interrupted) => {
+                    report.interrupted = true;
+                    return Ok(report);
+                }
+                Err(e) => return Err(e.into()),
             }
-            if node.wait(Duration::from_millis(5)).is_err() {
-                report.interrupted = true;
-                return Ok(report);
-            }
-        }
-        for o in &outlets {
-            o.publisher.update_connections().map_err(|e| port_error("connect", &o.service, e))?;
         }
     }
 
-    let paced = matches!(opts.pacing, Pacing::Rate(_));
-    let notify_every = if paced { 1 } else { opts.notify_every.max(1) };
     if let Some(dir) = &opts.hgrm {
         std::fs::create_dir_all(dir).map_err(|source| TimingWriteError::Io { path: dir.clone(), source })?;
     }
@@ -408,37 +272,23 @@ pub fn replay(
         {
             log.rotate(&mut pacing, now_ns.unwrap_or_else(|| clock.now_ns()));
         }
+        let Some(p) = producers.iter_mut().find(|p| p.stream() == item.stream) else { continue };
         // Signals: every paced sample (a paced replay sleeps anyway), every 1024 at full speed.
-        if (paced || k % 1024 == 0) && node.wait(Duration::ZERO).is_err() {
+        if (paced || k % 1024 == 0) && p.interrupted() {
             report.interrupted = true;
             break;
         }
-        let Some(o) = outlets.iter_mut().find(|o| o.stream == item.stream) else { continue };
-        let p = item.pose.translation;
-        let sample = PoseSample::new(0, item.stamp_ns, [p.x, p.y, p.z], quaternion_xyzw(item.pose));
-        match opts.delivery {
-            Delivery::Lossy => {
-                o.send(sample)?;
+        match p.send(item.stamp_ns, &OutPose::from(item.pose)) {
+            Ok(()) => {}
+            Err(ProducerError::Interrupted) => {
+                report.interrupted = true;
+                break;
             }
-            Delivery::Lossless => {
-                if !o.send_lossless(sample, &node, opts.await_new_evaluator.then_some(opts.connect_timeout_ns))? {
-                    report.interrupted = true;
-                    break;
-                }
-            }
-        }
-        if o.unnotified >= notify_every {
-            o.notify();
+            Err(e) => return Err(e.into()),
         }
         match item.stream {
             Stream::Reference => report.reference_sent += 1,
             Stream::Estimate => report.estimate_sent += 1,
-        }
-        if opts.delivery == Delivery::Lossless && k % 4096 == 4095 && !opts.await_new_evaluator {
-            let _ = node.try_cleanup_dead_nodes();
-            if o.subscribers() == 0 {
-                return Err(ReplayError::EvaluatorGone(o.service.clone()));
-            }
         }
     }
     let end_ns = clock.now_ns();
@@ -450,29 +300,32 @@ pub fn replay(
         Some(dir) => write_hgrm(dir, &pacing, |_| "deadline -> send of every paced sample (posegauge publish)"),
         None => Ok(()),
     });
-    let linger_until = clock.now_ns() + opts.linger_ns;
-    for o in outlets.iter_mut() {
-        o.notify();
-        o.send_end_of_stream(&node, clock, linger_until, report.interrupted)?;
+    for p in producers.iter_mut() {
+        p.notify();
     }
-    if report.interrupted {
-        timing_written?;
-        return Ok(report);
-    }
-    // Stay until the evaluator confirms, leaves, or the linger time is over.
-    loop {
-        while let Ok(Some(snapshot)) = metrics_sub.receive() {
-            let s: &MetricsSnapshot = &snapshot;
-            if s.flags & metrics_flags::FINAL != 0 {
-                report.confirmed = true;
+    let linger_until = monotonic_now_ns().saturating_add(opts.linger_ns);
+    let mut last_taken = None;
+    for (k, p) in producers.iter_mut().enumerate() {
+        match p.end_stream(report.interrupted) {
+            Ok(ended) => {
+                report.confirmed |= ended.final_seen;
+                if ended.taken {
+                    last_taken = Some(k);
+                }
             }
+            Err(ProducerError::Interrupted) => report.interrupted = true,
+            Err(e) => return Err(e.into()),
         }
-        if report.confirmed || outlets.iter().all(|o| o.subscribers() == 0) || clock.now_ns() > linger_until {
-            break;
-        }
-        if node.wait(Duration::from_millis(5)).is_err() {
-            report.interrupted = true;
-            break;
+    }
+    // Stay until the evaluator confirms with its final snapshot, or the linger time is over.
+    if !report.interrupted
+        && !report.confirmed
+        && let Some(k) = last_taken
+    {
+        match producers[k].wait_final(linger_until) {
+            Ok(confirmed) => report.confirmed = confirmed,
+            Err(ProducerError::Interrupted) => report.interrupted = true,
+            Err(e) => return Err(e.into()),
         }
     }
     timing_written?;

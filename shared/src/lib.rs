@@ -6,16 +6,18 @@
 //! * [`spline`]: the cumulative cubic B-spline on SE(3) of the SubT-MRS seed and its derivatives;
 //! * [`trajectory`] and [`formats`]: trajectories and their file readers (TUM, KITTI, EuRoC);
 //! * [`bag`]: ROS 2 bags (rosbag2 MCAP) read as trajectories, with a hand-written CDR decoder;
-//! * [`wire`]: the shared-memory sample types, service names and QoS; [`clock`]: injected clocks;
+//! * [`wire`]: the shared-memory sample types, service names and QoS (WIRE.md); [`peer`]: the
+//!   posegauge services on this host and how one differs from the contract; [`clock`]: injected clocks;
 //! * [`timing`]: bounded latency histograms (HdrHistogram), `.hgrm` files and interval logs, used
 //!   by the publisher and the evaluator alike.
 //!
-//! Only [`formats`] and [`bag`] (files), [`wire`] (iceoryx2), [`clock`] and [`timing`] (its files and log
+//! Only [`formats`] and [`bag`] (files), [`wire`] and [`peer`] (iceoryx2), [`clock`] and [`timing`] (its files and log
 //! writer thread) touch the operating system; the math modules do no I/O and allocate nothing.
 
 pub mod bag;
 pub mod clock;
 pub mod formats;
+pub mod peer;
 pub mod pose;
 pub mod rng;
 pub mod se3;

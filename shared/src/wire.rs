@@ -39,6 +39,16 @@ pub const MAX_PUBLISHERS: usize = 4;
 pub const MAX_SUBSCRIBERS: usize = 4;
 /// Nodes per service.
 pub const MAX_NODES: usize = 8;
+/// Notifiers per event service: one per publisher, plus the evaluator's reporter and one spare.
+pub const MAX_NOTIFIERS: usize = MAX_PUBLISHERS + 2;
+/// Listeners per event service.
+pub const MAX_LISTENERS: usize = MAX_SUBSCRIBERS;
+
+/// Largest accepted position component, metres: beyond any Earth-bound frame (UTM northings are
+/// below 1e7 m) a coordinate is corrupt, and its square would swamp every sum it enters.
+pub const MAX_POSITION_M: f64 = 1e8;
+/// Largest accepted |stamp|, nanoseconds (±146 years: leaves room for offsets without overflow).
+pub const MAX_STAMP_NS: i64 = 1 << 62;
 
 /// Bits of [`PoseSample::flags`].
 pub mod flags {
@@ -238,22 +248,9 @@ pub enum WireError {
         /// What is wrong.
         why: &'static str,
     },
-    /// The peer speaks another wire version or layout.
-    #[error(
-        "service {service} speaks posegauge wire version {peer} ({peer_size} B samples); this build speaks version {ours} ({our_size} B): run the same posegauge version on both sides"
-    )]
-    VersionMismatch {
-        /// Service name.
-        service: String,
-        /// The peer's version (`unknown` when not readable).
-        peer: String,
-        /// The peer's payload size (`?` when not readable).
-        peer_size: String,
-        /// Ours.
-        ours: u32,
-        /// Our payload size.
-        our_size: usize,
-    },
+    /// The service exists with another wire version, layout or QoS than this build's.
+    #[error("{0}")]
+    Incompatible(Box<Incompatibility>),
     /// Any other iceoryx2 failure.
     #[error("{what} {service}: {detail}")]
     Ipc {
@@ -269,6 +266,7 @@ pub enum WireError {
 /// Longest topic name: the longest service name (`posegauge/T/reference`) stays within
 /// iceoryx2's 255 bytes.
 pub const MAX_TOPIC_LEN: usize = 255 - "posegauge//reference".len();
+const _: () = assert!(MAX_TOPIC_LEN == 235, "the InvalidTopic message names 235");
 
 /// Checks a topic name: 1 to [`MAX_TOPIC_LEN`] ASCII letters, digits, `_`, `-` or `.`.
 pub fn validate_topic(topic: &str) -> Result<(), WireError> {
@@ -277,7 +275,7 @@ pub fn validate_topic(topic: &str) -> Result<(), WireError> {
         return Err(invalid("it is empty"));
     }
     if topic.len() > MAX_TOPIC_LEN {
-        return Err(invalid("it is longer than 234 bytes"));
+        return Err(invalid("it is longer than 235 bytes (MAX_TOPIC_LEN)"));
     }
     if !topic.bytes().all(|b| b.is_ascii_alphanumeric() || matches!(b, b'_' | b'-' | b'.')) {
         return Err(invalid("use only ASCII letters, digits, '_', '-' and '.'"));
@@ -311,20 +309,65 @@ fn version_verifier(service: &str) -> Result<AttributeVerifier, WireError> {
     AttributeVerifier::new().require(&key, &value).map_err(|e| ipc_error("attribute for", service, e))
 }
 
-/// Describes the existing service's version and payload size, for a mismatch message.
-fn peer_version(name: &ServiceName) -> (String, String) {
-    let details = ipc::Service::details(name, Config::global_config(), MessagingPattern::PublishSubscribe);
-    let Ok(Some(details)) = details else { return ("unknown".into(), "?".into()) };
-    let config = details.static_details;
-    let mut version = "unknown".to_string();
-    if let Ok(key) = AttributeKey::try_from(VERSION_ATTRIBUTE) {
-        config.attributes().iter_key_values(&key, |v| {
-            version = v.to_string();
-            CallbackProgression::Stop
-        });
+/// How an existing service differs from this build's contract, for [`WireError::Incompatible`].
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Incompatibility {
+    /// Service name.
+    pub service: String,
+    /// Its topic.
+    pub topic: String,
+    /// The service's version (`unknown` when not readable).
+    pub peer: String,
+    /// The service's payload size (`?` when not readable).
+    pub peer_size: String,
+    /// Ours.
+    pub ours: u32,
+    /// Our payload size.
+    pub our_size: usize,
+    /// What differs (empty when the service could not be read).
+    pub differences: Vec<crate::peer::Difference>,
+}
+
+impl core::fmt::Display for Incompatibility {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        write!(
+            f,
+            "service {} speaks posegauge wire version {} ({} B samples); this build speaks version {} ({} B):",
+            self.service, self.peer, self.peer_size, self.ours, self.our_size
+        )?;
+        for d in &self.differences {
+            write!(f, "\n  - {d}")?;
+        }
+        for a in crate::peer::advice(&self.differences) {
+            write!(f, "\n  fix: {a}")?;
+        }
+        write!(f, "\n  (`posegauge doctor --topic {}` lists every service of the topic and its processes)", self.topic)
     }
-    let size = config.publish_subscribe().message_type_details().payload.size().to_string();
-    (version, size)
+}
+
+/// The refusal of an opener, explained from the existing service's settings.
+fn incompatible<T>(name: &str, service: &ServiceName, pattern: MessagingPattern) -> WireError {
+    let topic = name.strip_prefix("posegauge/").and_then(|s| s.rsplit_once('/')).map_or(name, |(t, _)| t);
+    let info = crate::peer::inspect(service, pattern);
+    // The version and size come from the publish-subscribe half, whichever half was refused.
+    let pubsub = match &info {
+        Some(i) if matches!(i.pattern, crate::peer::Pattern::PubSub(_)) => info.clone(),
+        _ => crate::peer::inspect(service, MessagingPattern::PublishSubscribe),
+    };
+    let peer = pubsub.as_ref().and_then(|i| i.version.clone()).unwrap_or_else(|| "unknown".into());
+    let peer_size = match pubsub.as_ref().map(|i| &i.pattern) {
+        Some(crate::peer::Pattern::PubSub(p)) => p.size.to_string(),
+        _ => "?".into(),
+    };
+    WireError::Incompatible(Box::new(Incompatibility {
+        service: name.to_string(),
+        topic: topic.to_string(),
+        peer,
+        peer_size,
+        ours: WIRE_VERSION,
+        our_size: core::mem::size_of::<T>(),
+        differences: info.map(|i| i.differences()).unwrap_or_default(),
+    }))
 }
 
 /// Delivery when a subscriber's buffer is full.
@@ -363,29 +406,44 @@ fn open_channel<T: core::fmt::Debug + ZeroCopySend + 'static>(
                 PublishSubscribeOpenError as O, PublishSubscribeOpenOrCreateError as E,
             };
             match e {
-                E::PublishSubscribeOpenError(O::IncompatibleTypes | O::IncompatibleAttributes) => {
-                    let (peer, peer_size) = peer_version(&service);
-                    WireError::VersionMismatch {
-                        service: name.clone(),
-                        peer,
-                        peer_size,
-                        ours: WIRE_VERSION,
-                        our_size: core::mem::size_of::<T>(),
-                    }
-                }
+                E::PublishSubscribeOpenError(
+                    O::IncompatibleTypes
+                    | O::IncompatibleAttributes
+                    | O::DoesNotSupportRequestedMinBufferSize
+                    | O::DoesNotSupportRequestedMinHistorySize
+                    | O::DoesNotSupportRequestedAmountOfPublishers
+                    | O::DoesNotSupportRequestedAmountOfSubscribers
+                    | O::DoesNotSupportRequestedAmountOfNodes
+                    | O::IncompatibleOverflowBehavior,
+                ) => incompatible::<T>(&name, &service, MessagingPattern::PublishSubscribe),
                 other => ipc_error("cannot open the publish-subscribe service", &name, other),
             }
         })?;
     let event = node
         .service_builder(&service)
         .event()
-        .max_notifiers(MAX_PUBLISHERS + 2)
-        .max_listeners(MAX_SUBSCRIBERS)
+        .max_notifiers(MAX_NOTIFIERS)
+        .max_listeners(MAX_LISTENERS)
         .max_nodes(MAX_NODES)
         .notifier_dropped_event(events::NOTIFIER_DROPPED)
         .notifier_dead_event(events::NOTIFIER_DEAD)
         .open_or_create_with_attributes(&verifier)
-        .map_err(|e| ipc_error("cannot open the event service", &name, e))?;
+        .map_err(|e| {
+            use iceoryx2::service::builder::event::{EventOpenError as O, EventOpenOrCreateError as E};
+            match e {
+                E::EventOpenError(
+                    O::IncompatibleAttributes
+                    | O::IncompatibleNotifierDroppedEvent
+                    | O::IncompatibleNotifierDeadEvent
+                    | O::IncompatibleNotifierCreatedEvent
+                    | O::IncompatibleDeadline
+                    | O::DoesNotSupportRequestedAmountOfNotifiers
+                    | O::DoesNotSupportRequestedAmountOfListeners
+                    | O::DoesNotSupportRequestedAmountOfNodes,
+                ) => incompatible::<T>(&name, &service, MessagingPattern::Event),
+                other => ipc_error("cannot open the event service", &name, other),
+            }
+        })?;
     Ok(Channel { name, pubsub, event })
 }
 
@@ -404,11 +462,17 @@ pub fn metrics_channel(node: &Node<ipc::Service>, topic: &str) -> Result<Channel
 /// Creates a node named `name`, with iceoryx2's logging quietened to errors unless `IOX2_LOG_LEVEL`
 /// says otherwise, and with SIGINT/SIGTERM caught so that waits return and ports are released.
 pub fn create_node(name: &str) -> Result<Node<ipc::Service>, WireError> {
+    create_node_with(name, SignalHandlingMode::HandleTerminationRequests)
+}
+
+/// [`create_node`] with a chosen signal handling: a library inside another program's process
+/// (the C API) leaves that program's signals alone.
+pub fn create_node_with(name: &str, signals: SignalHandlingMode) -> Result<Node<ipc::Service>, WireError> {
     set_log_level_from_env_or(LogLevel::Error);
     let node_name = NodeName::new(name).map_err(|e| ipc_error("node name", name, e))?;
     NodeBuilder::new()
         .name(&node_name)
-        .signal_handling_mode(SignalHandlingMode::HandleTerminationRequests)
+        .signal_handling_mode(signals)
         .create::<ipc::Service>()
         .map_err(|e| ipc_error("cannot create the node", name, e))
 }
