@@ -3,6 +3,7 @@
 //! Exit status: 0 success; 2 bad usage or bad input (with the message); 1 any other failure.
 
 mod bench;
+mod doctor;
 mod plot;
 mod runs;
 mod table;
@@ -54,11 +55,26 @@ enum Command {
     Demo(DemoArgs),
     /// Draw figures (PNG, SVG): trajectories, APE/RPE, velocity errors, motion, robustness curves, latency.
     Plot(PlotArgs),
+    /// List the posegauge topics on this host and check each service against this build's wire contract.
+    Doctor(DoctorArgs),
     /// Measure the pipeline's latency against bare iceoryx2, side by side, and its throughput.
     Bench(BenchArgs),
     /// One side of `posegauge bench`'s bare iceoryx2 measurement (started by `bench`).
     #[command(hide = true)]
     BenchPeer(BenchPeerArgs),
+}
+
+#[derive(Args, Debug)]
+#[command(
+    after_help = "For each service (publish-subscribe and event halves of posegauge/T/{reference,estimate,metrics}): wire version, payload type name, size and alignment, QoS, and the processes of its publishers and subscribers; a service that differs from this build's contract (WIRE.md) is explained with the fix.\n\nExit status: 0 every service found is compatible, 3 a service differs (or --topic has no service), 2 bad usage, 1 other failure."
+)]
+struct DoctorArgs {
+    /// Only this topic.
+    #[arg(long, value_parser = topic)]
+    topic: Option<String>,
+    /// Print JSON (schema posegauge.doctor/1) instead of text.
+    #[arg(long)]
+    json: bool,
 }
 
 #[derive(Args, Debug)]
@@ -1105,6 +1121,9 @@ fn main() -> ExitCode {
         Command::Listen(args) => run_listen(args),
         Command::Demo(args) => run_demo(args),
         Command::Plot(args) => run_plot(args).map(|()| ExitCode::SUCCESS),
+        Command::Doctor(args) => doctor::run(args.topic.as_deref(), args.json)
+            .map(|healthy| if healthy { ExitCode::SUCCESS } else { ExitCode::from(3) })
+            .map_err(other),
         Command::Bench(args) => bench::run(&bench::BenchOptions {
             samples: args.samples,
             rate_hz: args.rate,
