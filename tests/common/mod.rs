@@ -1,6 +1,8 @@
 //! Helpers shared by the integration tests.
 #![allow(dead_code)]
 
+pub mod compare;
+
 use std::path::PathBuf;
 
 /// `../shared/data` beside the repository, or `None` (with a message) when it is absent.

@@ -1,0 +1,83 @@
+//! The live = batch comparison of METRICS.md section 7, shared by the tests that run a live
+//! evaluation and `posegauge eval` on the same files.
+
+use super::rel;
+use serde_json::Value;
+use std::path::Path;
+
+/// A JSON report read from `path`.
+pub fn json(path: &Path) -> Value {
+    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    serde_json::from_str(&text).expect("report JSON")
+}
+
+/// The number at the dotted `path` of `v` (panics naming it when absent).
+pub fn num(v: &Value, path: &str) -> f64 {
+    path.split('.')
+        .fold(v, |v, k| &v[k])
+        .as_f64()
+        .unwrap_or_else(|| panic!("{path} is not a number in {}", &v.to_string()[..200.min(v.to_string().len())]))
+}
+
+/// Batch and live reports agree within METRICS.md section 7's tolerances (`loose_rotation`:
+/// KITTI, whose rotation rows are orthonormal only to ~1e-7).
+pub fn assert_same(name: &str, batch: &Value, live: &Value, loose_rotation: bool) {
+    let exact_counts = [
+        "association.matched",
+        "ape.translation_m.count",
+        "rpe.translation_m.count",
+        "robustness.reference_samples",
+        "robustness.matched_samples",
+    ];
+    for key in exact_counts {
+        assert_eq!(num(batch, key), num(live, key), "{name}: {key}");
+    }
+    for key in ["robustness.r_p", "robustness.r_r"] {
+        assert!(
+            (num(batch, key) - num(live, key)).abs() <= 1e-12,
+            "{name}: {key} {} vs {}",
+            num(batch, key),
+            num(live, key)
+        );
+    }
+    let mut rel_keys = vec!["ape.translation_m.rmse", "ape.translation_m.sse", "alignment.scale"];
+    for i in 0..3 {
+        rel_keys.push(["alignment.translation.0", "alignment.translation.1", "alignment.translation.2"][i]);
+    }
+    let rpe_keys = ["rmse", "mean", "std", "min", "max"];
+    for key in rel_keys {
+        let (a, b) = (lookup(batch, key), lookup(live, key));
+        assert!(rel(b, a) <= 1e-9 || (a - b).abs() < 1e-12, "{name}: {key} {a} vs {b}");
+    }
+    for row in 0..3 {
+        for col in 0..3 {
+            let (a, b) =
+                (batch["alignment"]["rotation"][row][col].as_f64(), live["alignment"]["rotation"][row][col].as_f64());
+            let (a, b) = (a.expect("rotation"), b.expect("rotation"));
+            assert!((a - b).abs() <= 1e-9, "{name}: rotation[{row}][{col}] {a} vs {b}");
+        }
+    }
+    // The wire carries unit quaternions. KITTI rows are orthonormal only to ~1e-7, and the
+    // batch uses them as given (as evo does) while the stream gets their nearest rotation, so
+    // on KITTI the rotation-dependent RPE statistics agree to 1e-6 absolute (m, deg) instead of
+    // 1e-9 relative.
+    for part in ["translation_m", "rotation_deg"] {
+        for stat in rpe_keys {
+            let key = format!("rpe.{part}.{stat}");
+            let (a, b) = (num(batch, &key), num(live, &key));
+            let ok = if loose_rotation { (a - b).abs() <= 1e-6 } else { rel(b, a) <= 1e-9 || (a - b).abs() < 1e-12 };
+            assert!(ok, "{name}: {key} {a} vs {b} (rel {:.1e})", rel(b, a));
+        }
+    }
+}
+
+/// The number at the dotted `path` of `v`, array indices included (`alignment.translation.0`).
+pub fn lookup(v: &Value, path: &str) -> f64 {
+    path.split('.')
+        .fold(v, |v, k| match k.parse::<usize>() {
+            Ok(i) => &v[i],
+            Err(_) => &v[k],
+        })
+        .as_f64()
+        .unwrap_or_else(|| panic!("{path} missing"))
+}
