@@ -1,5 +1,5 @@
-//! Replay of two trajectories as one stream in stamp order, paced against absolute deadlines, over
-//! iceoryx2.
+//! Replay of two trajectories as one stream in stamp order, paced against absolute deadlines,
+//! through one [`Producer`] per stream.
 //!
 //! * Order: reference and estimate samples are interleaved by stamp (the reference first on a
 //!   tie), as a recorder would have seen them.
@@ -7,10 +7,10 @@
 //!   absolute deadlines, so a late sample does not delay the next ones (hardware-in-the-loop).
 //!   [`Pacing::Max`] sends as fast as the transport takes them.
 //! * Delivery: [`Delivery::Lossless`] waits for a subscriber on every stream before the first
-//!   sample and blocks when the evaluator's buffer is full (iceoryx2 `RetryUntilDelivered`);
-//!   [`Delivery::Lossy`] never blocks (`DiscardData`) and the evaluator counts the gaps in the
-//!   sequence numbers. End of stream is an explicit sample; afterwards the publisher stays until
-//!   the evaluator's final metrics snapshot says it has everything (or no evaluator is left).
+//!   sample and blocks while the evaluator's buffer is full (the producer re-sends; see
+//!   [`Producer`]); [`Delivery::Lossy`] never blocks and the evaluator counts the gaps in the
+//!   sequence numbers. End of stream is an explicit sample per stream; afterwards the replay stays
+//!   until the evaluator's final metrics snapshot says it has everything (or the linger time ends).
 //! * Timing: `pacing_error` (deadline → the moment the sample goes to the transport, on the
 //!   injected clock) in a bounded HdrHistogram ([`posegauge_shared::timing`]), written as a
 //!   `.hgrm` file and an interval log on request. It is not corrected for coordinated omission,

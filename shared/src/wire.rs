@@ -397,8 +397,8 @@ fn open_channel<T: core::fmt::Debug + ZeroCopySend + 'static>(
         .max_nodes(MAX_NODES)
         .subscriber_max_buffer_size(buffer)
         .history_size(0)
-        // Poses: lossless producers block (RetryUntilDelivered), lossy ones drop the newest
-        // (DiscardData); both need overflow off, and the evaluator counts every gap.
+        // Poses: publishers discard on a full buffer (DiscardData) and a lossless producer re-sends;
+        // both need overflow off, and the evaluator counts every gap.
         .enable_safe_overflow(overflow == Overflow::OverwriteOldest)
         .open_or_create_with_attributes(&verifier)
         .map_err(|e| {
