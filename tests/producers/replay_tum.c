@@ -337,12 +337,21 @@ static int64_t monotonic_ns(void) {
     return (int64_t)ts.tv_sec * 1000000000 + ts.tv_nsec;
 }
 
-/* Sleeps until CLOCK_MONOTONIC reads `deadline_ns`. */
+/* Waits until CLOCK_MONOTONIC reads `deadline_ns`: sleeps to 200 us before it, then spins, as
+ * posegauge publish paces (shared/src/clock.rs), so that a benchmark of the two compares the
+ * transport path and not two pacing methods (a process woken from sleep sends later than a
+ * spinning one, and its peer's core may be idle deeper). */
 static void sleep_until_ns(int64_t deadline_ns) {
-    struct timespec ts;
-    ts.tv_sec = (time_t)(deadline_ns / 1000000000);
-    ts.tv_nsec = (long)(deadline_ns % 1000000000);
-    while (clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &ts, NULL) == EINTR) {
+    const int64_t spin_below_ns = 200000;
+    if (deadline_ns - monotonic_ns() > spin_below_ns) {
+        struct timespec ts;
+        int64_t wake_ns = deadline_ns - spin_below_ns;
+        ts.tv_sec = (time_t)(wake_ns / 1000000000);
+        ts.tv_nsec = (long)(wake_ns % 1000000000);
+        while (clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &ts, NULL) == EINTR) {
+        }
+    }
+    while (monotonic_ns() < deadline_ns) {
     }
 }
 
