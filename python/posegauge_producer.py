@@ -13,12 +13,14 @@ numbers, event notification and an explicit end of stream handled inside::
             p.send(stamp_ns, xyz, qxyzw)
     # leaving the block sent end of stream and waited for the evaluator to take it
 
-Services of a topic ``T`` (each with the attribute ``posegauge.wire_version = "1"``):
+Services of a topic ``T`` (each with the attribute ``posegauge.wire_version = "2"``):
 
 * ``posegauge/T/estimate``, ``posegauge/T/reference``: publish-subscribe of :class:`PoseSample`
   plus an event service of the same name (event id :data:`EVENT_DATA` after every sample);
 * ``posegauge/T/metrics``: publish-subscribe of :class:`MetricsSnapshot` (the evaluator's live
-  results), read here to learn when the evaluator has consumed end of stream.
+  results), read here to learn when the evaluator has consumed end of stream;
+* ``posegauge/T/health``: publish-subscribe of :class:`HealthEvent`, one per state change of a
+  health rule (the producer does not open it; :class:`Monitor` reads it and the metrics).
 
 Every service is opened with exactly the QoS of ``wire.rs`` ``open_channel``: iceoryx2 fixes the
 QoS at creation and refuses an opener that asks for more, so both sides must ask for the same.
@@ -54,9 +56,11 @@ __all__ = [
     "WIRE_VERSION",
     "POSE_MAGIC",
     "METRICS_MAGIC",
+    "HEALTH_MAGIC",
     "VERSION_ATTRIBUTE",
     "POSE_BUFFER",
     "METRICS_BUFFER",
+    "HEALTH_BUFFER",
     "MAX_PUBLISHERS",
     "MAX_SUBSCRIBERS",
     "MAX_NODES",
@@ -76,13 +80,20 @@ __all__ = [
     "EVENT_DATA",
     "EVENT_NOTIFIER_DROPPED",
     "EVENT_NOTIFIER_DEAD",
+    "HEALTH_OK",
+    "HEALTH_WARN",
+    "HEALTH_ERROR",
+    "HEALTH_LEVELS",
+    "HEALTH_RULES",
     "PoseSample",
     "MetricsSnapshot",
+    "HealthEvent",
     "ProducerError",
     "NoEvaluator",
     "EvaluatorGone",
     "Incompatible",
     "Producer",
+    "Monitor",
     "validate_topic",
     "service_name",
     "open_channel",
@@ -94,11 +105,13 @@ __all__ = [
 # Constants: the same values as shared/src/wire.rs (and evaluator/src/validate.rs).
 
 #: Version of the wire types; bumped whenever a field, its meaning or the layout changes.
-WIRE_VERSION: int = 1
+WIRE_VERSION: int = 2
 #: ``"PGPS"``: marks a :class:`PoseSample`.
 POSE_MAGIC: int = 0x5350_4750
 #: ``"PGMS"``: marks a :class:`MetricsSnapshot`.
 METRICS_MAGIC: int = 0x534D_4750
+#: ``"PGHE"``: marks a :class:`HealthEvent`.
+HEALTH_MAGIC: int = 0x4548_4750
 #: Attribute key carrying the wire version on every service.
 VERSION_ATTRIBUTE: str = "posegauge.wire_version"
 
@@ -106,12 +119,15 @@ VERSION_ATTRIBUTE: str = "posegauge.wire_version"
 POSE_BUFFER: int = 1024
 #: Subscriber buffer of the metrics service.
 METRICS_BUFFER: int = 8
+#: Subscriber buffer of the health service: state changes a slow monitor can fall behind by
+#: before the oldest are overwritten (it sees the gap in ``HealthEvent.sequence``).
+HEALTH_BUFFER: int = 64
 #: Publishers per service.
 MAX_PUBLISHERS: int = 4
 #: Subscribers per service.
-MAX_SUBSCRIBERS: int = 4
+MAX_SUBSCRIBERS: int = 8
 #: Nodes per service.
-MAX_NODES: int = 8
+MAX_NODES: int = 16
 #: Notifiers per event service (``MAX_PUBLISHERS + 2`` in wire.rs).
 MAX_NOTIFIERS: int = MAX_PUBLISHERS + 2
 #: Listeners per event service.
@@ -157,6 +173,35 @@ EVENT_DATA: int = 1
 EVENT_NOTIFIER_DROPPED: int = 2
 #: A notifier's process died.
 EVENT_NOTIFIER_DEAD: int = 3
+
+# Levels of a health rule (HealthEvent.level, MetricsSnapshot.health_level).
+#: Within bounds.
+HEALTH_OK: int = 0
+#: Beyond the warning threshold for the hold time.
+HEALTH_WARN: int = 1
+#: Beyond the error threshold for the hold time.
+HEALTH_ERROR: int = 2
+#: Level names by value, as wire.rs ``health_levels::name``.
+HEALTH_LEVELS: tuple = ("ok", "warn", "error")
+
+#: Health rule names by id (``HealthEvent.rule``, bit of ``MetricsSnapshot.health_active``), as
+#: wire.rs ``health_rules::NAMES``; WIRE.md's Health rules table gives each one's value and unit.
+HEALTH_RULES: tuple = (
+    "estimate_dropout",
+    "estimate_rate",
+    "stamp_backwards",
+    "stamp_future",
+    "position_jump",
+    "attitude_jump",
+    "speed",
+    "angular_rate",
+    "acceleration",
+    "latency",
+    "confidence",
+    "drift_translation",
+    "drift_rotation",
+    "velocity_error",
+)
 
 _STREAMS = ("estimate", "reference")
 _ENDED_FLAG = {"estimate": METRICS_ESTIMATE_ENDED, "reference": METRICS_REFERENCE_ENDED}
@@ -205,10 +250,13 @@ class PoseSample(ctypes.Structure):
 
 
 class MetricsSnapshot(ctypes.Structure):
-    """The evaluator's live results: the Rust ``#[repr(C)] MetricsSnapshot`` (152 bytes).
+    """The evaluator's live results: the Rust ``#[repr(C)] MetricsSnapshot`` (256 bytes).
 
     Unknown values are NaN (floats), zero (counts) or -1 (latencies). ``flags`` holds
-    ``METRICS_*`` bits.
+    ``METRICS_*`` bits. The ``win_*`` values cover the last ``window_ns`` of stream time
+    (``listen --window S``, 10 s by default); ``health_level`` is the highest ``HEALTH_*`` level of
+    the rules now active, and bit ``r`` of ``health_active`` is set while rule ``HEALTH_RULES[r]``
+    is active.
     """
 
     _fields_ = [
@@ -233,6 +281,20 @@ class MetricsSnapshot(ctypes.Structure):
         ("r_r", ctypes.c_double),
         ("latency_p50_ns", ctypes.c_int64),
         ("latency_p99_ns", ctypes.c_int64),
+        ("window_ns", ctypes.c_int64),
+        ("win_drift_translation_m_per_s", ctypes.c_double),
+        ("win_drift_rotation_deg_per_s", ctypes.c_double),
+        ("win_velocity_error_median_m_per_s", ctypes.c_double),
+        ("win_angular_velocity_error_median_deg_per_s", ctypes.c_double),
+        ("win_r_p", ctypes.c_double),
+        ("win_r_r", ctypes.c_double),
+        ("win_estimate_rate_hz", ctypes.c_double),
+        ("win_longest_estimate_gap_s", ctypes.c_double),
+        ("win_latency_p99_ns", ctypes.c_int64),
+        ("confidence_last", ctypes.c_double),
+        ("win_confidence_min", ctypes.c_double),
+        ("health_level", ctypes.c_uint32),
+        ("health_active", ctypes.c_uint32),
     ]
 
     @staticmethod
@@ -241,9 +303,40 @@ class MetricsSnapshot(ctypes.Structure):
         return "posegauge::MetricsSnapshot"
 
 
+class HealthEvent(ctypes.Structure):
+    """One change of a health rule's level: the Rust ``#[repr(C)] HealthEvent`` (64 bytes).
+
+    Fields: ``magic`` (:data:`HEALTH_MAGIC`), ``version``, ``rule`` (index into
+    :data:`HEALTH_RULES`), ``level`` and ``previous_level`` (``HEALTH_*``), ``reserved``,
+    ``sequence`` (per evaluator, from 0: a gap means events were overwritten), ``stamp_ns`` (stream
+    time of the decision), ``raised_ns`` (stream time the rule left OK), ``value`` and
+    ``threshold`` (in the rule's unit, WIRE.md).
+    """
+
+    _fields_ = [
+        ("magic", ctypes.c_uint32),
+        ("version", ctypes.c_uint32),
+        ("rule", ctypes.c_uint32),
+        ("level", ctypes.c_uint32),
+        ("previous_level", ctypes.c_uint32),
+        ("reserved", ctypes.c_uint32),
+        ("sequence", ctypes.c_uint64),
+        ("stamp_ns", ctypes.c_int64),
+        ("raised_ns", ctypes.c_int64),
+        ("value", ctypes.c_double),
+        ("threshold", ctypes.c_double),
+    ]
+
+    @staticmethod
+    def type_name() -> str:
+        """The iceoryx2 type name, as ``#[type_name("posegauge::HealthEvent")]``."""
+        return "posegauge::HealthEvent"
+
+
 # The layout is the contract: fail at import rather than on the wire.
 assert ctypes.sizeof(PoseSample) == 104 and ctypes.alignment(PoseSample) == 8
-assert ctypes.sizeof(MetricsSnapshot) == 152 and ctypes.alignment(MetricsSnapshot) == 8
+assert ctypes.sizeof(MetricsSnapshot) == 256 and ctypes.alignment(MetricsSnapshot) == 8
+assert ctypes.sizeof(HealthEvent) == 64 and ctypes.alignment(HealthEvent) == 8
 
 # ---------------------------------------------------------------------------------------------
 # Errors.
@@ -407,8 +500,8 @@ def open_channel(
     with exactly the QoS and attribute of wire.rs ``open_channel``.
 
     ``payload_type`` is a ``ctypes.Structure`` with a ``type_name()`` static method;
-    ``buffer``/``safe_overflow`` are :data:`POSE_BUFFER`/``False`` for poses and
-    :data:`METRICS_BUFFER`/``True`` for metrics. Raises :class:`Incompatible` when the existing
+    ``buffer``/``safe_overflow`` are :data:`POSE_BUFFER`/``False`` for poses,
+    :data:`METRICS_BUFFER`/``True`` for metrics and :data:`HEALTH_BUFFER`/``True`` for health. Raises :class:`Incompatible` when the existing
     service is defined differently, :class:`ProducerError` on any other failure.
     """
     validate_topic(topic)
@@ -939,3 +1032,164 @@ class Producer:
         state = "finished" if core.ended or core.closed else "open"
         mode = "lossless" if core.lossless else "lossy"
         return f"<Producer {core.service} {mode} {state}, next sequence {core.sequence}>"
+
+
+# ---------------------------------------------------------------------------------------------
+# The monitor.
+
+
+def _level_name(level: int) -> str:
+    """``ok``, ``warn`` or ``error`` (``unknown`` for another value), as wire.rs ``health_levels::name``."""
+    return HEALTH_LEVELS[level] if 0 <= level < len(HEALTH_LEVELS) else "unknown"
+
+
+def _rule_name(rule: int) -> str:
+    """The rule's name (``unknown`` for another id), as wire.rs ``health_rules::name``."""
+    return HEALTH_RULES[rule] if 0 <= rule < len(HEALTH_RULES) else "unknown"
+
+
+class Monitor:
+    """Reads a topic's live metrics and health events, e.g. on the robot next to the estimator.
+
+    ``Monitor(topic)`` opens (or creates) ``posegauge/<topic>/metrics`` and
+    ``posegauge/<topic>/health`` with exactly the QoS and attribute of wire.rs ``open_channel``
+    (so it may start before or after the evaluator) and subscribes to both. It takes one
+    subscriber slot of each (4 per service). It never blocks and installs no signal handler.
+
+    * :meth:`latest_metrics`: the newest :class:`MetricsSnapshot` that arrived since the previous
+      call, as a dict of field -> value, or ``None`` when none arrived.
+    * :meth:`health_events`: every :class:`HealthEvent` that arrived since the previous call, oldest
+      first, as dicts (``rule`` and ``level`` as names). A gap in ``sequence`` means the monitor
+      fell more than :data:`HEALTH_BUFFER` events behind and the oldest were overwritten.
+
+    Samples of another wire version or with a wrong magic are skipped. Raises
+    :class:`ValueError` for a bad topic, :class:`Incompatible` when a service exists with another
+    wire version, layout or QoS, :class:`ProducerError` otherwise.
+    """
+
+    def __init__(self, topic: str) -> None:
+        validate_topic(topic)
+        self._topic = topic
+        self._lock = threading.Lock()
+        self._closed = False
+        self._metrics_subscriber = None
+        self._health_subscriber = None
+        self._node = create_node("posegauge-py-monitor")
+        self._metrics_name = service_name(topic, "metrics")
+        self._health_name = service_name(topic, "health")
+        self._metrics_pubsub, self._metrics_event = open_channel(
+            self._node, topic, "metrics", MetricsSnapshot, METRICS_BUFFER, True
+        )
+        self._health_pubsub, self._health_event = open_channel(
+            self._node, topic, "health", HealthEvent, HEALTH_BUFFER, True
+        )
+        for name, pubsub, attr in (
+            (self._metrics_name, self._metrics_pubsub, "_metrics_subscriber"),
+            (self._health_name, self._health_pubsub, "_health_subscriber"),
+        ):
+            try:
+                setattr(self, attr, pubsub.subscriber_builder().create())
+            except Exception as e:
+                self.close()
+                raise ProducerError(f"cannot subscribe to {name}: {_detail(e)}", name) from e
+
+    @property
+    def topic(self) -> str:
+        """The topic."""
+        return self._topic
+
+    @property
+    def closed(self) -> bool:
+        """Whether :meth:`close` was called."""
+        return self._closed
+
+    @staticmethod
+    def _drain(subscriber, magic: int, convert) -> list:
+        """Receives every waiting sample, converts the valid ones and returns each sample at once
+        (the borrow limit is 2)."""
+        out = []
+        while True:
+            try:
+                received = subscriber.receive()
+            except Exception:
+                received = None
+            if received is None:
+                return out
+            try:
+                s = received.payload().contents
+                if s.magic == magic and s.version == WIRE_VERSION:
+                    out.append(convert(s))
+            finally:
+                received.delete()
+
+    @staticmethod
+    def _metrics_dict(s: MetricsSnapshot) -> dict:
+        return {name: getattr(s, name) for name, _ in MetricsSnapshot._fields_}
+
+    @staticmethod
+    def _health_dict(s: HealthEvent) -> dict:
+        return {
+            "rule": _rule_name(s.rule),
+            "level": _level_name(s.level),
+            "previous_level": _level_name(s.previous_level),
+            "value": s.value,
+            "threshold": s.threshold,
+            "stamp_ns": s.stamp_ns,
+            "raised_ns": s.raised_ns,
+            "sequence": s.sequence,
+        }
+
+    def _check_open(self, what: str) -> None:
+        if self._closed:
+            raise ProducerError(f"{what} on topic {self._topic}: the monitor is closed")
+
+    def latest_metrics(self) -> Optional[dict]:
+        """Drains the metrics subscriber; returns the newest snapshot received as a dict of field
+        -> value (``MetricsSnapshot`` field names, in order), or ``None`` when none arrived since
+        the previous call."""
+        with self._lock:
+            self._check_open("latest_metrics")
+            snapshots = self._drain(self._metrics_subscriber, METRICS_MAGIC, self._metrics_dict)
+        return snapshots[-1] if snapshots else None
+
+    def health_events(self) -> list:
+        """Drains the health subscriber; returns the events received since the previous call,
+        oldest first, as dicts with ``rule`` (name), ``level`` and ``previous_level`` (``"ok"``,
+        ``"warn"``, ``"error"``), ``value`` and ``threshold`` (the rule's unit), ``stamp_ns``,
+        ``raised_ns`` and ``sequence``."""
+        with self._lock:
+            self._check_open("health_events")
+            return self._drain(self._health_subscriber, HEALTH_MAGIC, self._health_dict)
+
+    def close(self) -> None:
+        """Releases the subscribers, the service handles and the node. Idempotent."""
+        with self._lock:
+            if self._closed:
+                return
+            self._closed = True
+            for attr in ("_metrics_subscriber", "_health_subscriber"):
+                port = getattr(self, attr, None)
+                if port is not None:
+                    try:
+                        port.delete()
+                    except Exception:
+                        pass
+                    setattr(self, attr, None)
+            self._metrics_pubsub = self._metrics_event = None
+            self._health_pubsub = self._health_event = None
+            self._node = None
+
+    def __enter__(self) -> "Monitor":
+        return self
+
+    def __exit__(
+        self,
+        exc_type: Optional[Type[BaseException]],
+        exc: Optional[BaseException],
+        tb: Optional[TracebackType],
+    ) -> None:
+        self.close()
+
+    def __repr__(self) -> str:
+        state = "closed" if self._closed else "open"
+        return f"<Monitor posegauge/{self._topic}/metrics + health, {state}>"

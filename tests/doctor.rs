@@ -43,7 +43,10 @@ fn a_running_topic_is_listed_with_the_processes_of_its_ports() {
         let estimate = services
             .iter()
             .find(|s| s["service"] == format!("posegauge/{topic}/estimate") && s["pattern"] == "publish-subscribe");
-        if estimate.is_some_and(|s| !names(s, "senders").is_empty() && !names(s, "receivers").is_empty()) {
+        // The evaluator's reporter thread opens metrics and health a moment after its subscribers.
+        if services.len() == 8
+            && estimate.is_some_and(|s| !names(s, "senders").is_empty() && !names(s, "receivers").is_empty())
+        {
             break;
         }
         std::thread::sleep(Duration::from_millis(20));
@@ -54,8 +57,8 @@ fn a_running_topic_is_listed_with_the_processes_of_its_ports() {
     assert_eq!(code, Some(0), "{report:#}");
     assert_eq!(report["healthy"], Value::Bool(true));
     let services = report["services"].as_array().expect("services");
-    // Both halves of reference, estimate and metrics.
-    assert_eq!(services.len(), 6, "{report:#}");
+    // Both halves of reference, estimate, metrics and health.
+    assert_eq!(services.len(), 8, "{report:#}");
     for s in services {
         assert_eq!(s["compatible"], Value::Bool(true), "{s:#}");
         assert_eq!(s["wire_version"], wire::WIRE_VERSION.to_string(), "{s:#}");
@@ -105,7 +108,7 @@ fn a_service_with_other_qos_and_no_version_is_explained_by_doctor_and_refused_by
     assert_eq!(
         differences,
         [
-            ("wire version (attribute posegauge.wire_version)".into(), "absent".into(), "1".into()),
+            ("wire version (attribute posegauge.wire_version)".into(), "absent".into(), wire::WIRE_VERSION.to_string()),
             ("subscriber_max_buffer_size".into(), "2".into(), wire::POSE_BUFFER.to_string()),
         ]
     );
@@ -114,9 +117,11 @@ fn a_service_with_other_qos_and_no_version_is_explained_by_doctor_and_refused_by
         posegauge().args(["listen", "--topic", &topic, "--quiet", "--idle-timeout", "2"]).output().expect("listen");
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(1), "{stderr}");
+    let version =
+        format!("wire version (attribute posegauge.wire_version) is absent (posegauge expects {})", wire::WIRE_VERSION);
     for needle in [
         "subscriber_max_buffer_size is 2 (posegauge expects 1024)",
-        "wire version (attribute posegauge.wire_version) is absent (posegauge expects 1)",
+        version.as_str(),
         "fix: open the service with WIRE.md's QoS values exactly",
     ] {
         assert!(stderr.contains(needle), "listen does not say {needle:?}:\n{stderr}");

@@ -27,11 +27,34 @@ fn repo() -> PathBuf {
 fn library_dir() -> PathBuf {
     let exe = std::env::current_exe().expect("test binary path");
     let dir = exe.parent().expect("deps folder").to_path_buf();
+    let so = dir.join("libposegauge_publisher.so");
     assert!(
-        dir.join("libposegauge_publisher.so").is_file(),
+        so.is_file(),
         "libposegauge_publisher.so is not in {} (crate-type cdylib of posegauge-publisher)",
         dir.display()
     );
+    // `cargo test --test producers` builds the publisher as a dependency only (an rlib) and leaves
+    // an older .so in place; `cargo test --workspace` (CI) builds both. Refuse a stale library.
+    let modified = |p: &Path| std::fs::metadata(p).and_then(|m| m.modified()).ok();
+    let newest_rlib = std::fs::read_dir(&dir)
+        .into_iter()
+        .flatten()
+        .flatten()
+        .map(|e| e.path())
+        .filter(|p| {
+            p.file_name()
+                .and_then(|n| n.to_str())
+                .is_some_and(|n| n.starts_with("libposegauge_publisher-") && n.ends_with(".rlib"))
+        })
+        .filter_map(|p| modified(&p))
+        .max();
+    if let (Some(rlib), Some(lib)) = (newest_rlib, modified(&so)) {
+        assert!(
+            rlib <= lib + Duration::from_secs(5),
+            "{} is older than the publisher crate built for this test run: run `cargo test --workspace` or `cargo build -p posegauge-publisher` first",
+            so.display()
+        );
+    }
     dir
 }
 
@@ -277,12 +300,14 @@ fn a_python_producer_with_a_wrong_struct_gets_doctors_explanation_from_listen() 
 
 #[test]
 fn the_python_module_has_the_wire_constants_and_layouts_of_the_code() {
-    use posegauge_shared::wire::{self, PoseSample, events, flags, metrics_flags};
+    use posegauge_shared::wire::{
+        self, HealthEvent, MetricsSnapshot, PoseSample, events, flags, health_levels, health_rules, metrics_flags,
+    };
     let Some(mut python) = python() else { return };
     let probe = r#"
 import ctypes, json, posegauge_producer as p
-out = {k: getattr(p, k) for k in dir(p) if k.isupper() and isinstance(getattr(p, k), (int, float, str))}
-for t in (p.PoseSample, p.MetricsSnapshot):
+out = {k: getattr(p, k) for k in dir(p) if k.isupper() and isinstance(getattr(p, k), (int, float, str, tuple))}
+for t in (p.PoseSample, p.MetricsSnapshot, p.HealthEvent):
     out[t.__name__] = {"size": ctypes.sizeof(t), "align": ctypes.alignment(t), "type_name": t.type_name(),
                        "fields": [[f, getattr(t, f).offset, getattr(t, f).size] for f, _ in t._fields_]}
 print(json.dumps(out))
@@ -291,12 +316,14 @@ print(json.dumps(out))
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let py: Value = serde_json::from_slice(&out.stdout).expect("JSON from python");
     let int = |name: &str| py[name].as_i64().unwrap_or_else(|| panic!("python constant {name} missing: {py}"));
-    let expected: [(&str, i64); 27] = [
+    let expected: [(&str, i64); 33] = [
         ("WIRE_VERSION", wire::WIRE_VERSION.into()),
         ("POSE_MAGIC", wire::POSE_MAGIC.into()),
         ("METRICS_MAGIC", wire::METRICS_MAGIC.into()),
+        ("HEALTH_MAGIC", wire::HEALTH_MAGIC.into()),
         ("POSE_BUFFER", wire::POSE_BUFFER as i64),
         ("METRICS_BUFFER", wire::METRICS_BUFFER as i64),
+        ("HEALTH_BUFFER", wire::HEALTH_BUFFER as i64),
         ("MAX_PUBLISHERS", wire::MAX_PUBLISHERS as i64),
         ("MAX_SUBSCRIBERS", wire::MAX_SUBSCRIBERS as i64),
         ("MAX_NODES", wire::MAX_NODES as i64),
@@ -316,23 +343,64 @@ print(json.dumps(out))
         ("EVENT_DATA", events::DATA.as_value() as i64),
         ("EVENT_NOTIFIER_DROPPED", events::NOTIFIER_DROPPED.as_value() as i64),
         ("EVENT_NOTIFIER_DEAD", events::NOTIFIER_DEAD.as_value() as i64),
+        ("HEALTH_OK", health_levels::OK.into()),
+        ("HEALTH_WARN", health_levels::WARN.into()),
+        ("HEALTH_ERROR", health_levels::ERROR.into()),
         ("PoseSample_size", core::mem::size_of::<PoseSample>() as i64),
-        ("MetricsSnapshot_size", core::mem::size_of::<wire::MetricsSnapshot>() as i64),
+        ("MetricsSnapshot_size", core::mem::size_of::<MetricsSnapshot>() as i64),
+        ("HealthEvent_size", core::mem::size_of::<HealthEvent>() as i64),
         ("PoseSample_align", core::mem::align_of::<PoseSample>() as i64),
     ];
     for (name, value) in expected {
         let got = match name.split_once('_') {
-            Some((t, what)) if t == "PoseSample" || t == "MetricsSnapshot" => {
+            Some((t, what)) if ["PoseSample", "MetricsSnapshot", "HealthEvent"].contains(&t) => {
                 py[t][if what == "size" { "size" } else { "align" }].as_i64().expect("layout")
             }
             _ => int(name),
         };
         assert_eq!(got, value, "python/posegauge_producer.py {name}");
     }
+    for (t, align) in [
+        ("MetricsSnapshot", core::mem::align_of::<MetricsSnapshot>()),
+        ("HealthEvent", core::mem::align_of::<HealthEvent>()),
+    ] {
+        assert_eq!(py[t]["align"].as_u64(), Some(align as u64), "python/posegauge_producer.py {t} alignment");
+    }
     assert_eq!(py["VERSION_ATTRIBUTE"], wire::VERSION_ATTRIBUTE);
     assert_eq!(py["MAX_POSITION_M"].as_f64(), Some(wire::MAX_POSITION_M));
     assert_eq!(py["PoseSample"]["type_name"], "posegauge::PoseSample");
     assert_eq!(py["MetricsSnapshot"]["type_name"], "posegauge::MetricsSnapshot");
+    assert_eq!(py["HealthEvent"]["type_name"], "posegauge::HealthEvent");
+    // Names by id / by value, as wire.rs spells them.
+    let strings = |name: &str| -> Vec<String> {
+        py[name]
+            .as_array()
+            .unwrap_or_else(|| panic!("python constant {name} missing or not a tuple: {py}"))
+            .iter()
+            .map(|v| v.as_str().unwrap_or_default().to_string())
+            .collect()
+    };
+    assert_eq!(strings("HEALTH_RULES"), health_rules::NAMES, "python/posegauge_producer.py HEALTH_RULES");
+    let levels = [health_levels::OK, health_levels::WARN, health_levels::ERROR].map(health_levels::name);
+    assert_eq!(strings("HEALTH_LEVELS"), levels, "python/posegauge_producer.py HEALTH_LEVELS");
+
+    let py_fields = |t: &str| -> Vec<(String, usize, usize)> {
+        py[t]["fields"]
+            .as_array()
+            .expect("fields")
+            .iter()
+            .map(|f| {
+                (
+                    f[0].as_str().unwrap_or_default().to_string(),
+                    f[1].as_u64().unwrap_or(0) as usize,
+                    f[2].as_u64().unwrap_or(0) as usize,
+                )
+            })
+            .collect()
+    };
+    let owned = |fields: &[(&str, usize, usize)]| -> Vec<(String, usize, usize)> {
+        fields.iter().map(|(n, o, s)| (n.to_string(), *o, *s)).collect()
+    };
     // Field by field: name, offset and size as the Rust struct lays them out.
     let pose_fields = [
         ("magic", core::mem::offset_of!(PoseSample, magic), 4),
@@ -346,21 +414,96 @@ print(json.dumps(out))
         ("orientation_xyzw", core::mem::offset_of!(PoseSample, orientation_xyzw), 32),
         ("confidence", core::mem::offset_of!(PoseSample, confidence), 8),
     ];
-    let py_fields: Vec<(String, usize, usize)> = py["PoseSample"]["fields"]
-        .as_array()
-        .expect("fields")
-        .iter()
-        .map(|f| {
-            (
-                f[0].as_str().unwrap_or_default().to_string(),
-                f[1].as_u64().unwrap_or(0) as usize,
-                f[2].as_u64().unwrap_or(0) as usize,
-            )
-        })
-        .collect();
-    let rust_fields: Vec<(String, usize, usize)> =
-        pose_fields.iter().map(|(n, o, s)| (n.to_string(), *o, *s)).collect();
-    assert_eq!(py_fields, rust_fields, "PoseSample in python/posegauge_producer.py vs shared/src/wire.rs");
+    assert_eq!(
+        py_fields("PoseSample"),
+        owned(&pose_fields),
+        "PoseSample in python/posegauge_producer.py vs shared/src/wire.rs"
+    );
+    let health_fields = [
+        ("magic", core::mem::offset_of!(HealthEvent, magic), 4),
+        ("version", core::mem::offset_of!(HealthEvent, version), 4),
+        ("rule", core::mem::offset_of!(HealthEvent, rule), 4),
+        ("level", core::mem::offset_of!(HealthEvent, level), 4),
+        ("previous_level", core::mem::offset_of!(HealthEvent, previous_level), 4),
+        ("reserved", core::mem::offset_of!(HealthEvent, reserved), 4),
+        ("sequence", core::mem::offset_of!(HealthEvent, sequence), 8),
+        ("stamp_ns", core::mem::offset_of!(HealthEvent, stamp_ns), 8),
+        ("raised_ns", core::mem::offset_of!(HealthEvent, raised_ns), 8),
+        ("value", core::mem::offset_of!(HealthEvent, value), 8),
+        ("threshold", core::mem::offset_of!(HealthEvent, threshold), 8),
+    ];
+    assert_eq!(
+        py_fields("HealthEvent"),
+        owned(&health_fields),
+        "HealthEvent in python/posegauge_producer.py vs shared/src/wire.rs"
+    );
+    // MetricsSnapshot: the version 1 fields by name, in order (ctypes lays them out as Rust does,
+    // which the offset of the first version 2 field checks as a block); the fields version 2
+    // added, in order, each at the Rust offset.
+    let metrics_v2 = [
+        ("window_ns", core::mem::offset_of!(MetricsSnapshot, window_ns), 8),
+        ("win_drift_translation_m_per_s", core::mem::offset_of!(MetricsSnapshot, win_drift_translation_m_per_s), 8),
+        ("win_drift_rotation_deg_per_s", core::mem::offset_of!(MetricsSnapshot, win_drift_rotation_deg_per_s), 8),
+        (
+            "win_velocity_error_median_m_per_s",
+            core::mem::offset_of!(MetricsSnapshot, win_velocity_error_median_m_per_s),
+            8,
+        ),
+        (
+            "win_angular_velocity_error_median_deg_per_s",
+            core::mem::offset_of!(MetricsSnapshot, win_angular_velocity_error_median_deg_per_s),
+            8,
+        ),
+        ("win_r_p", core::mem::offset_of!(MetricsSnapshot, win_r_p), 8),
+        ("win_r_r", core::mem::offset_of!(MetricsSnapshot, win_r_r), 8),
+        ("win_estimate_rate_hz", core::mem::offset_of!(MetricsSnapshot, win_estimate_rate_hz), 8),
+        ("win_longest_estimate_gap_s", core::mem::offset_of!(MetricsSnapshot, win_longest_estimate_gap_s), 8),
+        ("win_latency_p99_ns", core::mem::offset_of!(MetricsSnapshot, win_latency_p99_ns), 8),
+        ("confidence_last", core::mem::offset_of!(MetricsSnapshot, confidence_last), 8),
+        ("win_confidence_min", core::mem::offset_of!(MetricsSnapshot, win_confidence_min), 8),
+        ("health_level", core::mem::offset_of!(MetricsSnapshot, health_level), 4),
+        ("health_active", core::mem::offset_of!(MetricsSnapshot, health_active), 4),
+    ];
+    let metrics_v1 = [
+        "magic",
+        "version",
+        "flags",
+        "reserved",
+        "sequence",
+        "estimate_received",
+        "reference_received",
+        "estimate_lost",
+        "reference_lost",
+        "rejected",
+        "matched",
+        "reference_knots",
+        "matched_knots",
+        "last_estimate_stamp_ns",
+        "ate_rmse_m",
+        "rpe_translation_rmse_m",
+        "rpe_rotation_rmse_deg",
+        "r_p",
+        "r_r",
+        "latency_p50_ns",
+        "latency_p99_ns",
+    ];
+    let metrics = py_fields("MetricsSnapshot");
+    let first_new = metrics.iter().position(|f| f.0 == "window_ns").expect("MetricsSnapshot.window_ns in python");
+    assert_eq!(
+        metrics[..first_new].iter().map(|f| f.0.as_str()).collect::<Vec<_>>(),
+        metrics_v1,
+        "MetricsSnapshot (version 1 fields) in python/posegauge_producer.py vs shared/src/wire.rs"
+    );
+    assert_eq!(
+        metrics[first_new..].to_vec(),
+        owned(&metrics_v2),
+        "MetricsSnapshot (version 2 fields) in python/posegauge_producer.py vs shared/src/wire.rs"
+    );
+    assert_eq!(
+        metrics.iter().map(|f| f.2).sum::<usize>(),
+        core::mem::size_of::<MetricsSnapshot>(),
+        "MetricsSnapshot in python/posegauge_producer.py has padding or missing fields"
+    );
 }
 
 /// WIRE.md's hardware-in-the-loop recipe: `posegauge publish --ref gt --rate X` replays only the

@@ -1,5 +1,5 @@
 //! WIRE.md against the code: every table of the wire contract that names a constant, a flag, an
-//! event id, a QoS setting, a field or a reject reason is parsed and compared with what
+//! event id, a QoS setting, a field, a health level or rule or a reject reason is parsed and compared with what
 //! `posegauge-shared` (and the evaluator's validator) actually define. A change on either side
 //! alone fails here, naming the document's line and the code's value.
 //!
@@ -18,9 +18,10 @@ use posegauge_evaluator::validate::{RejectCounts, StreamValidator};
 use posegauge_shared::peer;
 use posegauge_shared::trajectory::{QUATERNION_NORM_MIN, QUATERNION_NORM_WARN};
 use posegauge_shared::wire::{
-    self, MAX_LISTENERS, MAX_NODES, MAX_NOTIFIERS, MAX_POSITION_M, MAX_PUBLISHERS, MAX_STAMP_NS, MAX_SUBSCRIBERS,
-    MAX_TOPIC_LEN, METRICS_BUFFER, METRICS_MAGIC, MetricsSnapshot, POSE_BUFFER, POSE_MAGIC, PoseSample, Stream,
-    VERSION_ATTRIBUTE, WIRE_VERSION, events, flags, metrics_flags,
+    self, HEALTH_BUFFER, HEALTH_MAGIC, HealthEvent, MAX_LISTENERS, MAX_NODES, MAX_NOTIFIERS, MAX_POSITION_M,
+    MAX_PUBLISHERS, MAX_STAMP_NS, MAX_SUBSCRIBERS, MAX_TOPIC_LEN, METRICS_BUFFER, METRICS_MAGIC, MetricsSnapshot,
+    POSE_BUFFER, POSE_MAGIC, PoseSample, Stream, VERSION_ATTRIBUTE, WIRE_VERSION, events, flags, health_levels,
+    health_rules, metrics_flags,
 };
 use std::collections::BTreeSet;
 use std::fmt::Debug;
@@ -371,6 +372,36 @@ fn metrics_snapshot_fields() -> Vec<Field> {
         r_r,
         latency_p50_ns,
         latency_p99_ns,
+        window_ns,
+        win_drift_translation_m_per_s,
+        win_drift_rotation_deg_per_s,
+        win_velocity_error_median_m_per_s,
+        win_angular_velocity_error_median_deg_per_s,
+        win_r_p,
+        win_r_r,
+        win_estimate_rate_hz,
+        win_longest_estimate_gap_s,
+        win_latency_p99_ns,
+        confidence_last,
+        win_confidence_min,
+        health_level,
+        health_active,
+    })
+}
+
+fn health_event_fields() -> Vec<Field> {
+    fields!(HealthEvent {
+        magic,
+        version,
+        rule,
+        level,
+        previous_level,
+        reserved,
+        sequence,
+        stamp_ns,
+        raised_ns,
+        value,
+        threshold,
     })
 }
 
@@ -447,7 +478,12 @@ fn service_names_and_topic_rules_are_the_documented_ones() {
     let metrics = wire::service_name(topic, "metrics");
     let (payload, line) = t.get(&metrics, "payload");
     same(&format!("the payload of {metrics}"), line, payload.as_str(), "MetricsSnapshot");
-    t.assert_keys(&[names[0].as_str(), names[1].as_str(), metrics.as_str()]);
+    let health = wire::service_name(topic, "health");
+    let (payload, line) = t.get(&health, "payload");
+    same(&format!("the payload of {health}"), line, payload.as_str(), "HealthEvent");
+    let (publisher, line) = t.get(&health, "published by");
+    same(&format!("the publisher of {health}"), line, publisher.as_str(), "the evaluator");
+    t.assert_keys(&[names[0].as_str(), names[1].as_str(), metrics.as_str(), health.as_str()]);
 
     let rules = doc.table("Service names", "rule");
     let (len, line) = rules.get("MAX_TOPIC_LEN", "value");
@@ -493,48 +529,76 @@ fn service_names_and_topic_rules_are_the_documented_ones() {
 #[test]
 fn the_qos_tables_are_the_constants_and_what_doctor_expects() {
     let doc = Doc::load();
-    let Some(poses) = peer::expected_pubsub(&wire::service_name("t", Stream::Estimate.name())) else {
-        panic!("peer::expected_pubsub knows no pose service")
+    let expected = |leaf: &str, what: &str| {
+        peer::expected_pubsub(&wire::service_name("t", leaf))
+            .unwrap_or_else(|| panic!("peer::expected_pubsub knows no {what} service (posegauge/t/{leaf})"))
     };
-    let Some(metrics) = peer::expected_pubsub(&wire::service_name("t", "metrics")) else {
-        panic!("peer::expected_pubsub knows no metrics service")
-    };
+    let poses = expected(Stream::Estimate.name(), "pose");
+    let metrics = expected("metrics", "metrics");
+    let health = expected("health", "health");
     let reference = peer::expected_pubsub(&wire::service_name("t", Stream::Reference.name()));
     assert_eq!(reference.as_ref(), Some(&poses), "the two pose services must have the same QoS");
 
-    let t = doc.table("Publish-subscribe QoS", "setting");
-    let ints: [(&str, usize, usize, usize, usize); 5] = [
-        ("max_publishers", MAX_PUBLISHERS, MAX_PUBLISHERS, poses.max_publishers, metrics.max_publishers),
-        ("max_subscribers", MAX_SUBSCRIBERS, MAX_SUBSCRIBERS, poses.max_subscribers, metrics.max_subscribers),
-        ("max_nodes", MAX_NODES, MAX_NODES, poses.max_nodes, metrics.max_nodes),
-        (
-            "subscriber_max_buffer_size",
-            POSE_BUFFER,
-            METRICS_BUFFER,
-            poses.subscriber_max_buffer_size,
-            metrics.subscriber_max_buffer_size,
-        ),
-        ("history_size", poses.history_size, metrics.history_size, poses.history_size, metrics.history_size),
-    ];
-    for (setting, pose_const, metrics_const, pose_peer, metrics_peer) in ints {
-        // The constants and doctor's expectations must agree before the document is compared.
-        assert_eq!(
-            (pose_const, metrics_const),
-            (pose_peer, metrics_peer),
-            "{setting}: wire constants and peer::expected_pubsub differ"
-        );
-        let (p, line) = t.get(setting, "poses");
-        same(&format!("publish-subscribe {setting} of the pose services"), line, int(&p, line), pose_const as u64);
-        let (m, line) = t.get(setting, "metrics");
-        same(&format!("publish-subscribe {setting} of the metrics service"), line, int(&m, line), metrics_const as u64);
+    // One column of the QoS tables: its services' constants and what doctor expects of them.
+    struct Column<'a> {
+        col: &'static str,
+        what: &'static str,
+        buffer: usize,
+        safe_overflow: bool,
+        doctor: &'a peer::PubSubInfo,
     }
-    let (p, line) = t.get("enable_safe_overflow", "poses");
-    same("enable_safe_overflow of the pose services", line, boolean(&p, line), poses.safe_overflow);
-    let (m, line) = t.get("enable_safe_overflow", "metrics");
-    same("enable_safe_overflow of the metrics service", line, boolean(&m, line), metrics.safe_overflow);
-    let mut settings: Vec<&str> = ints.iter().map(|i| i.0).collect();
-    settings.push("enable_safe_overflow");
-    t.assert_keys(&settings);
+    let columns = [
+        Column { col: "poses", what: "the pose services", buffer: POSE_BUFFER, safe_overflow: false, doctor: &poses },
+        Column {
+            col: "metrics",
+            what: "the metrics service",
+            buffer: METRICS_BUFFER,
+            safe_overflow: true,
+            doctor: &metrics,
+        },
+        Column {
+            col: "health",
+            what: "the health service",
+            buffer: HEALTH_BUFFER,
+            safe_overflow: true,
+            doctor: &health,
+        },
+    ];
+
+    let t = doc.table("Publish-subscribe QoS", "setting");
+    let settings = ["max_publishers", "max_subscribers", "max_nodes", "subscriber_max_buffer_size", "history_size"];
+    for c in &columns {
+        let d = c.doctor;
+        let rows: [(&str, usize, usize); 5] = [
+            ("max_publishers", MAX_PUBLISHERS, d.max_publishers),
+            ("max_subscribers", MAX_SUBSCRIBERS, d.max_subscribers),
+            ("max_nodes", MAX_NODES, d.max_nodes),
+            ("subscriber_max_buffer_size", c.buffer, d.subscriber_max_buffer_size),
+            // No constant: every service has no history.
+            ("history_size", 0, d.history_size),
+        ];
+        for (setting, constant, doctor) in rows {
+            // The constants and doctor's expectations must agree before the document is compared.
+            assert_eq!(constant, doctor, "{setting} of {}: wire constants and peer::expected_pubsub differ", c.what);
+            let (v, line) = t.get(setting, c.col);
+            same(&format!("publish-subscribe {setting} of {}", c.what), line, int(&v, line), constant as u64);
+        }
+        assert_eq!(
+            c.safe_overflow, d.safe_overflow,
+            "safe overflow of {}: wire.rs and peer::expected_pubsub differ",
+            c.what
+        );
+        let (v, line) = t.get("enable_safe_overflow", c.col);
+        same(&format!("enable_safe_overflow of {}", c.what), line, boolean(&v, line), c.safe_overflow);
+    }
+    let mut keys = settings.to_vec();
+    keys.push("enable_safe_overflow");
+    t.assert_keys(&keys);
+    // The constant column names each column's buffer constant.
+    let (constants, line) = t.get("subscriber_max_buffer_size", "constant");
+    for name in ["POSE_BUFFER", "METRICS_BUFFER", "HEALTH_BUFFER"] {
+        assert!(constants.contains(name), "WIRE.md line {line}: the buffer constants should name {name}");
+    }
 
     let e = doc.table("Event QoS", "setting");
     let expected = peer::expected_event();
@@ -549,9 +613,9 @@ fn the_qos_tables_are_the_constants_and_what_doctor_expects() {
     ];
     for (setting, constant, doctor) in rows {
         assert_eq!(constant, doctor, "{setting}: wire constants and peer::expected_event differ");
-        for col in ["poses", "metrics"] {
-            let (v, line) = e.get(setting, col);
-            same(&format!("event {setting} ({col})"), line, int(&v, line), constant as u64);
+        for c in &columns {
+            let (v, line) = e.get(setting, c.col);
+            same(&format!("event {setting} ({})", c.col), line, int(&v, line), constant as u64);
         }
     }
     e.assert_keys(&rows.map(|r| r.0));
@@ -581,10 +645,11 @@ fn payload_types_have_the_documented_names_sizes_alignments_and_magics() {
     use iceoryx2::service::static_config::message_type_details::{TypeDetail, TypeVariant};
     let doc = Doc::load();
     let t = doc.table("Payloads", "type");
-    t.assert_keys(&["PoseSample", "MetricsSnapshot"]);
+    t.assert_keys(&["PoseSample", "MetricsSnapshot", "HealthEvent"]);
     let types = [
         ("PoseSample", TypeDetail::new::<PoseSample>(TypeVariant::FixedSize), POSE_MAGIC, "POSE_MAGIC"),
         ("MetricsSnapshot", TypeDetail::new::<MetricsSnapshot>(TypeVariant::FixedSize), METRICS_MAGIC, "METRICS_MAGIC"),
+        ("HealthEvent", TypeDetail::new::<HealthEvent>(TypeVariant::FixedSize), HEALTH_MAGIC, "HEALTH_MAGIC"),
     ];
     for (ty, detail, magic, magic_name) in types {
         let (name, line) = t.get(ty, "iceoryx2 type name");
@@ -621,6 +686,106 @@ fn metrics_snapshot_fields_are_the_documented_ones() {
     same("the size of MetricsSnapshot", line, int(&size, line), core::mem::size_of::<MetricsSnapshot>() as u64);
     let (align, line) = t.get("MetricsSnapshot", "alignment");
     same("the alignment of MetricsSnapshot", line, int(&align, line), core::mem::align_of::<MetricsSnapshot>() as u64);
+    // The default snapshot is what "unknown" means in the table's preamble.
+    let d = MetricsSnapshot::default();
+    assert_eq!(
+        (d.magic, d.version, d.health_level, d.health_active),
+        (METRICS_MAGIC, WIRE_VERSION, health_levels::OK, 0)
+    );
+    assert_eq!((d.window_ns, d.win_latency_p99_ns), (0, -1), "unknown window and windowed latency");
+    for (name, v) in [
+        ("win_drift_translation_m_per_s", d.win_drift_translation_m_per_s),
+        ("win_r_p", d.win_r_p),
+        ("confidence_last", d.confidence_last),
+        ("win_confidence_min", d.win_confidence_min),
+    ] {
+        assert!(v.is_nan(), "MetricsSnapshot::default().{name} is {v}, WIRE.md says unknown floats are NaN");
+    }
+}
+
+#[test]
+fn health_event_fields_are_the_documented_ones() {
+    let doc = Doc::load();
+    check_layout(&doc, "HealthEvent", &health_event_fields(), core::mem::size_of::<HealthEvent>());
+    let t = doc.table("Payloads", "type");
+    let (size, line) = t.get("HealthEvent", "size");
+    same("the size of HealthEvent", line, int(&size, line), core::mem::size_of::<HealthEvent>() as u64);
+    let (align, line) = t.get("HealthEvent", "alignment");
+    same("the alignment of HealthEvent", line, int(&align, line), core::mem::align_of::<HealthEvent>() as u64);
+    let e = HealthEvent::new(health_rules::LATENCY, health_levels::WARN, health_levels::OK, 7);
+    assert_eq!((e.magic, e.version, e.reserved), (HEALTH_MAGIC, WIRE_VERSION, 0), "HealthEvent::new's header");
+}
+
+#[test]
+fn health_levels_and_rules_are_the_documented_ones() {
+    let doc = Doc::load();
+    let levels = doc.table("Health levels", "level");
+    let code = [("OK", health_levels::OK), ("WARN", health_levels::WARN), ("ERROR", health_levels::ERROR)];
+    levels.assert_keys(&code.map(|c| c.0));
+    for (name, value) in code {
+        let (v, line) = levels.get(name, "value");
+        same(&format!("the health level {name}"), line, int(&v, line), u64::from(value));
+        let (n, line) = levels.get(name, "name");
+        same(&format!("the name of the health level {name}"), line, n.as_str(), health_levels::name(value));
+    }
+
+    let rules = doc.table("Health rules", "rule");
+    // Every rule constant, by name: a rule added to NAMES without a constant (or the reverse) fails.
+    let code: [(&str, u32); 14] = [
+        ("estimate_dropout", health_rules::ESTIMATE_DROPOUT),
+        ("estimate_rate", health_rules::ESTIMATE_RATE),
+        ("stamp_backwards", health_rules::STAMP_BACKWARDS),
+        ("stamp_future", health_rules::STAMP_FUTURE),
+        ("position_jump", health_rules::POSITION_JUMP),
+        ("attitude_jump", health_rules::ATTITUDE_JUMP),
+        ("speed", health_rules::SPEED),
+        ("angular_rate", health_rules::ANGULAR_RATE),
+        ("acceleration", health_rules::ACCELERATION),
+        ("latency", health_rules::LATENCY),
+        ("confidence", health_rules::CONFIDENCE),
+        ("drift_translation", health_rules::DRIFT_TRANSLATION),
+        ("drift_rotation", health_rules::DRIFT_ROTATION),
+        ("velocity_error", health_rules::VELOCITY_ERROR),
+    ];
+    assert_eq!(
+        code.map(|c| c.0),
+        health_rules::NAMES,
+        "health_rules::NAMES is not the rule constants' names in id order"
+    );
+    rules.assert_keys(&health_rules::NAMES);
+    let (value_col, needs_col) = (rules.col("value (unit)"), rules.col("needs"));
+    let pose_flags = ["END_OF_STREAM", "RESET", "HAS_CONFIDENCE", "MONOTONIC_STAMP", "INTERRUPTED"];
+    for (name, id) in code {
+        same(&format!("health_rules::name({id})"), rules.line, health_rules::name(id), name);
+        let (v, line) = rules.get(name, "id");
+        same(&format!("the id of the health rule {name}"), line, int(&v, line), u64::from(id));
+        // `health_active` is a u32 of rule bits.
+        assert!(id < u32::BITS, "WIRE.md line {line}: rule {name} has id {id}, beyond the bits of health_active");
+        let row = rules.row(name);
+        assert!(
+            row.cells.get(value_col).is_some_and(|c| !c.is_empty()),
+            "WIRE.md line {}: the health rule {name} has no value (unit)",
+            row.line
+        );
+        // A flag the rule needs is a pose flag of §6.
+        let needs = &row.raw[needs_col];
+        for code_span in needs.split('`').skip(1).step_by(2) {
+            assert!(
+                pose_flags.contains(&code_span),
+                "WIRE.md line {}: the health rule {name} needs `{code_span}`, which is no pose flag",
+                row.line
+            );
+        }
+    }
+}
+
+#[test]
+fn the_version_history_ends_with_this_version() {
+    let doc = Doc::load();
+    let t = doc.table("Versioning", "version");
+    let versions: Vec<u64> = t.rows.iter().map(|r| int(&r.cells[0], r.line)).collect();
+    let expected: Vec<u64> = (1..=u64::from(WIRE_VERSION)).collect();
+    same("the versions of the version history", t.line, versions, expected);
 }
 
 /// A flag table against `(name, value)`: names, values and bit numbers.
@@ -764,6 +929,7 @@ fn the_services_posegauge_creates_have_the_documented_qos() {
     let reference = wire::pose_channel(&node, &topic, Stream::Reference).expect("reference services");
     let estimate = wire::pose_channel(&node, &topic, Stream::Estimate).expect("estimate services");
     let metrics = wire::metrics_channel(&node, &topic).expect("metrics services");
+    let health = wire::health_channel(&node, &topic).expect("health services");
 
     struct Opened<'a> {
         name: &'a str,
@@ -797,6 +963,14 @@ fn the_services_posegauge_creates_have_the_documented_qos() {
             pubsub: metrics.pubsub.static_config(),
             event: metrics.event.static_config(),
             attributes: [metrics.pubsub.attributes(), metrics.event.attributes()],
+        },
+        Opened {
+            name: &health.name,
+            col: "health",
+            ty: "HealthEvent",
+            pubsub: health.pubsub.static_config(),
+            event: health.event.static_config(),
+            attributes: [health.pubsub.attributes(), health.event.attributes()],
         },
     ];
     for o in &opened {
@@ -851,6 +1025,15 @@ fn the_services_posegauge_creates_have_the_documented_qos() {
                 actual,
             );
             assert_eq!(attributes.number_of_attributes(), 1, "{name} ({half}) has attributes WIRE.md does not list");
+        }
+
+        // doctor (peer) reads the service back and finds nothing to complain about.
+        let service = ServiceName::new(name).expect("service name");
+        for pattern in [MessagingPattern::PublishSubscribe, MessagingPattern::Event] {
+            let info =
+                peer::inspect(&service, pattern).unwrap_or_else(|| panic!("doctor cannot read {name} ({pattern:?})"));
+            let differences = info.differences();
+            assert!(differences.is_empty(), "doctor finds {name} ({pattern:?}) as created different: {differences:?}");
         }
     }
 }

@@ -36,7 +36,7 @@
 #include <stdint.h>
 
 /* The wire version (WIRE.md) this library speaks; an evaluator of another version refuses it. */
-#define POSEGAUGE_WIRE_VERSION 1
+#define POSEGAUGE_WIRE_VERSION 2
 
 #ifdef __cplusplus
 extern "C" {

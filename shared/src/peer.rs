@@ -3,8 +3,8 @@
 //! every opener that is refused ([`crate::wire::WireError::Incompatible`]) explains itself with it.
 
 use crate::wire::{
-    MAX_LISTENERS, MAX_NODES, MAX_NOTIFIERS, MAX_PUBLISHERS, MAX_SUBSCRIBERS, METRICS_BUFFER, MetricsSnapshot,
-    POSE_BUFFER, PoseSample, VERSION_ATTRIBUTE, WIRE_VERSION, events,
+    HEALTH_BUFFER, HealthEvent, MAX_LISTENERS, MAX_NODES, MAX_NOTIFIERS, MAX_PUBLISHERS, MAX_SUBSCRIBERS,
+    METRICS_BUFFER, MetricsSnapshot, POSE_BUFFER, PoseSample, VERSION_ATTRIBUTE, WIRE_VERSION, events,
 };
 use iceoryx2::node::{NodeState, NodeView as _};
 use iceoryx2::prelude::*;
@@ -109,7 +109,7 @@ impl std::fmt::Display for Difference {
 }
 
 /// The publish-subscribe settings a posegauge service named `name` must have, by its last
-/// element: `reference`/`estimate` (poses) or `metrics`; `None` for other names.
+/// element: `reference`/`estimate` (poses), `metrics` or `health`; `None` for other names.
 pub fn expected_pubsub(name: &str) -> Option<PubSubInfo> {
     let leaf = name.rsplit('/').next()?;
     let (type_name, size, alignment, buffer, safe_overflow) = match leaf {
@@ -125,6 +125,13 @@ pub fn expected_pubsub(name: &str) -> Option<PubSubInfo> {
             core::mem::size_of::<MetricsSnapshot>(),
             core::mem::align_of::<MetricsSnapshot>(),
             METRICS_BUFFER,
+            true,
+        ),
+        "health" => (
+            "posegauge::HealthEvent",
+            core::mem::size_of::<HealthEvent>(),
+            core::mem::align_of::<HealthEvent>(),
+            HEALTH_BUFFER,
             true,
         ),
         _ => return None,
@@ -221,7 +228,7 @@ pub fn advice(differences: &[Difference]) -> Vec<&'static str> {
     for d in differences {
         match d.what {
             "payload type name" => add(
-                "give the payload the iceoryx2 type name posegauge::PoseSample (posegauge::MetricsSnapshot for metrics): Rust #[type_name(...)], Python a type_name() static method, C/C++ use libposegauge_publisher",
+                "give the payload the iceoryx2 type name posegauge::PoseSample (posegauge::MetricsSnapshot for metrics, posegauge::HealthEvent for health): Rust #[type_name(...)], Python a type_name() static method, C/C++ use libposegauge_publisher",
             ),
             "payload size" | "payload alignment" => add(
                 "lay the payload out exactly as WIRE.md's PoseSample table (104 B, 8-byte aligned, #[repr(C)] / ctypes.Structure in that field order), or run the same posegauge version on both sides",
@@ -346,6 +353,9 @@ pub fn ports(node: &Node<ipc::Service>, info: &ServiceInfo) -> Option<(Vec<u128>
         Pattern::PubSub(p) if p.type_name == "posegauge::MetricsSnapshot" => {
             return pubsub_ports::<MetricsSnapshot>(node, &name);
         }
+        Pattern::PubSub(p) if p.type_name == "posegauge::HealthEvent" => {
+            return pubsub_ports::<HealthEvent>(node, &name);
+        }
         Pattern::Event(_) => {
             let service = node.service_builder(&name).event().open().ok()?;
             let d = service.dynamic_config();
@@ -419,7 +429,7 @@ mod tests {
         assert_eq!(
             text,
             [
-                "wire version (attribute posegauge.wire_version) is absent (posegauge expects 1)",
+                "wire version (attribute posegauge.wire_version) is absent (posegauge expects 2)",
                 "payload size is 96 B (posegauge expects 104 B)",
                 "subscriber_max_buffer_size is 2 (posegauge expects 1024)",
             ]
@@ -427,5 +437,37 @@ mod tests {
         let advice = advice(&d);
         assert_eq!(advice.len(), 4, "{advice:?}");
         assert!(advice[1].contains("104 B"));
+    }
+
+    #[test]
+    fn the_health_service_is_known_with_its_own_payload_and_qos() {
+        let Some(expected) = expected_pubsub("posegauge/t/health") else { panic!("health service") };
+        assert_eq!(expected.type_name, "posegauge::HealthEvent");
+        assert_eq!(expected.size, core::mem::size_of::<HealthEvent>());
+        assert_eq!(expected.alignment, core::mem::align_of::<HealthEvent>());
+        assert_eq!(expected.subscriber_max_buffer_size, HEALTH_BUFFER);
+        assert_eq!(expected.history_size, 0);
+        assert!(expected.safe_overflow, "health overwrites the oldest event, as metrics");
+        let service = |pubsub| ServiceInfo {
+            name: "posegauge/t/health".into(),
+            version: Some(WIRE_VERSION.to_string()),
+            pattern: Pattern::PubSub(pubsub),
+            nodes: Vec::new(),
+        };
+        assert!(service(expected.clone()).differences().is_empty());
+
+        // A health service created with the metrics payload: named, with the health advice.
+        let Some(metrics) = expected_pubsub("posegauge/t/metrics") else { panic!("metrics service") };
+        let wrong = PubSubInfo { type_name: metrics.type_name, size: metrics.size, ..expected };
+        let d = service(wrong).differences();
+        let text: Vec<String> = d.iter().map(ToString::to_string).collect();
+        assert_eq!(
+            text,
+            [
+                "payload type name is posegauge::MetricsSnapshot (posegauge expects posegauge::HealthEvent)",
+                "payload size is 256 B (posegauge expects 64 B)",
+            ]
+        );
+        assert!(advice(&d)[0].contains("posegauge::HealthEvent for health"), "{:?}", advice(&d));
     }
 }

@@ -10,6 +10,7 @@
 //! |---|---|---|
 //! | `posegauge/T/estimate`, `posegauge/T/reference` | publish-subscribe + event | [`PoseSample`] |
 //! | `posegauge/T/metrics` | publish-subscribe + event | [`MetricsSnapshot`] |
+//! | `posegauge/T/health` | publish-subscribe + event | [`HealthEvent`] |
 //!
 //! Each service carries the attribute `posegauge.wire_version`; a peer built with another
 //! [`WIRE_VERSION`] (or another layout) fails to open it with an error naming both versions.
@@ -19,12 +20,16 @@ use iceoryx2::prelude::*;
 use iceoryx2::service::attribute::{AttributeKey, AttributeValue};
 use iceoryx2::service::port_factory::{event as event_factory, publish_subscribe as pubsub_factory};
 
-/// Version of the wire types; bumped whenever a field, its meaning or the layout changes.
-pub const WIRE_VERSION: u32 = 1;
+/// Version of the wire types; bumped whenever a field, its meaning or the layout changes
+/// (2: windowed metrics and the health level in [`MetricsSnapshot`], the health service, 8
+/// subscribers and 16 nodes per service).
+pub const WIRE_VERSION: u32 = 2;
 /// `"PGPS"`: marks a [`PoseSample`].
 pub const POSE_MAGIC: u32 = 0x5350_4750;
 /// `"PGMS"`: marks a [`MetricsSnapshot`].
 pub const METRICS_MAGIC: u32 = 0x534D_4750;
+/// `"PGHE"`: marks a [`HealthEvent`].
+pub const HEALTH_MAGIC: u32 = 0x4548_4750;
 /// Attribute key carrying the wire version.
 pub const VERSION_ATTRIBUTE: &str = "posegauge.wire_version";
 
@@ -32,13 +37,17 @@ pub const VERSION_ATTRIBUTE: &str = "posegauge.wire_version";
 pub const POSE_BUFFER: usize = 1024;
 /// Subscriber buffer of the metrics service.
 pub const METRICS_BUFFER: usize = 8;
+/// Subscriber buffer of the health service: state changes a slow monitor can fall behind by
+/// before the oldest are overwritten (it sees the gap in [`HealthEvent::sequence`]).
+pub const HEALTH_BUFFER: usize = 64;
 /// Publishers per pose service (the producer, a restarted producer whose dead predecessor is not
 /// yet cleaned up, and room for a second source).
 pub const MAX_PUBLISHERS: usize = 4;
-/// Subscribers per service (the evaluator, a late or restarted evaluator, monitors).
-pub const MAX_SUBSCRIBERS: usize = 4;
+/// Subscribers per service: the evaluator, a late or restarted one, monitors (`posegauge monitor`,
+/// onboard software) and, on `metrics`, each producer from its end of stream until it leaves.
+pub const MAX_SUBSCRIBERS: usize = 8;
 /// Nodes per service.
-pub const MAX_NODES: usize = 8;
+pub const MAX_NODES: usize = 16;
 /// Notifiers per event service: one per publisher, plus the evaluator's reporter and one spare.
 pub const MAX_NOTIFIERS: usize = MAX_PUBLISHERS + 2;
 /// Listeners per event service.
@@ -185,6 +194,35 @@ pub struct MetricsSnapshot {
     pub latency_p50_ns: i64,
     /// Transport latency 99th percentile, nanoseconds (−1 when unknown).
     pub latency_p99_ns: i64,
+    /// Length of the window of the `win_*` values, nanoseconds of stream time.
+    pub window_ns: i64,
+    /// Windowed drift rate: RMSE over the window of the drift pairs' translation error per
+    /// second (pairs 0.5 s apart; WIRE.md, rule `drift_translation`), m/s.
+    pub win_drift_translation_m_per_s: f64,
+    /// Windowed drift rate of the rotation, the same way, degrees/s.
+    pub win_drift_rotation_deg_per_s: f64,
+    /// Median of the window's knot linear-velocity errors `|v_est − v_ref|`, m/s.
+    pub win_velocity_error_median_m_per_s: f64,
+    /// Median of the window's knot angular-velocity errors, degrees/s.
+    pub win_angular_velocity_error_median_deg_per_s: f64,
+    /// `R_p` over the window's knots.
+    pub win_r_p: f64,
+    /// `R_r` over the window's knots.
+    pub win_r_r: f64,
+    /// Estimate samples per second of stream time over the window, Hz.
+    pub win_estimate_rate_hz: f64,
+    /// Longest gap between consecutive estimate stamps in the window, seconds.
+    pub win_longest_estimate_gap_s: f64,
+    /// Transport latency 99th percentile over the window, nanoseconds (−1 when unknown).
+    pub win_latency_p99_ns: i64,
+    /// Confidence of the newest estimate that carried one (NaN: none sent).
+    pub confidence_last: f64,
+    /// Lowest confidence in the window (NaN: none sent).
+    pub win_confidence_min: f64,
+    /// Highest [`health_levels`] value of the rules now active.
+    pub health_level: u32,
+    /// Bit `r` set: rule `r` ([`health_rules`]) is active (WARN or ERROR).
+    pub health_active: u32,
 }
 
 impl Default for MetricsSnapshot {
@@ -211,6 +249,142 @@ impl Default for MetricsSnapshot {
             r_r: f64::NAN,
             latency_p50_ns: -1,
             latency_p99_ns: -1,
+            window_ns: 0,
+            win_drift_translation_m_per_s: f64::NAN,
+            win_drift_rotation_deg_per_s: f64::NAN,
+            win_velocity_error_median_m_per_s: f64::NAN,
+            win_angular_velocity_error_median_deg_per_s: f64::NAN,
+            win_r_p: f64::NAN,
+            win_r_r: f64::NAN,
+            win_estimate_rate_hz: f64::NAN,
+            win_longest_estimate_gap_s: f64::NAN,
+            win_latency_p99_ns: -1,
+            confidence_last: f64::NAN,
+            win_confidence_min: f64::NAN,
+            health_level: health_levels::OK,
+            health_active: 0,
+        }
+    }
+}
+
+/// Levels of a health rule ([`HealthEvent::level`], [`MetricsSnapshot::health_level`]).
+pub mod health_levels {
+    /// Within bounds.
+    pub const OK: u32 = 0;
+    /// Beyond the warning threshold for the hold time.
+    pub const WARN: u32 = 1;
+    /// Beyond the error threshold for the hold time.
+    pub const ERROR: u32 = 2;
+
+    /// `ok`, `warn` or `error` (`unknown` for another value).
+    pub fn name(level: u32) -> &'static str {
+        match level {
+            OK => "ok",
+            WARN => "warn",
+            ERROR => "error",
+            _ => "unknown",
+        }
+    }
+}
+
+/// Ids of the health rules ([`HealthEvent::rule`], bits of [`MetricsSnapshot::health_active`]).
+pub mod health_rules {
+    /// No estimate while stream time goes on.
+    pub const ESTIMATE_DROPOUT: u32 = 0;
+    /// Estimate rate below the expected rate.
+    pub const ESTIMATE_RATE: u32 = 1;
+    /// Estimate stamps going backwards.
+    pub const STAMP_BACKWARDS: u32 = 2;
+    /// Estimate stamps ahead of stream time (the reference, or `CLOCK_MONOTONIC`).
+    pub const STAMP_FUTURE: u32 = 3;
+    /// A one-step position jump of the estimate.
+    pub const POSITION_JUMP: u32 = 4;
+    /// A one-step attitude jump of the estimate.
+    pub const ATTITUDE_JUMP: u32 = 5;
+    /// Estimated speed beyond the limit.
+    pub const SPEED: u32 = 6;
+    /// Estimated angular rate beyond the limit.
+    pub const ANGULAR_RATE: u32 = 7;
+    /// Estimated acceleration beyond the limit.
+    pub const ACCELERATION: u32 = 8;
+    /// Transport latency beyond the bound.
+    pub const LATENCY: u32 = 9;
+    /// The estimator's confidence below the bound.
+    pub const CONFIDENCE: u32 = 10;
+    /// Translation drift rate over the last 0.5 s beyond the bound (needs a reference).
+    pub const DRIFT_TRANSLATION: u32 = 11;
+    /// Rotation drift rate over the last 0.5 s beyond the bound (needs a reference).
+    pub const DRIFT_ROTATION: u32 = 12;
+    /// Median knot velocity error of the last second beyond the bound (needs a reference).
+    pub const VELOCITY_ERROR: u32 = 13;
+    /// Every rule's name, by id.
+    pub const NAMES: [&str; 14] = [
+        "estimate_dropout",
+        "estimate_rate",
+        "stamp_backwards",
+        "stamp_future",
+        "position_jump",
+        "attitude_jump",
+        "speed",
+        "angular_rate",
+        "acceleration",
+        "latency",
+        "confidence",
+        "drift_translation",
+        "drift_rotation",
+        "velocity_error",
+    ];
+
+    /// The rule's name (`unknown` for another id).
+    pub fn name(rule: u32) -> &'static str {
+        NAMES.get(rule as usize).copied().unwrap_or("unknown")
+    }
+}
+
+/// One change of a health rule's level, published on `posegauge/T/health` by the evaluator.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("posegauge::HealthEvent")]
+pub struct HealthEvent {
+    /// [`HEALTH_MAGIC`].
+    pub magic: u32,
+    /// [`WIRE_VERSION`].
+    pub version: u32,
+    /// [`health_rules`] id.
+    pub rule: u32,
+    /// The new [`health_levels`] value.
+    pub level: u32,
+    /// The level before this change.
+    pub previous_level: u32,
+    /// Reserved, zero.
+    pub reserved: u32,
+    /// Event counter of this evaluator, from 0: a gap means a slow reader lost events.
+    pub sequence: u64,
+    /// Stream time at which the evaluator decided, nanoseconds on the sensor clock.
+    pub stamp_ns: i64,
+    /// Stream time at which the rule left OK for this episode (equal to `stamp_ns` when raised).
+    pub raised_ns: i64,
+    /// The measured value behind the decision (unit of the rule: WIRE.md).
+    pub value: f64,
+    /// The threshold of the higher of the two levels of the change.
+    pub threshold: f64,
+}
+
+impl HealthEvent {
+    /// An event of this wire version.
+    pub fn new(rule: u32, level: u32, previous_level: u32, sequence: u64) -> Self {
+        Self {
+            magic: HEALTH_MAGIC,
+            version: WIRE_VERSION,
+            rule,
+            level,
+            previous_level,
+            reserved: 0,
+            sequence,
+            stamp_ns: 0,
+            raised_ns: 0,
+            value: f64::NAN,
+            threshold: f64::NAN,
         }
     }
 }
@@ -453,6 +627,12 @@ pub fn pose_channel(node: &Node<ipc::Service>, topic: &str, stream: Stream) -> R
     open_channel(node, service_name(topic, stream.name()), POSE_BUFFER, Overflow::Off)
 }
 
+/// Opens (or creates) the health services of `topic`.
+pub fn health_channel(node: &Node<ipc::Service>, topic: &str) -> Result<Channel<HealthEvent>, WireError> {
+    validate_topic(topic)?;
+    open_channel(node, service_name(topic, "health"), HEALTH_BUFFER, Overflow::OverwriteOldest)
+}
+
 /// Opens (or creates) the metrics services of `topic`.
 pub fn metrics_channel(node: &Node<ipc::Service>, topic: &str) -> Result<Channel<MetricsSnapshot>, WireError> {
     validate_topic(topic)?;
@@ -496,6 +676,8 @@ mod tests {
     fn wire_types_have_a_fixed_layout() {
         assert_eq!(core::mem::size_of::<PoseSample>(), 104);
         assert_eq!(core::mem::align_of::<PoseSample>(), 8);
-        assert_eq!(core::mem::size_of::<MetricsSnapshot>(), 152);
+        assert_eq!(core::mem::size_of::<MetricsSnapshot>(), 256);
+        assert_eq!(core::mem::size_of::<HealthEvent>(), 64);
+        assert_eq!(health_rules::NAMES.len(), health_rules::VELOCITY_ERROR as usize + 1);
     }
 }
