@@ -3,6 +3,8 @@
 //!
 //! * Order: reference and estimate samples are interleaved by stamp (the reference first on a
 //!   tie), as a recorder would have seen them.
+//! * Confidence: each estimate pose may carry the estimator's confidence (`HAS_CONFIDENCE`), one
+//!   value per estimate pose (a scenario's [`crate::scenario::Scenario::estimate_confidence`]).
 //! * Pacing: sample `k` is due at `start + (stamp_k − stamp_0)/rate` on the injected [`Clock`]:
 //!   absolute deadlines, so a late sample does not delay the next ones (hardware-in-the-loop).
 //!   [`Pacing::Max`] sends as fast as the transport takes them.
@@ -132,6 +134,14 @@ pub enum ReplayError {
     /// A lossless replay lost its evaluator.
     #[error("the evaluator of {0} went away during a lossless replay")]
     EvaluatorGone(String),
+    /// The estimate confidence does not have one value per estimate pose.
+    #[error("{confidence} confidence values for {poses} estimate poses: expected one per pose")]
+    ConfidenceLength {
+        /// Number of confidence values given.
+        confidence: usize,
+        /// Number of estimate poses.
+        poses: usize,
+    },
     /// A stream's producer failed.
     #[error(transparent)]
     Producer(ProducerError),
@@ -157,6 +167,8 @@ pub struct Item<'a> {
     pub stamp_ns: i64,
     /// Pose.
     pub pose: &'a Pose,
+    /// The sample's index in its own trajectory.
+    pub index: usize,
 }
 
 /// The samples of both trajectories in stamp order, reference first on ties.
@@ -185,18 +197,21 @@ pub fn merged<'a>(
         };
         Some(if take_reference {
             i += 1;
-            Item { stream: Stream::Reference, stamp_ns: rs[i - 1], pose: &rp[i - 1] }
+            Item { stream: Stream::Reference, stamp_ns: rs[i - 1], pose: &rp[i - 1], index: i - 1 }
         } else {
             j += 1;
-            Item { stream: Stream::Estimate, stamp_ns: es[j - 1], pose: &ep[j - 1] }
+            Item { stream: Stream::Estimate, stamp_ns: es[j - 1], pose: &ep[j - 1], index: j - 1 }
         })
     }))
 }
 
-/// Replays `reference` and/or `estimate` on `opts.topic`, paced on `clock`.
+/// Replays `reference` and/or `estimate` on `opts.topic`, paced on `clock`. With
+/// `estimate_confidence` (one value per estimate pose, else [`ReplayError::ConfidenceLength`]),
+/// estimate pose `k` is sent with confidence `estimate_confidence[k]`; without, with none.
 pub fn replay(
     reference: Option<&Trajectory>,
     estimate: Option<&Trajectory>,
+    estimate_confidence: Option<&[f64]>,
     opts: &ReplayOptions,
     clock: &impl Clock,
 ) -> Result<ReplayReport, ReplayError> {
@@ -204,6 +219,12 @@ pub fn replay(
         && !(r.is_finite() && r > 0.0)
     {
         return Err(ReplayError::InvalidRate(r));
+    }
+    if let Some(confidence) = estimate_confidence {
+        let poses = estimate.map_or(0, Trajectory::len);
+        if confidence.len() != poses {
+            return Err(ReplayError::ConfidenceLength { confidence: confidence.len(), poses });
+        }
     }
     let items = merged(reference, estimate)?;
     let paced = matches!(opts.pacing, Pacing::Rate(_));
@@ -278,7 +299,11 @@ pub fn replay(
             report.interrupted = true;
             break;
         }
-        match p.send(item.stamp_ns, &OutPose::from(item.pose)) {
+        let mut pose = OutPose::from(item.pose);
+        if item.stream == Stream::Estimate {
+            pose.confidence = estimate_confidence.map(|c| c[item.index]);
+        }
+        match p.send(item.stamp_ns, &pose) {
             Ok(()) => {}
             Err(ProducerError::Interrupted) => {
                 report.interrupted = true;
@@ -367,5 +392,34 @@ mod tests {
         assert!(matches!(merged(None, None), Err(ReplayError::Empty)));
         let no_stamps = Trajectory { stamps_ns: None, ..traj(&[1]) };
         assert!(matches!(merged(Some(&no_stamps), None), Err(ReplayError::NoStamps(_))));
+        // Each item knows its index in its own trajectory (for the per-pose confidence).
+        let indices: Vec<(Stream, usize)> = merged(Some(&r), Some(&e)).unwrap().map(|i| (i.stream, i.index)).collect();
+        assert_eq!(
+            indices,
+            vec![
+                (Reference, 0),
+                (Estimate, 0),
+                (Reference, 1),
+                (Estimate, 1),
+                (Reference, 2),
+                (Estimate, 2),
+                (Reference, 3)
+            ]
+        );
+    }
+
+    #[test]
+    fn a_confidence_of_the_wrong_length_is_refused_before_anything_is_opened() {
+        let (r, e) = (traj(&[0, 10]), traj(&[5, 15, 25]));
+        let opts = ReplayOptions::new("never-opened");
+        let clock = posegauge_shared::clock::MonotonicClock;
+        for (confidence, estimate) in [(&[0.5, 0.5][..], Some(&e)), (&[0.5][..], None)] {
+            match replay(Some(&r), estimate, Some(confidence), &opts, &clock) {
+                Err(ReplayError::ConfidenceLength { confidence: c, poses }) => {
+                    assert_eq!((c, poses), (confidence.len(), estimate.map_or(0, Trajectory::len)));
+                }
+                other => panic!("expected ConfidenceLength, got {other:?}"),
+            }
+        }
     }
 }

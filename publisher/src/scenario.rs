@@ -37,6 +37,8 @@
 //!   at `0.1 + 0.021·cos(0.07t)` rad/s with the gait above. Limits 2 m/s, 45 °/s.
 //! * **smoke** (Smoke Room, 2 m/s): a walk around a room, radius `6 + 1.5·sin(0.08t)` m at
 //!   `0.2 + 0.02·cos(0.05t)` rad/s with the gait above. Limits 2 m/s, 45 °/s.
+//! * **block-lidar** (Block LiDAR, legged robot, 2 m/s): the dropout walking loop and gait.
+//!   Limits 2 m/s, 45 °/s.
 //!
 //! # Estimate
 //!
@@ -58,6 +60,35 @@
 //!   shifts by 0.5–1.0 m horizontally in a random direction; `σ_p = 1 cm`, `σ_r = 2 mrad`.
 //! * **smoke**: bursts of strong noise, 1.5 s every 10 s starting at 5 s ([`in_smoke_burst`]), with
 //!   `σ_p = 30 cm`, `σ_r = 50 mrad` inside a burst and `σ_p = 1 cm`, `σ_r = 2 mrad` outside.
+//! * **block-lidar**: the LiDAR is blocked from 35 % to 60 % of the duration
+//!   ([`block_lidar_degradation_ns`], onset `t₀`, recovery `t₁`) and the estimate keeps coming but
+//!   degrades. Its velocity gets a horizontal bias in a random direction `u` whose size ramps
+//!   linearly from 0 to 1 m/s over the 0.1 s after the onset and then stays, so the position is
+//!   offset by `u·∫b`: `b·s²/(2·0.1 s)` for the first `s ≤ 0.1 s` of degradation, `b·(s − 0.05 s)`
+//!   after, about 1 m per second of degradation (a LiDAR odometry sliding along a degenerate
+//!   direction; the attitude stays right, as the IMU keeps it). At the recovery the relative motion
+//!   is accurate again (no bias) but the accumulated offset stays: every later pose is shifted by
+//!   the offset at `t₁`. The estimate is continuous throughout (no jump at the onset or at the
+//!   recovery); `σ_p = 1 cm`, `σ_r = 2 mrad`.
+//!
+//! # Confidence
+//!
+//! Only block-lidar sets [`Scenario::estimate_confidence`], one value in `[0, 1]` per estimate
+//! pose: `0.95` normally and `0.3` from the onset plus
+//! [`BLOCK_LIDAR_CONFIDENCE_DELAY_NS`] (1.5 s: the estimator notices late) to the recovery plus
+//! [`BLOCK_LIDAR_CONFIDENCE_RECOVERY_DELAY_NS`] (0.5 s), each plus a uniform noise of ±0.01
+//! (clamped to `[0, 1]`) from a fourth stream.
+//!
+//! # Scripted events
+//!
+//! [`truth_events`] (and [`Scenario::events`]) lists what a scenario scripts, on the estimate's
+//! clock, for tests that check an evaluator notices every fault ([`TruthEvent`]):
+//! * dropout: a [`TruthEvent::DROPOUT`] from the gap's start ([`dropout_window_ns`]) to the stamp of
+//!   the first estimate after the gap, and a [`TruthEvent::JUMP`] at that stamp (start = end);
+//! * block-lidar: a [`TruthEvent::DEGRADATION`] from the onset to the recovery and a
+//!   [`TruthEvent::CONFIDENCE_DROP`] over the low-confidence window;
+//! * smoke: one [`TruthEvent::NOISE_BURST`] per burst, cut at the duration;
+//! * corridor, multi-floor and drone script no event (their drifts are there all along).
 
 use core::f64::consts::{FRAC_PI_2, PI, TAU};
 use core::fmt;
@@ -88,6 +119,24 @@ pub const SMOKE_BURST_FIRST_NS: i64 = 5_000_000_000;
 pub const SMOKE_BURST_PERIOD_NS: i64 = 10_000_000_000;
 /// Length of one smoke noise burst, ns.
 pub const SMOKE_BURST_LENGTH_NS: i64 = 1_500_000_000;
+/// The block-lidar estimate starts to degrade (LiDAR blocked) at this fraction of the duration.
+pub const BLOCK_LIDAR_DEGRADATION_START_FRACTION: f64 = 0.35;
+/// The block-lidar estimate recovers at this fraction of the duration.
+pub const BLOCK_LIDAR_DEGRADATION_END_FRACTION: f64 = 0.60;
+/// block-lidar: the velocity bias during degradation once ramped up, m/s.
+pub const BLOCK_LIDAR_VELOCITY_BIAS_M_PER_S: f64 = 1.0;
+/// block-lidar: how long the velocity bias takes to ramp up from 0 after the onset, ns.
+pub const BLOCK_LIDAR_BIAS_RAMP_NS: i64 = 100_000_000;
+/// block-lidar: the confidence drops this long after the degradation onset, ns.
+pub const BLOCK_LIDAR_CONFIDENCE_DELAY_NS: i64 = 1_500_000_000;
+/// block-lidar: the confidence comes back this long after the recovery, ns.
+pub const BLOCK_LIDAR_CONFIDENCE_RECOVERY_DELAY_NS: i64 = 500_000_000;
+/// block-lidar: the confidence outside the low-confidence window.
+pub const BLOCK_LIDAR_CONFIDENCE_NOMINAL: f64 = 0.95;
+/// block-lidar: the confidence inside the low-confidence window.
+pub const BLOCK_LIDAR_CONFIDENCE_DEGRADED: f64 = 0.3;
+/// block-lidar: half-width of the uniform noise added to every confidence value.
+pub const BLOCK_LIDAR_CONFIDENCE_NOISE: f64 = 0.01;
 
 const NANOS_PER_SECOND: f64 = 1e9;
 
@@ -104,6 +153,9 @@ pub enum ScenarioName {
     Dropout,
     /// Smoke Room: walk at up to 2 m/s; bursts of strong position and attitude noise.
     Smoke,
+    /// Block LiDAR: legged-robot walk; the estimate degrades mid-run (velocity bias and yaw
+    /// drift), its confidence drops late, and it recovers keeping the accumulated error.
+    BlockLidar,
 }
 
 /// Upper bounds on the ground truth's motion, derived from its amplitudes (module doc).
@@ -117,15 +169,17 @@ pub struct MotionLimits {
 
 impl ScenarioName {
     /// Every scenario, in CLI order.
-    pub const ALL: [ScenarioName; 5] = [
+    pub const ALL: [ScenarioName; 6] = [
         ScenarioName::Corridor,
         ScenarioName::MultiFloor,
         ScenarioName::Drone,
         ScenarioName::Dropout,
         ScenarioName::Smoke,
+        ScenarioName::BlockLidar,
     ];
 
-    /// The scenario's CLI name: `corridor`, `multi-floor`, `drone`, `dropout` or `smoke`.
+    /// The scenario's CLI name: `corridor`, `multi-floor`, `drone`, `dropout`, `smoke` or
+    /// `block-lidar`.
     pub fn name(self) -> &'static str {
         match self {
             ScenarioName::Corridor => "corridor",
@@ -133,6 +187,7 @@ impl ScenarioName {
             ScenarioName::Drone => "drone",
             ScenarioName::Dropout => "dropout",
             ScenarioName::Smoke => "smoke",
+            ScenarioName::BlockLidar => "block-lidar",
         }
     }
 
@@ -152,6 +207,9 @@ impl ScenarioName {
                 "legged robot walk; estimate stops from 40 % to 55 % of the run, resumes with an offset jump"
             }
             ScenarioName::Smoke => "walk up to 2 m/s; 1.5 s bursts of strong estimate noise every 10 s",
+            ScenarioName::BlockLidar => {
+                "legged robot walk; LiDAR blocked from 35 % to 60 % of the run: estimate drifts 1 m/s and 3 deg/s, confidence drops 1.5 s late"
+            }
         }
     }
 
@@ -164,6 +222,7 @@ impl ScenarioName {
             ScenarioName::Drone => (4.0, 360.0),
             ScenarioName::Dropout => (2.0, 45.0),
             ScenarioName::Smoke => (2.0, 45.0),
+            ScenarioName::BlockLidar => (2.0, 45.0),
         };
         MotionLimits { max_speed_m_per_s, max_angular_rate_rad_per_s: max_angular_rate_deg_per_s * deg }
     }
@@ -183,7 +242,7 @@ impl fmt::Display for ScenarioName {
 
 /// A string that names no scenario.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-#[error("unknown scenario `{given}` (expected one of: corridor, multi-floor, drone, dropout, smoke)")]
+#[error("unknown scenario `{given}` (expected one of: corridor, multi-floor, drone, dropout, smoke, block-lidar)")]
 pub struct ScenarioNameParseError {
     /// The string that was given.
     pub given: String,
@@ -237,6 +296,37 @@ pub struct Scenario {
     pub estimate: Trajectory,
     /// The scenario's one-line description ([`ScenarioName::description`]).
     pub description: &'static str,
+    /// The estimator's confidence in each estimate pose (same length as `estimate`), in `[0, 1]`,
+    /// 1 = fully confident; `None` when the scenario models none (only block-lidar has one).
+    pub estimate_confidence: Option<Vec<f64>>,
+    /// What the scenario scripted ([`truth_events`]).
+    pub events: Vec<TruthEvent>,
+}
+
+/// One fault a scenario scripted, on the sensor clock (the scenarios' stamps): it spans
+/// `[start_ns, end_ns]`; an instantaneous event has `start_ns == end_ns`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub struct TruthEvent {
+    /// What happens: [`TruthEvent::DROPOUT`], [`TruthEvent::JUMP`], [`TruthEvent::DEGRADATION`],
+    /// [`TruthEvent::CONFIDENCE_DROP`] or [`TruthEvent::NOISE_BURST`].
+    pub kind: &'static str,
+    /// Start, ns.
+    pub start_ns: i64,
+    /// End, ns (`≥ start_ns`).
+    pub end_ns: i64,
+}
+
+impl TruthEvent {
+    /// dropout: no estimate sample, from the gap's start to the first estimate after it.
+    pub const DROPOUT: &'static str = "dropout";
+    /// dropout: the offset jump of the first estimate after the gap (start = end = its stamp).
+    pub const JUMP: &'static str = "jump";
+    /// block-lidar: velocity bias and yaw drift, from the onset to the recovery.
+    pub const DEGRADATION: &'static str = "degradation";
+    /// block-lidar: the low-confidence window, onset + 1.5 s to recovery + 0.5 s.
+    pub const CONFIDENCE_DROP: &'static str = "confidence_drop";
+    /// smoke: one burst of strong noise.
+    pub const NOISE_BURST: &'static str = "noise_burst";
 }
 
 /// Why a [`ScenarioConfig`] cannot be generated.
@@ -275,6 +365,26 @@ pub fn dropout_window_ns(duration_ns: i64) -> Range<i64> {
     (d * DROPOUT_START_FRACTION).round() as i64..(d * DROPOUT_END_FRACTION).round() as i64
 }
 
+/// The stamps `[onset, recovery)` (ns) in which the block-lidar estimate degrades:
+/// from [`BLOCK_LIDAR_DEGRADATION_START_FRACTION`] to [`BLOCK_LIDAR_DEGRADATION_END_FRACTION`] of
+/// the duration.
+pub fn block_lidar_degradation_ns(duration_ns: i64) -> Range<i64> {
+    let d = duration_ns as f64;
+    (d * BLOCK_LIDAR_DEGRADATION_START_FRACTION).round() as i64
+        ..(d * BLOCK_LIDAR_DEGRADATION_END_FRACTION).round() as i64
+}
+
+/// The stamps `[start, end)` (ns) in which the block-lidar confidence is low: the degradation
+/// shifted by [`BLOCK_LIDAR_CONFIDENCE_DELAY_NS`] at its start and
+/// [`BLOCK_LIDAR_CONFIDENCE_RECOVERY_DELAY_NS`] at its end, cut at the duration; empty (start ≥
+/// end) for runs shorter than 4 s.
+pub fn block_lidar_low_confidence_ns(duration_ns: i64) -> Range<i64> {
+    let degradation = block_lidar_degradation_ns(duration_ns);
+    let start = degradation.start.saturating_add(BLOCK_LIDAR_CONFIDENCE_DELAY_NS).min(duration_ns);
+    let end = degradation.end.saturating_add(BLOCK_LIDAR_CONFIDENCE_RECOVERY_DELAY_NS).min(duration_ns);
+    start..end
+}
+
 /// Whether `t_ns` lies in a smoke noise burst: `[5 s + k·10 s, 5 s + k·10 s + 1.5 s)`, `k ≥ 0`.
 pub fn in_smoke_burst(t_ns: i64) -> bool {
     t_ns >= SMOKE_BURST_FIRST_NS && (t_ns - SMOKE_BURST_FIRST_NS) % SMOKE_BURST_PERIOD_NS < SMOKE_BURST_LENGTH_NS
@@ -288,8 +398,61 @@ pub fn generate(cfg: &ScenarioConfig) -> Result<Scenario, ScenarioError> {
     let reference_clock = SampleClock::new("reference", cfg.duration_ns, cfg.reference_rate_hz)?;
     let estimate_clock = SampleClock::new("estimate", cfg.duration_ns, cfg.estimate_rate_hz)?;
     let reference = reference_trajectory(cfg.name, &reference_clock);
-    let estimate = estimate_trajectory(cfg, &estimate_clock);
-    Ok(Scenario { reference, estimate, description: cfg.name.description() })
+    let (estimate, estimate_confidence) = estimate_trajectory(cfg, &estimate_clock);
+    let events = scripted_events(cfg, &estimate_clock);
+    Ok(Scenario { reference, estimate, description: cfg.name.description(), estimate_confidence, events })
+}
+
+/// What `cfg` scripts (see "Scripted events" in the module doc), without generating the
+/// trajectories; the same as [`Scenario::events`] of [`generate`]. Events are in start order.
+pub fn truth_events(cfg: &ScenarioConfig) -> Result<Vec<TruthEvent>, ScenarioError> {
+    if cfg.duration_ns <= 0 {
+        return Err(ScenarioError::NonPositiveDuration { duration_ns: cfg.duration_ns });
+    }
+    // The reference clock is validated as in `generate`, so both accept the same configs.
+    SampleClock::new("reference", cfg.duration_ns, cfg.reference_rate_hz)?;
+    let estimate_clock = SampleClock::new("estimate", cfg.duration_ns, cfg.estimate_rate_hz)?;
+    Ok(scripted_events(cfg, &estimate_clock))
+}
+
+fn scripted_events(cfg: &ScenarioConfig, clock: &SampleClock) -> Vec<TruthEvent> {
+    let d = cfg.duration_ns;
+    let event = |kind, start_ns, end_ns| TruthEvent { kind, start_ns, end_ns };
+    let mut events = Vec::new();
+    match cfg.name {
+        ScenarioName::Corridor | ScenarioName::MultiFloor | ScenarioName::Drone => {}
+        ScenarioName::Dropout => {
+            let gap = dropout_window_ns(d);
+            if gap.start < gap.end {
+                match jittered_stamps(cfg, clock).find(|t| *t >= gap.end) {
+                    Some(resume) => {
+                        events.push(event(TruthEvent::DROPOUT, gap.start, resume));
+                        events.push(event(TruthEvent::JUMP, resume, resume));
+                    }
+                    // Nothing after the gap: the estimate just ends.
+                    None => events.push(event(TruthEvent::DROPOUT, gap.start, d)),
+                }
+            }
+        }
+        ScenarioName::BlockLidar => {
+            let degradation = block_lidar_degradation_ns(d);
+            if degradation.start < degradation.end {
+                events.push(event(TruthEvent::DEGRADATION, degradation.start, degradation.end));
+            }
+            let low = block_lidar_low_confidence_ns(d);
+            if low.start < low.end {
+                events.push(event(TruthEvent::CONFIDENCE_DROP, low.start, low.end));
+            }
+        }
+        ScenarioName::Smoke => {
+            let mut start = SMOKE_BURST_FIRST_NS;
+            while start < d {
+                events.push(event(TruthEvent::NOISE_BURST, start, (start + SMOKE_BURST_LENGTH_NS).min(d)));
+                start += SMOKE_BURST_PERIOD_NS;
+            }
+        }
+    }
+    events
 }
 
 /// Nominal stamps `round(i·period)` ns for `i < count`, all within `[0, duration]`.
@@ -338,6 +501,7 @@ fn reference_trajectory(name: ScenarioName, clock: &SampleClock) -> Trajectory {
 const STREAM_JITTER: u64 = 1;
 const STREAM_PARAMETERS: u64 = 2;
 const STREAM_NOISE: u64 = 3;
+const STREAM_CONFIDENCE: u64 = 4;
 
 /// Per-run parameters of the degradations, drawn once from the seed.
 struct Degradation {
@@ -351,6 +515,8 @@ struct Degradation {
     jump_yaw_rad: f64,
     /// dropout: horizontal shift of the offset jump, m.
     jump_shift_m: Vector3<f64>,
+    /// block-lidar: horizontal unit direction of the velocity bias.
+    bias_direction: Vector3<f64>,
 }
 
 impl Degradation {
@@ -363,30 +529,44 @@ impl Degradation {
         let shift = rng.uniform(0.5, 1.0);
         let direction = rng.uniform(0.0, TAU);
         let jump_shift_m = Vector3::new(shift * direction.cos(), shift * direction.sin(), 0.0);
-        Self { x_scale_error, z_drift_per_m, yaw_drift_rad_per_s, jump_yaw_rad, jump_shift_m }
+        // Drawn last, so the earlier parameters (and the other scenarios) are unchanged.
+        let bias_angle = rng.uniform(0.0, TAU);
+        let bias_direction = Vector3::new(bias_angle.cos(), bias_angle.sin(), 0.0);
+        Self { x_scale_error, z_drift_per_m, yaw_drift_rad_per_s, jump_yaw_rad, jump_shift_m, bias_direction }
     }
 }
 
 /// Drone attitude lag, s.
 const DRONE_LAG_S: f64 = 0.025;
 
-fn estimate_trajectory(cfg: &ScenarioConfig, clock: &SampleClock) -> Trajectory {
+/// The jittered stamp of every nominal estimate sample, in order (before the dropout gap).
+fn jittered_stamps<'a>(cfg: &ScenarioConfig, clock: &'a SampleClock) -> impl Iterator<Item = i64> + 'a {
     let mut jitter_rng = SplitMix64::stream(cfg.seed, STREAM_JITTER);
-    let mut parameter_rng = SplitMix64::stream(cfg.seed, STREAM_PARAMETERS);
-    let mut noise = SplitMix64::stream(cfg.seed, STREAM_NOISE);
-    let degradation = Degradation::draw(&mut parameter_rng);
-
     // Jitter J with 2J < floor(period) keeps jittered stamps strictly increasing.
     let jitter_max_ns = STAMP_JITTER_MAX_NS.min(((clock.period_ns.floor() as i64) - 1).max(0) / 2);
+    let duration_ns = cfg.duration_ns;
+    (0..clock.count).map(move |i| {
+        let jitter = jitter_rng.integer_in(-jitter_max_ns, jitter_max_ns);
+        (clock.stamp_ns(i) + jitter).clamp(0, duration_ns)
+    })
+}
+
+/// The estimate and, for block-lidar, its confidence (one value per pose).
+fn estimate_trajectory(cfg: &ScenarioConfig, clock: &SampleClock) -> (Trajectory, Option<Vec<f64>>) {
+    let mut parameter_rng = SplitMix64::stream(cfg.seed, STREAM_PARAMETERS);
+    let mut noise = SplitMix64::stream(cfg.seed, STREAM_NOISE);
+    let mut confidence_rng = SplitMix64::stream(cfg.seed, STREAM_CONFIDENCE);
+    let degradation = Degradation::draw(&mut parameter_rng);
+
     let gap = dropout_window_ns(cfg.duration_ns);
     let jump = dropout_jump(cfg.name, &degradation, gap.end);
+    let block = BlockLidar::new(cfg, &degradation);
 
     let mut stamps = Vec::with_capacity(clock.count);
     let mut poses = Vec::with_capacity(clock.count);
     let mut lines = Vec::with_capacity(clock.count);
-    for i in 0..clock.count {
-        let jitter = jitter_rng.integer_in(-jitter_max_ns, jitter_max_ns);
-        let stamp = (clock.stamp_ns(i) + jitter).clamp(0, cfg.duration_ns);
+    let mut confidence = (cfg.name == ScenarioName::BlockLidar).then(|| Vec::with_capacity(clock.count));
+    for stamp in jittered_stamps(cfg, clock) {
         if cfg.name == ScenarioName::Dropout && gap.contains(&stamp) {
             continue;
         }
@@ -416,12 +596,60 @@ fn estimate_trajectory(cfg: &ScenarioConfig, clock: &SampleClock) -> Trajectory 
                 let (sigma_p, sigma_r) = if in_smoke_burst(stamp) { (0.30, 0.05) } else { (0.01, 0.002) };
                 perturb(&mut noise, position, attitude, sigma_p, sigma_r)
             }
+            ScenarioName::BlockLidar => {
+                let (p, q) = block.apply(stamp, position, attitude);
+                perturb(&mut noise, p, q, 0.01, 0.002)
+            }
         };
+        if let Some(confidence) = &mut confidence {
+            let level = if block.low_confidence.contains(&stamp) {
+                BLOCK_LIDAR_CONFIDENCE_DEGRADED
+            } else {
+                BLOCK_LIDAR_CONFIDENCE_NOMINAL
+            };
+            let jitter = confidence_rng.uniform(-BLOCK_LIDAR_CONFIDENCE_NOISE, BLOCK_LIDAR_CONFIDENCE_NOISE);
+            confidence.push((level + jitter).clamp(0.0, 1.0));
+        }
         stamps.push(stamp);
         poses.push(Pose::from_unit_quaternion(position, &attitude));
         lines.push(poses.len() as u64);
     }
-    Trajectory { stamps_ns: Some(stamps), poses, lines, input: Default::default() }
+    (Trajectory { stamps_ns: Some(stamps), poses, lines, input: Default::default() }, confidence)
+}
+
+/// The block-lidar degradation: a velocity bias from the onset to the recovery, then the
+/// accumulated offset kept.
+struct BlockLidar {
+    degradation: Range<i64>,
+    low_confidence: Range<i64>,
+    bias_direction: Vector3<f64>,
+}
+
+impl BlockLidar {
+    fn new(cfg: &ScenarioConfig, degradation: &Degradation) -> Self {
+        BlockLidar {
+            degradation: block_lidar_degradation_ns(cfg.duration_ns),
+            low_confidence: block_lidar_low_confidence_ns(cfg.duration_ns),
+            bias_direction: degradation.bias_direction,
+        }
+    }
+
+    /// The accumulated position offset at `t_ns` (constant from the recovery on).
+    fn error_at(&self, t_ns: i64) -> Vector3<f64> {
+        let s = (t_ns.clamp(self.degradation.start, self.degradation.end) - self.degradation.start) as f64
+            / NANOS_PER_SECOND;
+        let ramp = BLOCK_LIDAR_BIAS_RAMP_NS as f64 / NANOS_PER_SECOND;
+        // ∫ b: the bias ramps linearly to its full value over `ramp`, then stays.
+        let distance =
+            BLOCK_LIDAR_VELOCITY_BIAS_M_PER_S * if s <= ramp { s * s / (2.0 * ramp) } else { s - ramp / 2.0 };
+        self.bias_direction * distance
+    }
+
+    /// The degraded pose at `t_ns` of the true pose `(p, q)`: offset by the accumulated error
+    /// (zero before the onset, continuous at both ends).
+    fn apply(&self, t_ns: i64, p: Vector3<f64>, q: UnitQuaternion<f64>) -> (Vector3<f64>, UnitQuaternion<f64>) {
+        (p + self.error_at(t_ns), q)
+    }
 }
 
 /// A world-frame rigid offset `p ↦ R·(p − c) + c + Δ`, `R ↦ R_jump·R`.
@@ -474,7 +702,7 @@ fn truth(name: ScenarioName, t: f64) -> (Vector3<f64>, UnitQuaternion<f64>) {
             (p, UnitQuaternion::from_euler_angles(roll, pitch, yaw))
         }
         ScenarioName::Drone => drone(t),
-        ScenarioName::Dropout => walk_pose(&DROPOUT_WALK, t),
+        ScenarioName::Dropout | ScenarioName::BlockLidar => walk_pose(&DROPOUT_WALK, t),
         ScenarioName::Smoke => walk_pose(&SMOKE_WALK, t),
     }
 }
@@ -713,7 +941,7 @@ mod tests {
 
     #[test]
     fn there_are_scenarios_to_test_and_names_round_trip() {
-        assert_eq!(ScenarioName::ALL.len(), 5);
+        assert_eq!(ScenarioName::ALL.len(), 6);
         for name in ScenarioName::ALL {
             assert_eq!(name.name().parse::<ScenarioName>(), Ok(name));
             assert_eq!(name.to_string(), name.name());
@@ -870,12 +1098,187 @@ mod tests {
         assert!(generate(&ok).is_ok());
     }
 
+    const BLOCK: ScenarioName = ScenarioName::BlockLidar;
+
+    /// Position error of estimate pose `i` against the truth at its stamp, m.
+    fn position_error(name: ScenarioName, s: &Scenario, i: usize) -> f64 {
+        (s.estimate.poses[i].translation - name.reference_pose(stamps(&s.estimate)[i]).translation).norm()
+    }
+
+    #[test]
+    fn block_lidar_is_seeded_and_bit_reproducible_confidence_included() {
+        let (a, b) = (run(BLOCK, 40, 9), run(BLOCK, 40, 9));
+        assert_bit_identical(&a.estimate, &b.estimate);
+        let bits =
+            |s: &Scenario| s.estimate_confidence.as_ref().map(|c| c.iter().map(|v| v.to_bits()).collect::<Vec<_>>());
+        assert_eq!(bits(&a), bits(&b));
+        assert_eq!(a.events, b.events);
+        let c = run(BLOCK, 40, 10);
+        assert_ne!(bits(&a), bits(&c));
+        // Only block-lidar models a confidence.
+        for name in ScenarioName::ALL.into_iter().filter(|n| *n != BLOCK) {
+            assert!(run(name, 10, 1).estimate_confidence.is_none(), "{name}");
+        }
+    }
+
+    #[test]
+    fn block_lidar_confidence_has_one_value_per_pose_and_drops_at_the_scripted_times() {
+        for (duration_s, seed) in [(60, 1), (60, 2), (37, 3), (200, 4), (10, 5)] {
+            let s = run(BLOCK, duration_s, seed);
+            let confidence = s.estimate_confidence.as_deref().expect("block-lidar has a confidence");
+            assert_eq!(confidence.len(), s.estimate.len());
+            assert!(confidence.iter().all(|c| (0.0..=1.0).contains(c)));
+            let st = stamps(&s.estimate);
+            let onset = block_lidar_degradation_ns(duration_s * SECOND_NS).start;
+            let recovery = block_lidar_degradation_ns(duration_s * SECOND_NS).end;
+            let (drop, back) =
+                (onset + BLOCK_LIDAR_CONFIDENCE_DELAY_NS, recovery + BLOCK_LIDAR_CONFIDENCE_RECOVERY_DELAY_NS);
+            let low = |c: f64| (c - 0.3).abs() <= 0.01 + 1e-12;
+            let high = |c: f64| (c - 0.95).abs() <= 0.01 + 1e-12;
+            assert!(confidence.iter().all(|&c| low(c) || high(c)));
+            // The first low and the first high again: within one sample of the scripted times.
+            let first_low = confidence.iter().position(|&c| low(c)).expect("a drop");
+            let last_low = confidence.iter().rposition(|&c| low(c)).expect("a drop");
+            let one_sample_ns = SECOND_NS / 20 + STAMP_JITTER_MAX_NS;
+            assert!((st[first_low] - drop).abs() <= one_sample_ns, "{duration_s} s: drop at {}", st[first_low]);
+            assert!((st[last_low + 1] - back).abs() <= one_sample_ns, "{duration_s} s: back at {}", st[last_low + 1]);
+            // One contiguous low window, high elsewhere.
+            assert!(confidence[first_low..=last_low].iter().all(|&c| low(c)));
+            assert!(st[..first_low].iter().all(|t| *t < drop) && st[last_low + 1..].iter().all(|t| *t >= back));
+        }
+    }
+
+    #[test]
+    fn block_lidar_drifts_one_metre_per_second_of_degradation_and_keeps_it() {
+        for (duration_s, seed) in [(60, 1), (60, 2), (40, 3), (120, 4)] {
+            let s = run(BLOCK, duration_s, seed);
+            let st = stamps(&s.estimate);
+            let window = block_lidar_degradation_ns(duration_s * SECOND_NS);
+            let onset = st.partition_point(|t| *t < window.start);
+            let recovery = st.partition_point(|t| *t < window.end);
+            assert!((0..onset).all(|i| position_error(BLOCK, &s, i) < 0.05), "{duration_s} s, seed {seed}");
+            let expected = (window.end - window.start) as f64 / NANOS_PER_SECOND * BLOCK_LIDAR_VELOCITY_BIAS_M_PER_S;
+            let at_recovery = position_error(BLOCK, &s, recovery);
+            assert!((at_recovery - expected).abs() <= 0.2 * expected, "{at_recovery} m vs {expected} m");
+            // Halfway through, about half of it.
+            let middle = st.partition_point(|t| *t < (window.start + window.end) / 2);
+            assert!((position_error(BLOCK, &s, middle) - expected / 2.0).abs() <= 0.1 * expected);
+            // The error does not snap back after the recovery: the offset stays to the end.
+            assert!((recovery..st.len()).all(|i| (position_error(BLOCK, &s, i) - at_recovery).abs() < 0.06));
+        }
+    }
+
+    #[test]
+    fn block_lidar_relative_motion_is_accurate_before_and_after_the_degradation() {
+        let s = run(BLOCK, 60, 1);
+        let st = stamps(&s.estimate);
+        let window = block_lidar_degradation_ns(60 * SECOND_NS);
+        let relative_error = |i: usize| {
+            let (a, b) = (BLOCK.reference_pose(st[i]), BLOCK.reference_pose(st[i + 1]));
+            let truth = a.between(&b);
+            let estimate = s.estimate.poses[i].between(&s.estimate.poses[i + 1]);
+            (truth.translation - estimate.translation).norm()
+        };
+        let recovery = st.partition_point(|t| *t < window.end);
+        let onset = st.partition_point(|t| *t < window.start);
+        // Noise only (σ_p = 1 cm per pose), before and after; the bias shows during.
+        assert!((0..onset - 1).chain(recovery..st.len() - 1).all(|i| relative_error(i) < 0.06));
+        let during: f64 = (onset + 10..recovery - 1).map(relative_error).sum::<f64>() / (recovery - onset - 11) as f64;
+        assert!(during > 0.03, "mean relative error while degraded {during} m");
+    }
+
+    #[test]
+    fn block_lidar_estimate_is_continuous() {
+        let limits = BLOCK.limits();
+        for seed in [1, 2, 3] {
+            let s = run(BLOCK, 60, seed);
+            let st = stamps(&s.estimate);
+            for i in 1..s.estimate.len() {
+                let dt = (st[i] - st[i - 1]) as f64 / NANOS_PER_SECOND;
+                let step = (s.estimate.poses[i].translation - s.estimate.poses[i - 1].translation).norm();
+                let bound = (limits.max_speed_m_per_s + BLOCK_LIDAR_VELOCITY_BIAS_M_PER_S) * dt + 0.05;
+                assert!(step <= bound, "seed {seed}: step {step} m over {dt} s at {} ns", st[i]);
+                let turn = s.estimate.poses[i - 1].between(&s.estimate.poses[i]).rotation_angle_rad();
+                assert!(turn <= limits.max_angular_rate_rad_per_s * dt + 0.02, "seed {seed}: turn {turn}");
+            }
+        }
+    }
+
+    #[test]
+    fn truth_events_match_the_scripted_constants() {
+        for duration_s in [10, 37, 60, 200] {
+            let d = duration_s * SECOND_NS;
+            for seed in [1, 7, 12345] {
+                let events = |name| {
+                    let cfg = ScenarioConfig::new(name, d, seed);
+                    let listed = truth_events(&cfg).expect("valid config");
+                    let generated = generate(&cfg).expect("valid config");
+                    assert_eq!(listed, generated.events, "{name}");
+                    (listed, generated)
+                };
+                for name in [ScenarioName::Corridor, ScenarioName::MultiFloor, ScenarioName::Drone] {
+                    assert!(events(name).0.is_empty(), "{name}");
+                }
+
+                let (dropout, s) = events(ScenarioName::Dropout);
+                let gap = dropout_window_ns(d);
+                let resume = *stamps(&s.estimate).iter().find(|t| **t >= gap.end).expect("a sample after the gap");
+                assert_eq!(
+                    dropout,
+                    vec![
+                        TruthEvent { kind: TruthEvent::DROPOUT, start_ns: gap.start, end_ns: resume },
+                        TruthEvent { kind: TruthEvent::JUMP, start_ns: resume, end_ns: resume },
+                    ]
+                );
+                assert_eq!(gap.start, (d as f64 * DROPOUT_START_FRACTION).round() as i64);
+                assert!(resume - gap.end <= STAMP_JITTER_MAX_NS + SECOND_NS / 20);
+
+                let (block, _) = events(BLOCK);
+                let onset = (d as f64 * BLOCK_LIDAR_DEGRADATION_START_FRACTION).round() as i64;
+                let recovery = (d as f64 * BLOCK_LIDAR_DEGRADATION_END_FRACTION).round() as i64;
+                assert_eq!(
+                    block,
+                    vec![
+                        TruthEvent { kind: TruthEvent::DEGRADATION, start_ns: onset, end_ns: recovery },
+                        TruthEvent {
+                            kind: TruthEvent::CONFIDENCE_DROP,
+                            start_ns: onset + BLOCK_LIDAR_CONFIDENCE_DELAY_NS,
+                            end_ns: recovery + BLOCK_LIDAR_CONFIDENCE_RECOVERY_DELAY_NS,
+                        },
+                    ]
+                );
+
+                let (smoke, s) = events(ScenarioName::Smoke);
+                let expected: Vec<TruthEvent> = (0..)
+                    .map(|k| SMOKE_BURST_FIRST_NS + k * SMOKE_BURST_PERIOD_NS)
+                    .take_while(|start| *start < d)
+                    .map(|start| TruthEvent {
+                        kind: TruthEvent::NOISE_BURST,
+                        start_ns: start,
+                        end_ns: (start + SMOKE_BURST_LENGTH_NS).min(d),
+                    })
+                    .collect();
+                assert_eq!(smoke, expected);
+                assert_eq!(smoke.len(), ((d - SMOKE_BURST_FIRST_NS) / SMOKE_BURST_PERIOD_NS + 1) as usize);
+                // Every noisy estimate sample lies in a listed burst.
+                for t in stamps(&s.estimate).iter().filter(|t| in_smoke_burst(**t)) {
+                    assert!(smoke.iter().any(|e| (e.start_ns..e.end_ns).contains(t) || *t == d));
+                }
+            }
+        }
+        // A run too short for the confidence to drop lists no drop; bad configs are errors.
+        let short = truth_events(&ScenarioConfig::new(BLOCK, 3 * SECOND_NS, 1)).expect("valid");
+        assert_eq!(short.iter().map(|e| e.kind).collect::<Vec<_>>(), [TruthEvent::DEGRADATION]);
+        let bad = ScenarioConfig::new(BLOCK, 0, 1);
+        assert!(matches!(truth_events(&bad), Err(ScenarioError::NonPositiveDuration { .. })));
+    }
+
     proptest! {
         #![proptest_config(ProptestConfig::with_cases(48))]
 
         #[test]
         fn any_valid_config_gives_ordered_stamps_within_the_duration_and_the_expected_counts(
-            name_index in 0usize..5,
+            name_index in 0usize..ScenarioName::ALL.len(),
             duration_ns in 1i64..3_000_000_000,
             seed in any::<u64>(),
             reference_rate_hz in 0.5f64..2_000.0,
