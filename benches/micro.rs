@@ -15,6 +15,11 @@
 //!   pushed before criterion starts, so every bounded buffer is full (steady state). One
 //!   iteration is one second of the pair, [`ENGINE_BATCH`] pushes; the per-sample time is the
 //!   iteration time divided by that (criterion prints the rate, `Throughput::Elements`).
+//! * `engine/push_every_metric_with_health`: the same feed with the engine's tap on and the live
+//!   evaluator's [`HealthMonitor`] beside it, fed as `listen` feeds it (every sample, the decided
+//!   pairs and knots, confidence with every estimate, the time-based rules after each sample):
+//!   the difference to `push_every_metric` is the per-sample cost of the windowed metrics and
+//!   the health rules (target ≤ 200 ns), measured side by side in one run.
 //! * `umeyama/*`: `solve` on the sums of 1024 matched pairs; `push` of 1024 pairs a batch into
 //!   sums that keep growing (`Throughput::Elements`).
 //! * `parse/*`: [`RecordReader`] over an in-memory buffer (`&[u8]`, a `BufRead`) of
@@ -31,7 +36,8 @@ use std::time::Duration;
 use criterion::{Criterion, SamplingMode, Throughput, criterion_group, criterion_main};
 use posegauge_evaluator::align::{AlignMethod, UmeyamaSums};
 use posegauge_evaluator::eval::EvalOptions;
-use posegauge_evaluator::stream::{LostCounts, StreamEngine};
+use posegauge_evaluator::health::{HealthConfig, HealthMonitor};
+use posegauge_evaluator::stream::{Decided, LostCounts, StreamEngine};
 use posegauge_shared::Pose;
 use posegauge_shared::formats::{Format, RecordReader};
 use posegauge_shared::se3::{isometry_from_pose, so3_exp};
@@ -163,6 +169,32 @@ impl Feed {
         }
         self.pushed += 1;
     }
+
+    /// [`Feed::push_next`], and the health monitor fed as `listen` feeds it.
+    #[inline]
+    fn push_next_health(&mut self, engine: &mut StreamEngine, health: &mut HealthMonitor) {
+        let s = &self.period[self.next];
+        let t = s.stamp_ns + self.offset_ns;
+        if s.estimate {
+            engine.push_estimate(t, &s.pose);
+            health.on_estimate(t, &s.pose, Some(0.9), false, t);
+        } else {
+            engine.push_reference(t, &s.pose);
+            health.on_reference(t, t);
+        }
+        health.on_latency(t, 20_000);
+        engine.drain_decided(|d| match d {
+            Decided::Pair { stamp_ns, est, reference } => health.on_pair(stamp_ns, &est, &reference, t),
+            Decided::Knot { knot_ns, errors } => health.on_knot(knot_ns, errors, t),
+        });
+        health.check_time(t);
+        self.next += 1;
+        if self.next == self.period.len() {
+            self.next = 0;
+            self.offset_ns += PERIOD_NS;
+        }
+        self.pushed += 1;
+    }
 }
 
 /// Every metric the stream computes, as `evaluator/tests/no_alloc.rs` (the defaults of `listen`).
@@ -186,7 +218,28 @@ fn engine(c: &mut Criterion) {
             }
         })
     });
+    let mut health_feed = Feed::new();
+    let mut health_engine = StreamEngine::new(&every_metric()).expect("stream options");
+    health_engine.enable_tap();
+    let mut health = HealthMonitor::new(&HealthConfig::default(), every_metric().robustness.kappa);
+    for _ in 0..ENGINE_WARM_UP_PERIODS * health_feed.period.len() {
+        health_feed.push_next_health(&mut health_engine, &mut health);
+    }
+    g.bench_function("push_every_metric_with_health", |b| {
+        b.iter(|| {
+            for _ in 0..ENGINE_BATCH {
+                health_feed.push_next_health(&mut health_engine, &mut health);
+            }
+        })
+    });
     g.finish();
+    let (section, _) = health.finish();
+    println!(
+        "engine with health: {} samples pushed, {} health changes, worst drift {:?} m/s",
+        health_feed.pushed,
+        section.summary.changes,
+        section.summary.rules.iter().find(|r| r.rule == "drift_translation").and_then(|r| r.worst_value)
+    );
     // The measured stream was the intended one: every sample taken, nothing lost to a full buffer,
     // every metric running.
     let live = engine.snapshot();

@@ -4,6 +4,7 @@
 
 mod bench;
 mod doctor;
+mod monitor;
 mod plot;
 mod runs;
 mod table;
@@ -57,6 +58,8 @@ enum Command {
     Plot(PlotArgs),
     /// List the posegauge topics on this host and check each service against this build's wire contract.
     Doctor(DoctorArgs),
+    /// Watch the health and live metrics of running evaluators (`listen`) on one or more topics.
+    Monitor(MonitorArgs),
     /// Measure the pipeline's latency against bare iceoryx2, side by side, and its throughput.
     Bench(BenchArgs),
     /// One side of `posegauge bench`'s bare iceoryx2 measurement (started by `bench`).
@@ -75,6 +78,25 @@ struct DoctorArgs {
     /// Print JSON (schema posegauge.doctor/1) instead of text.
     #[arg(long)]
     json: bool,
+}
+
+#[derive(Args, Debug)]
+#[command(
+    after_help = "Reads posegauge/TOPIC/metrics (the evaluator's snapshots, about every 100 ms) and posegauge/TOPIC/health (one event per change of a health rule) of every --topic; start order does not matter. On a terminal: one refreshed block per topic (NO_COLOR turns the colours off); otherwise one line per health change and at most one per snapshot a second. --json-lines: one JSON object per line, each with `type` (snapshot, health, gap, rejected, end) and `level` (ok, warn, error). A slow monitor never slows the evaluator: it loses old values, and says how many health events it lost.\n\nExit status: 0 every topic's evaluator finished (sent its final snapshot), 3 --idle-timeout passed without a message from a topic that had not finished, 4 --exit-on reached (the rule is named on stderr), 130 interrupted (SIGINT/SIGTERM), 2 bad usage, 1 other failure."
+)]
+struct MonitorArgs {
+    /// Topic to watch; repeat for several.
+    #[arg(long = "topic", value_name = "TOPIC", value_parser = topic, required = true)]
+    topics: Vec<String>,
+    /// Write one JSON object per line to FILE (`-` for stdout, which then gets nothing else).
+    #[arg(long, value_name = "FILE|-")]
+    json_lines: Option<PathBuf>,
+    /// Exit 4 as soon as any topic reaches this health level.
+    #[arg(long, value_enum, value_name = "LEVEL")]
+    exit_on: Option<monitor::ExitOn>,
+    /// Exit 3 when a topic that has not finished sends nothing for this long, seconds.
+    #[arg(long, value_name = "S", value_parser = positive_seconds)]
+    idle_timeout: Option<i64>,
 }
 
 #[derive(Args, Debug)]
@@ -482,7 +504,7 @@ fn positive_factor(s: &str) -> Result<f64, String> {
 /// A built-in scenario (shared by `publish` and `demo`).
 #[derive(Args, Debug, Clone)]
 struct ScenarioArgs {
-    /// Built-in synthetic scenario: corridor, multi-floor, drone, dropout or smoke.
+    /// Built-in synthetic scenario: corridor, multi-floor, drone, dropout, smoke or block-lidar.
     #[arg(long, value_name = "NAME", value_parser = scenario_name)]
     scenario: Option<ScenarioName>,
     /// Scenario duration, seconds.
@@ -534,6 +556,12 @@ struct PublishArgs {
     /// How long to stay after end of stream for the evaluator to confirm, seconds.
     #[arg(long, value_name = "S", default_value = "10", value_parser = non_negative_seconds)]
     linger: i64,
+    /// Write what the scenario scripted (its faults, on the sensor clock) as JSON to FILE before
+    /// publishing: {"scenario", "seed", "duration_ns", "events": [{"kind", "start_ns", "end_ns"}]}.
+    // clap does not enforce `requires` when the required argument conflicts with one given, as
+    // `--scenario` does with `--ref` and `--est`: hence the explicit conflicts.
+    #[arg(long, value_name = "FILE", requires = "scenario", conflicts_with_all = ["reference", "estimate"])]
+    truth: Option<PathBuf>,
     #[command(flatten)]
     timing: TimingArgs,
 }
@@ -591,6 +619,62 @@ struct ListenArgs {
     /// Image format of --plot.
     #[arg(long, value_enum, default_value = "png", requires = "plot")]
     plot_format: PlotFormatArg,
+    #[command(flatten)]
+    health: HealthArgs,
+}
+
+/// The windowed metrics and health rules of `listen` (README, "Health").
+#[derive(Args, Debug, Clone)]
+struct HealthArgs {
+    /// Window of the windowed metrics in the metrics snapshot, seconds of stream time.
+    #[arg(long, value_name = "S", help_heading = "Health")]
+    window: Option<f64>,
+    /// Speed limit of the platform, m/s (rule speed: WARN above it, ERROR above 1.5×; default 10).
+    #[arg(long, value_name = "M_PER_S", help_heading = "Health")]
+    max_speed: Option<f64>,
+    /// Angular-rate limit, degrees/s (rule angular_rate; default 720).
+    #[arg(long, value_name = "DEG_PER_S", help_heading = "Health")]
+    max_angular_rate: Option<f64>,
+    /// Acceleration limit, m/s² (rule acceleration; default 30).
+    #[arg(long, value_name = "M_PER_S2", help_heading = "Health")]
+    max_acceleration: Option<f64>,
+    /// Expected estimate rate, Hz (rule estimate_rate; default: learned from the first 32 intervals).
+    #[arg(long, value_name = "HZ", help_heading = "Health")]
+    expected_rate: Option<f64>,
+    /// Every health setting from a TOML file: top-level keys and a [RULE] table per rule.
+    #[arg(long, value_name = "FILE", help_heading = "Health")]
+    health: Option<PathBuf>,
+    /// One health setting, KEY=VALUE (the file's keys: drift_translation.warn=0.3, speed.hold_s=0.5,
+    /// confidence.enabled=false, window_s=5, …); repeatable, applied after --health.
+    #[arg(long = "health-set", value_name = "KEY=VALUE", help_heading = "Health")]
+    health_set: Vec<String>,
+}
+
+impl HealthArgs {
+    /// Defaults, then the file, then the flags.
+    fn config(&self) -> Result<posegauge_evaluator::health::HealthConfig, Failure> {
+        let mut c = posegauge_evaluator::health::HealthConfig::default();
+        if let Some(path) = &self.health {
+            c.load(path).map_err(bad_input)?;
+        }
+        let named = [
+            ("window_s", self.window),
+            ("max_speed", self.max_speed),
+            ("max_angular_rate", self.max_angular_rate),
+            ("max_acceleration", self.max_acceleration),
+            ("expected_rate_hz", self.expected_rate),
+        ];
+        for (key, value) in named {
+            if let Some(v) = value {
+                c.set(key, &v.to_string()).map_err(bad_input)?;
+            }
+        }
+        for pair in &self.health_set {
+            c.set_pair(pair).map_err(bad_input)?;
+        }
+        c.validate().map_err(bad_input)?;
+        Ok(c)
+    }
 }
 
 /// Image formats of the figures.
@@ -893,13 +977,19 @@ fn run_table(args: &TableArgs) -> Result<(), Failure> {
 }
 
 fn run_publish(args: &PublishArgs) -> Result<(), Failure> {
-    let (reference, estimate) = match args.scenario.scenario {
+    let (reference, estimate, confidence) = match args.scenario.scenario {
         Some(name) => {
             let cfg = ScenarioConfig::new(name, args.scenario.duration, args.scenario.seed);
             let s = generate(&cfg).map_err(bad_input)?;
-            (Some(s.reference), Some(s.estimate))
+            if let Some(path) = &args.truth {
+                write_truth(&cfg, &s.events, path)?;
+            }
+            (Some(s.reference), Some(s.estimate), s.estimate_confidence)
         }
-        None => args.input.read_pair(args.reference.as_deref(), args.estimate.as_deref())?,
+        None => {
+            let (reference, estimate) = args.input.read_pair(args.reference.as_deref(), args.estimate.as_deref())?;
+            (reference, estimate, None)
+        }
     };
     let mut opts = ReplayOptions::new(args.topic.clone());
     opts.pacing = if args.max { Pacing::Max } else { Pacing::Rate(args.rate) };
@@ -910,8 +1000,12 @@ fn run_publish(args: &PublishArgs) -> Result<(), Failure> {
     opts.linger_ns = args.linger;
     opts.hgrm = args.timing.hgrm.clone();
     opts.hlog = args.timing.hlog.clone();
-    let report = replay(reference.as_ref(), estimate.as_ref(), &opts, &MonotonicClock).map_err(|e| match e {
-        ReplayError::NoStamps(_) | ReplayError::Empty | ReplayError::InvalidRate(_) => bad_input(e),
+    let report = replay(reference.as_ref(), estimate.as_ref(), confidence.as_deref(), &opts, &MonotonicClock);
+    let report = report.map_err(|e| match e {
+        ReplayError::NoStamps(_)
+        | ReplayError::Empty
+        | ReplayError::InvalidRate(_)
+        | ReplayError::ConfidenceLength { .. } => bad_input(e),
         ReplayError::EvaluatorGone(_) | ReplayError::NoEvaluator(_) => Failure { status: 3, error: e.into() },
         other_error => other(other_error),
     })?;
@@ -933,6 +1027,30 @@ fn run_publish(args: &PublishArgs) -> Result<(), Failure> {
     Ok(())
 }
 
+/// `publish --truth`: what the scenario scripted, on the sensor clock.
+fn write_truth(
+    cfg: &ScenarioConfig,
+    events: &[posegauge_publisher::scenario::TruthEvent],
+    path: &Path,
+) -> Result<(), Failure> {
+    #[derive(serde::Serialize)]
+    struct Event {
+        kind: &'static str,
+        start_ns: i64,
+        end_ns: i64,
+    }
+    #[derive(serde::Serialize)]
+    struct Truth {
+        scenario: &'static str,
+        seed: u64,
+        duration_ns: i64,
+        events: Vec<Event>,
+    }
+    let events = events.iter().map(|e| Event { kind: e.kind, start_ns: e.start_ns, end_ns: e.end_ns }).collect();
+    let doc = Truth { scenario: cfg.name.name(), seed: cfg.seed, duration_ns: cfg.duration_ns, events };
+    write_json(&doc, path)
+}
+
 fn run_listen(args: &ListenArgs) -> Result<ExitCode, Failure> {
     let mut opts = ListenOptions::new(args.topic.clone(), args.metrics.options());
     opts.wait = match args.wait {
@@ -951,11 +1069,12 @@ fn run_listen(args: &ListenArgs) -> Result<ExitCode, Failure> {
     }
     opts.hgrm = args.timing.hgrm.clone();
     opts.hlog = args.timing.hlog.clone();
+    opts.health = args.health.config()?;
     if let (Some(dir), None) = (&args.plot, &opts.hgrm) {
         opts.hgrm = Some(dir.join("hgrm"));
     }
     let outcome = listen(&opts).map_err(|e| match e {
-        ListenError::Config(_) => bad_input(e),
+        ListenError::Config(_) | ListenError::Health(_) => bad_input(e),
         other_error => other(other_error),
     })?;
     let json_to_stdout = args.json.as_deref().is_some_and(|p| p.as_os_str() == "-");
@@ -1112,6 +1231,22 @@ fn run_demo(args: &DemoArgs) -> Result<ExitCode, Failure> {
     })
 }
 
+fn run_monitor(args: &MonitorArgs) -> Result<ExitCode, Failure> {
+    let mut topics: Vec<String> = Vec::with_capacity(args.topics.len());
+    for t in &args.topics {
+        if !topics.contains(t) {
+            topics.push(t.clone());
+        }
+    }
+    let opts = monitor::MonitorOptions {
+        topics,
+        json_lines: args.json_lines.clone(),
+        exit_on: args.exit_on,
+        idle_timeout_ns: args.idle_timeout,
+    };
+    monitor::run(&opts).map(|outcome| ExitCode::from(outcome.status())).map_err(other)
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match &cli.command {
@@ -1124,6 +1259,7 @@ fn main() -> ExitCode {
         Command::Doctor(args) => doctor::run(args.topic.as_deref(), args.json)
             .map(|healthy| if healthy { ExitCode::SUCCESS } else { ExitCode::from(3) })
             .map_err(other),
+        Command::Monitor(args) => run_monitor(args),
         Command::Bench(args) => bench::run(&bench::BenchOptions {
             samples: args.samples,
             rate_hz: args.rate,

@@ -13,8 +13,9 @@
 //! CPU while idle); [`WaitMode::Spin`] busy-polls the subscribers for the lowest latency.
 
 use crate::eval::EvalOptions;
+use crate::health::{HealthConfig, HealthMonitor};
 use crate::report::{EndReason, LatencySummary, Report, RunSection, TransportSection, WaitMode};
-use crate::stream::{LiveMetrics, StreamEngine, StreamKind};
+use crate::stream::{Decided, LiveMetrics, StreamEngine, StreamKind};
 use crate::timing::ListenTiming;
 use crate::validate::{StreamValidator, Verdict};
 use crossbeam_channel::{Receiver, TrySendError};
@@ -24,7 +25,8 @@ use iceoryx2::waitset::WaitSetRunResult;
 use posegauge_shared::clock::monotonic_now_ns;
 use posegauge_shared::timing::TimingWriteError;
 use posegauge_shared::wire::{
-    MetricsSnapshot, PoseSample, Stream, WireError, create_node, metrics_channel, metrics_flags, pose_channel,
+    HealthEvent, MetricsSnapshot, PoseSample, Stream, WireError, create_node, flags, health_channel, health_levels,
+    health_rules, metrics_channel, metrics_flags, pose_channel,
 };
 use std::io::Write as _;
 use std::path::PathBuf;
@@ -54,6 +56,8 @@ pub struct ListenOptions {
     pub hgrm: Option<PathBuf>,
     /// Write an HdrHistogram interval log of every timing series (one interval a second).
     pub hlog: Option<PathBuf>,
+    /// Windowed metrics and health rules.
+    pub health: HealthConfig,
 }
 
 impl ListenOptions {
@@ -77,6 +81,7 @@ impl ListenOptions {
             json: None,
             hgrm: None,
             hlog: None,
+            health: HealthConfig::default(),
         }
     }
 }
@@ -110,6 +115,9 @@ pub enum ListenError {
     /// A timing file (`--hgrm`, `--hlog`) could not be written.
     #[error(transparent)]
     Timing(#[from] TimingWriteError),
+    /// A health setting is out of range.
+    #[error(transparent)]
+    Health(#[from] crate::health::HealthConfigError),
     /// The report could not be written.
     #[error("writing the report to {path}: {source}")]
     Write {
@@ -135,6 +143,8 @@ struct Status {
     end_to_end_p99_ns: i64,
     last_estimate_stamp_ns: i64,
     flags: u32,
+    /// The windowed values and the health level (the other fields unused).
+    window: MetricsSnapshot,
 }
 
 impl Status {
@@ -144,6 +154,7 @@ impl Status {
         timing: &ListenTiming,
         last_estimate_stamp_ns: i64,
         flags: u32,
+        window: MetricsSnapshot,
     ) -> Self {
         let ns = |v: Option<u64>| v.map_or(-1, |v| v.min(i64::MAX as u64) as i64);
         Status {
@@ -155,12 +166,14 @@ impl Status {
             end_to_end_p99_ns: ns(timing.end_to_end_quantile_ns(0.99)),
             last_estimate_stamp_ns,
             flags,
+            window,
         }
     }
 }
 
 enum ReporterMessage {
     Status(Status),
+    Health(HealthEvent),
     Final(Status),
 }
 
@@ -175,7 +188,22 @@ fn fmt_opt(v: Option<f64>, digits: usize) -> String {
 
 fn snapshot_of(s: &Status, sequence: u64) -> MetricsSnapshot {
     let m = &s.metrics;
+    let w = &s.window;
     MetricsSnapshot {
+        window_ns: w.window_ns,
+        win_drift_translation_m_per_s: w.win_drift_translation_m_per_s,
+        win_drift_rotation_deg_per_s: w.win_drift_rotation_deg_per_s,
+        win_velocity_error_median_m_per_s: w.win_velocity_error_median_m_per_s,
+        win_angular_velocity_error_median_deg_per_s: w.win_angular_velocity_error_median_deg_per_s,
+        win_r_p: w.win_r_p,
+        win_r_r: w.win_r_r,
+        win_estimate_rate_hz: w.win_estimate_rate_hz,
+        win_longest_estimate_gap_s: w.win_longest_estimate_gap_s,
+        win_latency_p99_ns: w.win_latency_p99_ns,
+        confidence_last: w.confidence_last,
+        win_confidence_min: w.win_confidence_min,
+        health_level: w.health_level,
+        health_active: w.health_active,
         flags: s.flags,
         sequence,
         estimate_received: s.estimate.received,
@@ -204,6 +232,9 @@ fn reporter(topic: String, rx: Receiver<ReporterMessage>, print: bool) -> Result
     let channel = metrics_channel(&node, &topic)?;
     let publisher = channel.pubsub.publisher_builder().create().map_err(|e| ipc("create metrics publisher", e))?;
     let notifier = channel.event.notifier_builder().create().map_err(|e| ipc("create metrics notifier", e))?;
+    let health = health_channel(&node, &topic)?;
+    let health_publisher = health.pubsub.publisher_builder().create().map_err(|e| ipc("create health publisher", e))?;
+    let health_notifier = health.event.notifier_builder().create().map_err(|e| ipc("create health notifier", e))?;
     let mut sequence = 0u64;
     let mut last_print: Option<i64> = None;
     let mut publish = |s: &Status| {
@@ -217,7 +248,7 @@ fn reporter(topic: String, rx: Receiver<ReporterMessage>, print: bool) -> Result
     let line = |s: &Status| {
         let m = &s.metrics;
         format!(
-            "poses ref {} est {}  lost {}  rejected {}  matched {}  ATE {} m  R_p {}  R_r {}  latency p50 {} us p99 {} us  end-to-end p99 {} us",
+            "poses ref {} est {}  lost {}  rejected {}  matched {}  ATE {} m  R_p {}  R_r {}  latency p50 {} us p99 {} us  end-to-end p99 {} us  health {}{}",
             s.reference.accepted,
             s.estimate.accepted,
             s.estimate.lost + s.reference.lost + s.estimate.missed_before_join + s.reference.missed_before_join,
@@ -229,6 +260,8 @@ fn reporter(topic: String, rx: Receiver<ReporterMessage>, print: bool) -> Result
             fmt_opt((s.latency_p50_ns >= 0).then_some(s.latency_p50_ns as f64 / 1e3), 1),
             fmt_opt((s.latency_p99_ns >= 0).then_some(s.latency_p99_ns as f64 / 1e3), 1),
             fmt_opt((s.end_to_end_p99_ns >= 0).then_some(s.end_to_end_p99_ns as f64 / 1e3), 1),
+            health_levels::name(s.window.health_level).to_uppercase(),
+            active_rules(s.window.health_active),
         )
     };
     for message in rx.iter() {
@@ -239,6 +272,25 @@ fn reporter(topic: String, rx: Receiver<ReporterMessage>, print: bool) -> Result
                 if print && last_print.is_none_or(|t| now - t >= STATUS_PERIOD_NS) {
                     last_print = Some(now);
                     let _ = writeln!(std::io::stderr().lock(), "{}", line(&s));
+                }
+            }
+            ReporterMessage::Health(event) => {
+                let _ = health_publisher.update_connections();
+                if let Ok(loan) = health_publisher.loan_uninit() {
+                    let _ = loan.write_payload(event).send();
+                    let _ = health_notifier.notify();
+                }
+                if print {
+                    let _ = writeln!(
+                        std::io::stderr().lock(),
+                        "health {} {} -> {} (value {:.4}, threshold {:.4}, stamp {:.3} s)",
+                        health_rules::name(event.rule),
+                        health_levels::name(event.previous_level),
+                        health_levels::name(event.level),
+                        event.value,
+                        event.threshold,
+                        event.stamp_ns as f64 * 1e-9
+                    );
                 }
             }
             ReporterMessage::Final(s) => {
@@ -284,6 +336,9 @@ fn open_inlet(node: &Node<ipc::Service>, topic: &str, stream: Stream) -> Result<
 /// arrives, or the idle timeout passes).
 pub fn listen(opts: &ListenOptions) -> Result<ListenOutcome, ListenError> {
     let mut engine = StreamEngine::new(&opts.eval)?;
+    opts.health.validate()?;
+    engine.enable_tap();
+    let mut health = HealthMonitor::new(&opts.health, opts.eval.robustness.kappa);
     if let Some(dir) = &opts.hgrm {
         // Fail now rather than after the stream.
         std::fs::create_dir_all(dir).map_err(|source| TimingWriteError::Io { path: dir.clone(), source })?;
@@ -295,7 +350,7 @@ pub fn listen(opts: &ListenOptions) -> Result<ListenOutcome, ListenError> {
     let (estimate, estimate_listener) = open_inlet(&node, &opts.topic, Stream::Estimate)?;
     let mut inlets = [reference, estimate];
     let listeners = [reference_listener, estimate_listener];
-    let (tx, rx) = crossbeam_channel::bounded::<ReporterMessage>(8);
+    let (tx, rx) = crossbeam_channel::bounded::<ReporterMessage>(crate::health::EVENT_QUEUE);
     let topic = opts.topic.clone();
     let print = opts.status;
     let reporter = std::thread::Builder::new()
@@ -400,9 +455,13 @@ pub fn listen(opts: &ListenOptions) -> Result<ListenOutcome, ListenError> {
             received_any = true;
             let inlet = &mut inlets[k];
             let was_ended = inlet.validator.ended;
+            let backwards_before = inlet.validator.rejected.stamp_decreasing;
             let verdict = inlet.validator.check(&s);
             if !matches!(verdict, Verdict::EndOfStream) {
                 timing.record_received(&s, received_ns);
+                if s.publish_ns > 0 {
+                    health.on_latency(received_ns, received_ns - s.publish_ns);
+                }
             }
             match verdict {
                 Verdict::Pose { stamp_ns, pose, reset } => {
@@ -410,12 +469,25 @@ pub fn listen(opts: &ListenOptions) -> Result<ListenOutcome, ListenError> {
                         engine.reset(inlet.kind);
                     }
                     match inlet.kind {
-                        StreamKind::Reference => engine.push_reference(stamp_ns, &pose),
+                        StreamKind::Reference => {
+                            engine.push_reference(stamp_ns, &pose);
+                            if reset {
+                                health.set_reference_ended(false);
+                            }
+                            health.on_reference(stamp_ns, received_ns);
+                        }
                         StreamKind::Estimate => {
                             last_estimate_stamp_ns = stamp_ns;
-                            engine.push_estimate(stamp_ns, &pose)
+                            engine.push_estimate(stamp_ns, &pose);
+                            if reset {
+                                health.set_estimate_ended(false);
+                            }
+                            let confidence = (s.flags & flags::HAS_CONFIDENCE != 0).then_some(s.confidence);
+                            let monotonic = s.flags & flags::MONOTONIC_STAMP != 0;
+                            health.on_estimate(stamp_ns, &pose, confidence, monotonic, received_ns);
                         }
                     }
+                    feed_decided(&mut engine, &mut health, received_ns);
                     simulate_load(opts.simulate_load_ns);
                     timing.record_updated(k, &s, reset, received_ns, monotonic_now_ns());
                 }
@@ -423,12 +495,27 @@ pub fn listen(opts: &ListenOptions) -> Result<ListenOutcome, ListenError> {
                     // The producer keeps its port until a snapshot shows its stream ended: send one now.
                     next_tick_ns = i64::MIN;
                     match inlet.kind {
-                        StreamKind::Reference => engine.end_reference(),
-                        StreamKind::Estimate => engine.end_estimate(),
+                        StreamKind::Reference => {
+                            engine.end_reference();
+                            health.set_reference_ended(true);
+                        }
+                        StreamKind::Estimate => {
+                            engine.end_estimate();
+                            health.set_estimate_ended(true);
+                        }
                     }
+                    feed_decided(&mut engine, &mut health, received_ns);
                     simulate_load(opts.simulate_load_ns);
                 }
-                Verdict::EndOfStream | Verdict::Rejected => simulate_load(opts.simulate_load_ns),
+                Verdict::Rejected => {
+                    if inlet.kind == StreamKind::Estimate
+                        && inlet.validator.rejected.stamp_decreasing > backwards_before
+                    {
+                        health.on_backwards_stamp(received_ns);
+                    }
+                    simulate_load(opts.simulate_load_ns)
+                }
+                Verdict::EndOfStream => simulate_load(opts.simulate_load_ns),
             }
         }
         let now = monotonic_now_ns();
@@ -436,13 +523,22 @@ pub fn listen(opts: &ListenOptions) -> Result<ListenOutcome, ListenError> {
             first_sample_ns.get_or_insert(now);
             last_activity_ns = now;
         }
+        health.check_time(now);
+        publish_health(&mut health, &tx);
         if inlets.iter().all(|i| i.validator.ended) {
             break EndReason::EndOfStream;
         }
         if now >= next_tick_ns {
             next_tick_ns = now + SNAPSHOT_PERIOD_NS;
             timing.tick(now);
-            let status = Status::of(engine.snapshot(), &inlets, &timing, last_estimate_stamp_ns, ended_flags(&inlets));
+            let (rotation, scale) = engine.running_alignment();
+            health.set_alignment(rotation, scale);
+            health.tick(now);
+            publish_health(&mut health, &tx);
+            let mut window = MetricsSnapshot::default();
+            health.fill_snapshot(&mut window, now);
+            let status =
+                Status::of(engine.snapshot(), &inlets, &timing, last_estimate_stamp_ns, ended_flags(&inlets), window);
             // Never block the hot path: a full channel drops this status, the next one follows.
             if let Err(TrySendError::Disconnected(_)) = tx.try_send(ReporterMessage::Status(status)) {
                 break EndReason::Interrupted;
@@ -465,6 +561,10 @@ pub fn listen(opts: &ListenOptions) -> Result<ListenOutcome, ListenError> {
                     break EndReason::PublisherDied;
                 }
             }
+            // Reference-free monitoring: the estimate ended and no reference producer ever came.
+            if inlets[1].validator.ended && !inlets[0].seen_publisher && inlets[0].validator.received == 0 {
+                break EndReason::EndOfStream;
+            }
             if let Some(timeout) = opts.idle_timeout_ns
                 && now - last_activity_ns > timeout
             {
@@ -480,7 +580,13 @@ pub fn listen(opts: &ListenOptions) -> Result<ListenOutcome, ListenError> {
     };
     let end_ns = monotonic_now_ns();
     let live = engine.snapshot();
+    health.set_reference_ended(true);
+    health.set_estimate_ended(true);
+    let mut window = MetricsSnapshot::default();
+    health.fill_snapshot(&mut window, end_ns);
+    publish_health(&mut health, &tx);
     let report_final = engine.finish();
+    let (health_section, failure_awareness) = health.finish();
     // The files are written before the report; a failure is returned once the report is out.
     let timing_written = timing.finish(end_ns, opts.hgrm.as_deref());
     let timing_section = timing.section();
@@ -497,6 +603,8 @@ pub fn listen(opts: &ListenOptions) -> Result<ListenOutcome, ListenError> {
         duration_s: first_sample_ns.map_or(0.0, |t| (end_ns - t) as f64 * 1e-9),
         transport_latency_ns,
         timing: Some(timing_section),
+        health: Some(health_section),
+        failure_awareness,
     };
     let mut report = report_final;
     report.run = opts.run.clone();
@@ -513,7 +621,7 @@ pub fn listen(opts: &ListenOptions) -> Result<ListenOutcome, ListenError> {
         write.map_err(|source| ListenError::Write { path: path.clone(), source })?;
     }
     let final_status =
-        Status::of(live, &inlets, &timing, last_estimate_stamp_ns, metrics_flags::FINAL | ended_flags(&inlets));
+        Status::of(live, &inlets, &timing, last_estimate_stamp_ns, metrics_flags::FINAL | ended_flags(&inlets), window);
     let _ = tx.send(ReporterMessage::Final(final_status));
     drop(tx);
     match reporter.join() {
@@ -522,6 +630,34 @@ pub fn listen(opts: &ListenOptions) -> Result<ListenOutcome, ListenError> {
     }
     timing_written?;
     Ok(ListenOutcome { report, transport })
+}
+
+/// Hands what the engine decided to the health monitor.
+fn feed_decided(engine: &mut StreamEngine, health: &mut HealthMonitor, mono_ns: i64) {
+    engine.drain_decided(|d| match d {
+        Decided::Pair { stamp_ns, est, reference } => health.on_pair(stamp_ns, &est, &reference, mono_ns),
+        Decided::Knot { knot_ns, errors } => health.on_knot(knot_ns, errors, mono_ns),
+    });
+}
+
+/// Hands the health changes to the reporter (which publishes them); never blocks: a full
+/// channel counts the change as unpublished (it stays in the report).
+fn publish_health(health: &mut HealthMonitor, tx: &crossbeam_channel::Sender<ReporterMessage>) {
+    let mut unpublished = 0;
+    health.drain_events(|e| {
+        if tx.try_send(ReporterMessage::Health(e)).is_err() {
+            unpublished += 1;
+        }
+    });
+    for _ in 0..unpublished {
+        health.count_unpublished();
+    }
+}
+
+/// ` (rule, rule)` for the rules set in `active`, empty when none.
+fn active_rules(active: u32) -> String {
+    let names: Vec<&str> = (0..32).filter(|b| active & (1 << b) != 0).map(health_rules::name).collect();
+    if names.is_empty() { String::new() } else { format!(" ({})", names.join(", ")) }
 }
 
 /// `REFERENCE_ENDED` / `ESTIMATE_ENDED` for the streams whose end of stream was consumed.

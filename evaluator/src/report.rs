@@ -55,6 +55,16 @@ impl Report {
     pub fn timing(&self) -> Option<&TimingSection> {
         self.stream.as_ref()?.transport.as_ref()?.timing.as_ref()
     }
+
+    /// The live evaluator's health section (`None` for `posegauge eval`).
+    pub fn health(&self) -> Option<&crate::health::HealthSection> {
+        self.stream.as_ref()?.transport.as_ref()?.health.as_ref()
+    }
+
+    /// The live evaluator's failure-awareness section.
+    pub fn failure_awareness(&self) -> Option<&crate::health::FailureAwareness> {
+        self.stream.as_ref()?.transport.as_ref()?.failure_awareness.as_ref()
+    }
 }
 
 // Written out instead of derived so that `timing` is a top-level key, `null` in a batch report,
@@ -66,7 +76,7 @@ impl Serialize for Report {
         use serde::ser::SerializeStruct as _;
         let Report { schema, run, association, alignment, ape, rpe, kitti, rpg, robustness, motion, input, stream } =
             self;
-        let mut out = serializer.serialize_struct("Report", 13)?;
+        let mut out = serializer.serialize_struct("Report", 15)?;
         out.serialize_field("schema", schema)?;
         out.serialize_field("run", run)?;
         out.serialize_field("association", association)?;
@@ -80,6 +90,8 @@ impl Serialize for Report {
         out.serialize_field("input", input)?;
         out.serialize_field("stream", stream)?;
         out.serialize_field("timing", &self.timing())?;
+        out.serialize_field("health", &self.health())?;
+        out.serialize_field("failure_awareness", &self.failure_awareness())?;
         out.end()
     }
 }
@@ -324,6 +336,13 @@ pub struct TransportSection {
     /// The latency distributions; serialized at the top level of the report as `timing`.
     #[serde(skip)]
     pub timing: Option<TimingSection>,
+    /// Health episodes and counts; serialized at the top level as `health`.
+    #[serde(skip)]
+    pub health: Option<crate::health::HealthSection>,
+    /// The estimator's self-assessment against the measured error; top level
+    /// `failure_awareness` (`null` without confidence or without a reference).
+    #[serde(skip)]
+    pub failure_awareness: Option<crate::health::FailureAwareness>,
 }
 
 /// What the streaming engine did and how exact each statistic is (METRICS.md section 7).
@@ -650,6 +669,40 @@ impl Report {
             al.translation.y,
             al.translation.z
         );
+        if let Some(h) = self.health() {
+            let raised: Vec<String> = h
+                .summary
+                .rules
+                .iter()
+                .filter(|r| r.warn > 0)
+                .map(|r| {
+                    format!(
+                        "{} {}×{}",
+                        r.rule,
+                        r.warn,
+                        if r.error > 0 { format!(" ({} error)", r.error) } else { String::new() }
+                    )
+                })
+                .collect();
+            let _ = writeln!(
+                o,
+                "health       {} (max {}): {}",
+                h.summary.final_level.to_uppercase(),
+                h.summary.max_level,
+                if raised.is_empty() { "no alarm".to_string() } else { raised.join(", ") }
+            );
+        }
+        if let Some(f) = self.failure_awareness() {
+            let _ = writeln!(
+                o,
+                "awareness    {} degradation(s), {} missed, {} false self-alarm(s), confidence drop {} after onset, confidence/drift correlation {}",
+                f.degradations.len(),
+                f.missed_failures,
+                f.false_self_alarms,
+                f.detection_delay_s.map_or("-".into(), |d| format!("{d:.2} s")),
+                f.confidence_error_correlation.map_or("-".into(), |r| format!("{r:.2}"))
+            );
+        }
         let _ = writeln!(o, "APE");
         stats_line(&mut o, "translation", "m", &self.ape.translation_m);
         stats_line(&mut o, "rotation", "deg", &self.ape.rotation_deg);

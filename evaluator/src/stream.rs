@@ -75,6 +75,7 @@ use crate::report::{
     RobustnessSection, RpeSection, RunSection, SCHEMA, StreamCapacities, StreamOverflow, StreamSection,
     StreamUnmatched,
 };
+use crate::ring::Ring;
 use crate::robustness::{
     AngularFrame, KnotSampler, KnotState, RobustnessAccumulator, SplineWindow, Thresholds, discrete_auc_with,
     f_score_of_count,
@@ -95,6 +96,8 @@ pub const RPE_WINDOW: usize = 2048;
 pub const RPE_SCALED_PAIRS: usize = 16384;
 /// Knot states per stream waiting for the other stream (≈ 100 s at 0.1 s knots).
 pub const KNOT_QUEUE: usize = 1024;
+/// Decided pairs and knots kept for [`StreamEngine::drain_decided`] (the health monitor).
+pub const DECIDED_TAP: usize = 512;
 /// Matched pairs whose APE errors wait for a more mature alignment (the final one at the end):
 /// a stream of at most this many pairs gets the batch's APE statistics exactly.
 pub const APE_DEFERRED_PAIRS: usize = 4096;
@@ -250,97 +253,6 @@ pub struct LiveMetrics {
 
 // ---------------------------------------------------------------------------------------------
 // Bounded statistics: log-binned histograms and exact grid counters.
-
-/// A first-in first-out ring of at most `N` values, its capacity in its type (copper's
-/// `ConstTransformBuffer<T, N>` pattern of STYLE.md), its storage allocated once, straight on the
-/// heap, when it is built. The large buffers use it instead of `heapless::Deque`, whose only
-/// constructor returns the whole buffer by value: an unoptimized build copies a 900 KiB
-/// `Box<Deque<_, 8192>>` through the stack about three times on its way to the heap, more than a
-/// spawned thread's 2 MiB stack (measured). Never allocates after construction, never panics.
-#[derive(Debug, Clone)]
-struct Ring<T: Copy, const N: usize> {
-    slots: Box<[T; N]>,
-    head: usize,
-    len: usize,
-}
-
-impl<T: Copy, const N: usize> Ring<T, N> {
-    /// An empty ring; `fill` only initializes the unused slots.
-    fn new(fill: T) -> Self {
-        const { assert!(N > 0, "a ring holds at least one value") };
-        let slots: Box<[T]> = vec![fill; N].into_boxed_slice();
-        let slots: Box<[T; N]> = match slots.try_into() {
-            Ok(array) => array,
-            Err(_) => unreachable!("a boxed slice of N values converts to [T; N]"),
-        };
-        Self { slots, head: 0, len: 0 }
-    }
-
-    #[inline]
-    fn len(&self) -> usize {
-        self.len
-    }
-
-    #[inline]
-    fn is_empty(&self) -> bool {
-        self.len == 0
-    }
-
-    #[inline]
-    fn is_full(&self) -> bool {
-        self.len == N
-    }
-
-    fn clear(&mut self) {
-        self.head = 0;
-        self.len = 0;
-    }
-
-    /// The `i`-th value from the front.
-    #[inline]
-    fn get(&self, i: usize) -> Option<&T> {
-        (i < self.len).then(|| &self.slots[(self.head + i) % N])
-    }
-
-    #[inline]
-    fn front(&self) -> Option<&T> {
-        self.get(0)
-    }
-
-    /// Appends `value`, or gives it back when the ring is full.
-    #[inline]
-    fn push_back(&mut self, value: T) -> Result<(), T> {
-        if self.is_full() {
-            return Err(value);
-        }
-        self.slots[(self.head + self.len) % N] = value;
-        self.len += 1;
-        Ok(())
-    }
-
-    #[inline]
-    fn pop_front(&mut self) -> Option<T> {
-        if self.is_empty() {
-            return None;
-        }
-        let value = self.slots[self.head];
-        self.head = (self.head + 1) % N;
-        self.len -= 1;
-        Some(value)
-    }
-
-    /// Front to back.
-    fn iter(&self) -> impl Iterator<Item = &T> + '_ {
-        (0..self.len).map(move |i| &self.slots[(self.head + i) % N])
-    }
-
-    /// Applies `f` to every value, front to back.
-    fn for_each_mut(&mut self, mut f: impl FnMut(&mut T)) {
-        for i in 0..self.len {
-            f(&mut self.slots[(self.head + i) % N]);
-        }
-    }
-}
 
 /// Zeroed counters on the heap, without a stack temporary.
 fn zeroed_counts<const N: usize>() -> Box<[u64; N]> {
@@ -1493,6 +1405,9 @@ const NO_KNOT: KnotState = KnotState {
 };
 
 /// The batch's merge of reference and estimate knot states by knot index, over bounded queues.
+/// A decided knot for the tap: `(τ_j` in ns, `(d_v, d_ω)` or `None` for reference-only`)`.
+type KnotOutcome = (i64, Option<(f64, f64)>);
+
 struct KnotMerge {
     kappa: f64,
     spacing_ns: i64,
@@ -1509,6 +1424,8 @@ struct KnotMerge {
     thresholds: Option<(Thresholds, GridCounter, GridCounter)>,
     overflow: PerStream,
     out_of_order: PerStream,
+    /// Knot decisions for the health monitor: `(τ_j, (d_v, d_ω) or None for reference-only)`.
+    tap: Option<Ring<KnotOutcome, DECIDED_TAP>>,
 }
 
 impl KnotMerge {
@@ -1532,6 +1449,17 @@ impl KnotMerge {
             }),
             overflow: PerStream::default(),
             out_of_order: PerStream::default(),
+            tap: None,
+        }
+    }
+
+    fn tap(&mut self, knot: i64, errors: Option<(f64, f64)>) {
+        let at = knot.saturating_mul(self.spacing_ns);
+        if let Some(tap) = &mut self.tap {
+            if tap.is_full() {
+                tap.pop_front();
+            }
+            let _ = tap.push_back((at, errors));
         }
     }
 
@@ -1625,6 +1553,7 @@ impl KnotMerge {
                 KnotDecision::Both => {
                     let (Some(r), Some(e)) = (self.reference.pop_front(), self.estimate.pop_front()) else { break };
                     let (dv, dw) = self.acc.push_both(&r, &e, self.kappa);
+                    self.tap(r.knot, Some((dv, dw)));
                     self.linear.push(dv);
                     self.angular.push(dw);
                     self.curve_linear.push(dv);
@@ -1635,7 +1564,9 @@ impl KnotMerge {
                     }
                 }
                 KnotDecision::ReferenceOnly => {
-                    self.reference.pop_front();
+                    if let Some(r) = self.reference.pop_front() {
+                        self.tap(r.knot, None);
+                    }
                     self.acc.push_reference_only();
                 }
                 KnotDecision::EstimateOnly => {
@@ -1649,6 +1580,28 @@ impl KnotMerge {
 
 // ---------------------------------------------------------------------------------------------
 // The engine.
+
+/// What the engine decided, for the live evaluator's health monitor
+/// ([`StreamEngine::drain_decided`]).
+#[derive(Debug, Clone, Copy)]
+pub enum Decided {
+    /// A matched pair: estimate stamp (offset applied), the estimate and the reference pose there.
+    Pair {
+        /// Stamp, ns.
+        stamp_ns: i64,
+        /// Estimate pose.
+        est: Pose,
+        /// Reference pose.
+        reference: Pose,
+    },
+    /// A knot of the robustness metric.
+    Knot {
+        /// `τ_j`, ns.
+        knot_ns: i64,
+        /// `(d_v, d_ω)` when both streams have the knot; `None` for a reference-only knot.
+        errors: Option<(f64, f64)>,
+    },
+}
 
 /// The streaming evaluator: one instance per (reference, estimate) pair of streams. See the
 /// module documentation for what is exact.
@@ -1668,6 +1621,8 @@ pub struct StreamEngine {
     last_estimate_ns: Option<i64>,
     estimate_ended: bool,
     decided_at_reset: u64,
+    /// Matched pairs for the health monitor (`None` until [`StreamEngine::enable_tap`]).
+    pair_tap: Option<Ring<Matched, DECIDED_TAP>>,
 }
 
 impl StreamEngine {
@@ -1722,7 +1677,37 @@ impl StreamEngine {
             last_estimate_ns: None,
             estimate_ended: false,
             decided_at_reset: 0,
+            pair_tap: None,
         })
+    }
+
+    /// Keeps the pairs and knots decided from now on for [`StreamEngine::drain_decided`] (the
+    /// live evaluator's health monitor). Allocates the two taps now; nothing per sample.
+    pub fn enable_tap(&mut self) {
+        let none = Matched { stamp_ns: 0, est: Pose::IDENTITY, reference: Pose::IDENTITY };
+        self.pair_tap = Some(Ring::new(none));
+        self.merge.tap = Some(Ring::new((0, None)));
+    }
+
+    /// Hands over what was decided since the last call, oldest first ([`Decided`]). A tap holds
+    /// [`DECIDED_TAP`] entries; older ones are dropped when it is not drained.
+    pub fn drain_decided(&mut self, mut f: impl FnMut(Decided)) {
+        if let Some(tap) = &mut self.pair_tap {
+            while let Some(m) = tap.pop_front() {
+                f(Decided::Pair { stamp_ns: m.stamp_ns, est: m.est, reference: m.reference });
+            }
+        }
+        if let Some(tap) = &mut self.merge.tap {
+            while let Some((knot_ns, errors)) = tap.pop_front() {
+                f(Decided::Knot { knot_ns, errors });
+            }
+        }
+    }
+
+    /// The running alignment of the estimate to the reference (rotation and scale; identity and
+    /// 1 before the first pair, scale 1 without sim3/scale).
+    pub fn running_alignment(&self) -> (Matrix3<f64>, f64) {
+        (self.ape.running.rotation, self.ape.running.scale)
     }
 
     fn horizon(&self) -> Horizon {
@@ -1870,6 +1855,12 @@ impl StreamEngine {
                 }
                 self.ape.push(&m);
                 self.rpe.push(&m, self.ape.running.scale);
+                if let Some(tap) = &mut self.pair_tap {
+                    if tap.is_full() {
+                        tap.pop_front();
+                    }
+                    let _ = tap.push_back(m);
+                }
             }
         }
     }

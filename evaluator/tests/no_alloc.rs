@@ -3,16 +3,21 @@
 //! A counting `#[global_allocator]` counts allocations, deallocations and reallocations made by
 //! this thread while counting is on; this binary holds this one test only, so nothing else runs
 //! beside it. Every metric is on: association, running alignment and online APE, RPE, robustness
-//! (both spline tracks and the knot merge), motion statistics, and `snapshot()` between samples.
+//! (both spline tracks and the knot merge), motion statistics, and `snapshot()` between samples;
+//! and the live evaluator's health monitor beside it (the engine's tap of decided pairs and
+//! knots, every rule, confidence that drops and recovers so that rules raise and clear, the
+//! windowed snapshot and the tick).
 
 use nalgebra::{UnitQuaternion, Vector3};
 use posegauge_evaluator::align::AlignMethod;
 use posegauge_evaluator::associate::{AssociationMethod, AssociationOptions};
 use posegauge_evaluator::eval::{EvalOptions, RobustnessAlign};
+use posegauge_evaluator::health::{HealthConfig, HealthMonitor};
 use posegauge_evaluator::relative::{DeltaUnit, PairOptions};
 use posegauge_evaluator::robustness::Thresholds;
-use posegauge_evaluator::stream::StreamEngine;
+use posegauge_evaluator::stream::{Decided, StreamEngine};
 use posegauge_shared::Pose;
+use posegauge_shared::wire::MetricsSnapshot;
 
 #[path = "support/counting_alloc.rs"]
 mod counting_alloc;
@@ -55,32 +60,62 @@ fn sample(index: usize) -> Sample {
     }
 }
 
-fn push(engine: &mut StreamEngine, s: &Sample) {
-    match s {
-        Sample::Reference(t, p) => engine.push_reference(*t, p),
-        Sample::Estimate(t, p) => engine.push_estimate(*t, p),
-    }
+fn push(engine: &mut StreamEngine, health: &mut HealthMonitor, s: &Sample, index: usize) {
+    let now = match s {
+        Sample::Reference(t, p) => {
+            engine.push_reference(*t, p);
+            health.on_reference(*t, *t);
+            *t
+        }
+        Sample::Estimate(t, p) => {
+            engine.push_estimate(*t, p);
+            // The confidence drops for 2000 samples in every 6000: the rule raises and clears.
+            let confidence = if index % 6000 < 2000 { 0.2 } else { 0.9 };
+            health.on_estimate(*t, p, Some(confidence), false, *t);
+            health.on_latency(*t, 20_000);
+            *t
+        }
+    };
+    engine.drain_decided(|d| match d {
+        Decided::Pair { stamp_ns, est, reference } => health.on_pair(stamp_ns, &est, &reference, now),
+        Decided::Knot { knot_ns, errors } => health.on_knot(knot_ns, errors, now),
+    });
+    health.check_time(now);
 }
 
 /// Runs warm-up then the measured part; returns (allocations, deallocations, reallocations) of
 /// the measured part and the samples' matched count.
 fn measure(opts: &EvalOptions) -> ([u64; 3], u64) {
     let mut engine = StreamEngine::new(opts).expect("stream options");
+    engine.enable_tap();
+    let mut health = HealthMonitor::new(&HealthConfig::default(), opts.robustness.kappa);
     for i in 0..WARM_UP_SAMPLES {
-        push(&mut engine, &sample(i));
+        push(&mut engine, &mut health, &sample(i), i);
     }
+    let mut changes = 0u64;
     let (counts, matched) = allocations_of(|| {
         let mut matched = 0;
         for i in WARM_UP_SAMPLES..WARM_UP_SAMPLES + MEASURED_SAMPLES {
             // The sample is built outside the engine; building it allocates nothing either.
             let s = sample(i);
-            push(&mut engine, &s);
+            push(&mut engine, &mut health, &s, i);
             if i % 64 == 0 {
                 matched = std::hint::black_box(engine.snapshot()).matched;
+                let now = (i / (ESTIMATE_EVERY + 1) * ESTIMATE_EVERY) as i64 * REFERENCE_PERIOD_NS;
+                let (rotation, scale) = engine.running_alignment();
+                health.set_alignment(rotation, scale);
+                health.tick(now);
+                let mut window = MetricsSnapshot::default();
+                health.fill_snapshot(&mut window, now);
+                std::hint::black_box(window);
+                health.drain_events(|e| changes += u64::from(std::hint::black_box(e).level != 7));
             }
         }
         matched.max(std::hint::black_box(engine.snapshot()).matched)
     });
+    let (section, _) = health.finish();
+    assert!(changes >= 10, "the health rules must have changed level ({changes} changes)");
+    assert!(section.summary.changes >= changes);
     let report = engine.finish();
     assert!(report.robustness.is_some_and(|r| r.matched_samples > 1000), "robustness must have run");
     assert!(report.rpe.rotation_deg.is_some_and(|s| s.count > 1000), "RPE must have run");
