@@ -641,7 +641,7 @@ struct HealthArgs {
     /// Expected estimate rate, Hz (rule estimate_rate; default: learned from the first 32 intervals).
     #[arg(long, value_name = "HZ", help_heading = "Health")]
     expected_rate: Option<f64>,
-    /// Every health setting from a TOML file: top-level keys and a [RULE] table per rule.
+    /// Every health setting from a TOML file: top-level keys and a `[RULE]` table per rule.
     #[arg(long, value_name = "FILE", help_heading = "Health")]
     health: Option<PathBuf>,
     /// One health setting, KEY=VALUE (the file's keys: drift_translation.warn=0.3, speed.hold_s=0.5,

@@ -5,7 +5,7 @@
 //! [`HealthMonitor`] is fed by the live evaluator (`crate::live`) beside the
 //! [`crate::stream::StreamEngine`]: every accepted sample, every rejected one, the matched pairs and
 //! the knot velocity errors the engine decides, and a tick when nothing arrives. Every buffer is
-//! a fixed [`Ring`] allocated in [`HealthMonitor::new`]; nothing is allocated per sample.
+//! a fixed ring allocated in [`HealthMonitor::new`]; nothing is allocated per sample.
 //!
 //! Stream time (the clock rules run on) is the sensor clock: the newest reference stamp while a
 //! reference arrives (within the last second of wall clock), otherwise the newest estimate stamp
