@@ -95,8 +95,8 @@ impl Default for HealthConfig {
                 RuleConfig::new(max_speed, 1.5 * max_speed, 0.25, 0.5),
                 RuleConfig::new(max_angular_rate, 1.5 * max_angular_rate, 0.25, 0.5),
                 RuleConfig::new(max_acceleration, 1.5 * max_acceleration, 0.25, 0.5),
-                // latency: ms.
-                RuleConfig::new(50.0, 500.0, 0.5, 1.0),
+                // latency: ms (at --max it includes the evaluator's backlog, at most a buffer).
+                RuleConfig::new(200.0, 1000.0, 1.0, 1.0),
                 // confidence: the estimator's own, 1 = fully confident.
                 RuleConfig::new(0.5, 0.2, 0.0, 0.5),
                 // drift_translation: m per second of travel.
