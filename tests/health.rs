@@ -227,3 +227,34 @@ fn bad_health_settings_are_usage_errors_naming_the_key() {
         assert!(stderr.contains(needle), "{args:?}: {stderr}");
     }
 }
+
+/// A clean scenario through real processes, replayed as fast as the evaluator takes it (the
+/// transport latency then includes its backlog): no alarm.
+#[test]
+fn a_clean_scenario_replayed_live_at_full_speed_raises_no_alarm() {
+    use common::{Scratch, posegauge, unique_topic, wait_or_kill};
+    use std::process::Stdio;
+    use std::time::Duration;
+    let scratch = Scratch::new("health-live-clean");
+    let topic = unique_topic("health-live-clean");
+    let report = scratch.path("live.json");
+    let mut listener = posegauge()
+        .args(["listen", "--topic", &topic, "--quiet", "--idle-timeout", "60", "--json"])
+        .arg(&report)
+        .stdout(Stdio::null())
+        .spawn()
+        .expect("listen");
+    let status = posegauge()
+        .args(["publish", "--topic", &topic, "--scenario", "drone", "--duration", "60", "--seed", "13"])
+        .args(["--max", "--lossless"])
+        .stderr(Stdio::null())
+        .status()
+        .expect("publish");
+    assert!(status.success(), "publish {status}");
+    let l = wait_or_kill(&mut listener, Duration::from_secs(120));
+    assert!(l.is_some_and(|s| s.success()), "listen {l:?}");
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&report).expect("report")).expect("JSON");
+    assert_eq!(report["health"]["events"], serde_json::json!([]), "{:#}", report["health"]["summary"]);
+    assert_eq!(report["failure_awareness"], serde_json::Value::Null);
+}
