@@ -173,12 +173,7 @@ fn a_live_dropout_run_raises_its_faults_and_a_monitor_exits_4_on_error() {
         .stderr(Stdio::piped())
         .spawn()
         .expect("monitor");
-    let mut listener = posegauge()
-        .args(["listen", "--topic", &topic, "--quiet", "--idle-timeout", "60", "--json"])
-        .arg(&report)
-        .stdout(Stdio::null())
-        .spawn()
-        .expect("listen");
+    let mut listener = listen(&topic, &report);
     let status = posegauge()
         .args(["publish", "--topic", &topic, "--scenario", "dropout", "--duration", "40", "--seed", "5"])
         .args(["--max", "--lossless", "--truth"])
@@ -205,6 +200,16 @@ fn a_live_dropout_run_raises_its_faults_and_a_monitor_exits_4_on_error() {
     assert_eq!(report["health"]["summary"]["max_level"], "error");
     let lines = std::fs::read_to_string(&lines).expect("monitor lines");
     assert!(lines.lines().any(|l| l.contains("\"type\":\"health\"") && l.contains("\"level\":\"error\"")), "{lines}");
+}
+
+/// `posegauge listen` on `topic` writing its report to `report`.
+fn listen(topic: &str, report: &std::path::Path) -> std::process::Child {
+    common::posegauge()
+        .args(["listen", "--topic", topic, "--quiet", "--idle-timeout", "60", "--json"])
+        .arg(report)
+        .stdout(std::process::Stdio::null())
+        .spawn()
+        .expect("listen")
 }
 
 /// Bad health settings are refused before anything is opened, naming the key (exit 2).
@@ -238,12 +243,7 @@ fn a_clean_scenario_replayed_live_at_full_speed_raises_no_alarm() {
     let scratch = Scratch::new("health-live-clean");
     let topic = unique_topic("health-live-clean");
     let report = scratch.path("live.json");
-    let mut listener = posegauge()
-        .args(["listen", "--topic", &topic, "--quiet", "--idle-timeout", "60", "--json"])
-        .arg(&report)
-        .stdout(Stdio::null())
-        .spawn()
-        .expect("listen");
+    let mut listener = listen(&topic, &report);
     let status = posegauge()
         .args(["publish", "--topic", &topic, "--scenario", "drone", "--duration", "60", "--seed", "13"])
         .args(["--max", "--lossless"])

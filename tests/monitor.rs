@@ -12,7 +12,7 @@
 
 mod common;
 
-use common::{Scratch, posegauge, unique_topic, wait_or_kill};
+use common::{Scratch, posegauge, python, unique_topic, wait_or_kill};
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::update_connections::UpdateConnections as _;
@@ -24,7 +24,7 @@ use posegauge_shared::wire::{
 use serde_json::Value;
 use std::io::BufRead as _;
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, ExitStatus, Stdio};
+use std::process::{Child, ExitStatus, Stdio};
 use std::time::{Duration, Instant};
 
 /// Longest any wait of these tests may take before it counts as a hang.
@@ -578,24 +578,6 @@ fn bad_usage_exits_2() {
 // ---------------------------------------------------------------------------------------------
 // An independent subscriber: Python with the official iceoryx2 binding.
 
-/// `python3` when it can import iceoryx2; `None` (with a message) otherwise, a failure when CI=true.
-fn python() -> Option<Command> {
-    let probe = Command::new("python3").args(["-c", "import iceoryx2"]).output();
-    if !probe.is_ok_and(|o| o.status.success()) {
-        if std::env::var("CI").is_ok_and(|v| v == "true") {
-            panic!("python3 with the iceoryx2 binding is missing and CI=true (.ci/run installs iceoryx2==0.10.*)");
-        }
-        eprintln!("skipping: python3 cannot import iceoryx2 (pip install 'iceoryx2==0.10.*')");
-        return None;
-    }
-    let mut cmd = Command::new("python3");
-    cmd.env("PYTHONDONTWRITEBYTECODE", "1");
-    Some(cmd)
-}
-
-/// A health subscriber written from WIRE.md alone: the `HealthEvent` layout as ctypes, the type
-/// name, the QoS of wire.rs `open_channel` and the version attribute. Prints `ready` once
-/// subscribed, then one line per event, and exits after `count` events.
 /// [`PYTHON_HEALTH_SUBSCRIBER`] with wire.rs's QoS and version filled in.
 fn python_health_subscriber() -> String {
     use posegauge_shared::wire::{
@@ -616,6 +598,9 @@ fn python_health_subscriber() -> String {
     script
 }
 
+/// A health subscriber written from WIRE.md alone: the `HealthEvent` layout as ctypes, the type
+/// name, the QoS of wire.rs `open_channel` and the version attribute. Prints `ready` once
+/// subscribed, then one line per event, and exits after `count` events.
 const PYTHON_HEALTH_SUBSCRIBER: &str = r#"
 import ctypes, sys, time
 import iceoryx2 as iox2

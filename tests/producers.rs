@@ -10,7 +10,7 @@
 mod common;
 
 use common::compare::{assert_same, json, num};
-use common::{Scratch, posegauge, shared_data, unique_topic, wait_or_kill};
+use common::{Scratch, posegauge, python, shared_data, unique_topic, wait_or_kill};
 use serde_json::Value;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -79,22 +79,6 @@ fn build(scratch: &Scratch, source: &str) -> PathBuf {
         .expect("the C/C++ compiler (cc, c++) runs");
     assert!(result.status.success(), "{source} does not build:\n{}", String::from_utf8_lossy(&result.stderr));
     out
-}
-
-/// `python3` with the iceoryx2 binding and the repository's `python/` on the path, or `None`
-/// (with a message) when the binding is missing; fails instead when `CI=true`.
-fn python() -> Option<Command> {
-    let probe = Command::new("python3").args(["-c", "import iceoryx2"]).output();
-    if !probe.is_ok_and(|o| o.status.success()) {
-        if std::env::var("CI").is_ok_and(|v| v == "true") {
-            panic!("python3 with the iceoryx2 binding is missing and CI=true (.ci/run installs iceoryx2==0.10.*)");
-        }
-        eprintln!("skipping: python3 cannot import iceoryx2 (pip install 'iceoryx2==0.10.*')");
-        return None;
-    }
-    let mut cmd = Command::new("python3");
-    cmd.env("PYTHONPATH", repo().join("python")).env("PYTHONDONTWRITEBYTECODE", "1");
-    Some(cmd)
 }
 
 fn listen(topic: &str, report: &Path, extra: &[&str]) -> Child {

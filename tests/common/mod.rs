@@ -19,6 +19,23 @@ pub fn shared_data() -> Option<PathBuf> {
     None
 }
 
+/// `python3` with the iceoryx2 binding and the repository's `python/` on the path, or `None`
+/// (with a message) when the binding is missing; a failure instead when `CI=true` (.ci/run
+/// installs `iceoryx2==0.10.*`).
+pub fn python() -> Option<std::process::Command> {
+    let probe = std::process::Command::new("python3").args(["-c", "import iceoryx2"]).output();
+    if !probe.is_ok_and(|o| o.status.success()) {
+        if std::env::var("CI").is_ok_and(|v| v == "true") {
+            panic!("python3 with the iceoryx2 binding is missing and CI=true (.ci/run installs iceoryx2==0.10.*)");
+        }
+        eprintln!("skipping: python3 cannot import iceoryx2 (pip install 'iceoryx2==0.10.*')");
+        return None;
+    }
+    let mut cmd = std::process::Command::new("python3");
+    cmd.env("PYTHONPATH", PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("python")).env("PYTHONDONTWRITEBYTECODE", "1");
+    Some(cmd)
+}
+
 /// Relative difference `|a − b| / max(|b|, tiny)`.
 pub fn rel(a: f64, b: f64) -> f64 {
     (a - b).abs() / b.abs().max(1e-300)
