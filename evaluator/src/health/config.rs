@@ -104,7 +104,7 @@ impl Default for HealthConfig {
                 // drift_rotation: degrees per second of travel.
                 RuleConfig::new(30.0, 90.0, 0.0, 0.0),
                 // velocity_error: m/s.
-                RuleConfig::new(1.0, 2.0, 0.0, 0.0),
+                RuleConfig::new(1.2, 2.4, 0.0, 0.0),
             ],
         }
     }
