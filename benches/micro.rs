@@ -183,6 +183,8 @@ impl Feed {
             health.on_reference(t, t);
         }
         health.on_latency(t, 20_000);
+        let (rotation, scale, fitted) = engine.running_alignment();
+        health.set_alignment(rotation, scale, fitted);
         engine.drain_decided(|d| match d {
             Decided::Pair { stamp_ns, est, reference } => health.on_pair(stamp_ns, &est, &reference, t),
             Decided::Knot { knot_ns, errors } => health.on_knot(knot_ns, errors, t),

@@ -40,6 +40,8 @@ fn run(
             health.on_estimate(es[j], &estimate.poses[j], confidence.map(|c| c[j]), false, now);
             j += 1;
         }
+        let (rotation, scale, fitted) = engine.running_alignment();
+        health.set_alignment(rotation, scale, fitted);
         engine.drain_decided(|d| match d {
             Decided::Pair { stamp_ns, est, reference } => health.on_pair(stamp_ns, &est, &reference, now),
             Decided::Knot { knot_ns, errors } => health.on_knot(knot_ns, errors, now),
@@ -47,8 +49,6 @@ fn run(
         health.check_time(now);
         if now >= next_tick {
             next_tick = now + 100_000_000;
-            let (rotation, scale) = engine.running_alignment();
-            health.set_alignment(rotation, scale);
             health.tick(now);
         }
     }

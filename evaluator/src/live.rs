@@ -531,8 +531,6 @@ pub fn listen(opts: &ListenOptions) -> Result<ListenOutcome, ListenError> {
         if now >= next_tick_ns {
             next_tick_ns = now + SNAPSHOT_PERIOD_NS;
             timing.tick(now);
-            let (rotation, scale) = engine.running_alignment();
-            health.set_alignment(rotation, scale);
             health.tick(now);
             publish_health(&mut health, &tx);
             let mut window = MetricsSnapshot::default();
@@ -632,8 +630,12 @@ pub fn listen(opts: &ListenOptions) -> Result<ListenOutcome, ListenError> {
     Ok(ListenOutcome { report, transport })
 }
 
-/// Hands what the engine decided to the health monitor.
+/// Hands what the engine decided to the health monitor, with the engine's alignment of now (the
+/// translation rules use it; per sample, since a replay at full speed passes seconds of stream
+/// between two ticks).
 fn feed_decided(engine: &mut StreamEngine, health: &mut HealthMonitor, mono_ns: i64) {
+    let (rotation, scale, fitted) = engine.running_alignment();
+    health.set_alignment(rotation, scale, fitted);
     engine.drain_decided(|d| match d {
         Decided::Pair { stamp_ns, est, reference } => health.on_pair(stamp_ns, &est, &reference, mono_ns),
         Decided::Knot { knot_ns, errors } => health.on_knot(knot_ns, errors, mono_ns),

@@ -1704,10 +1704,10 @@ impl StreamEngine {
         }
     }
 
-    /// The running alignment of the estimate to the reference (rotation and scale; identity and
-    /// 1 before the first pair, scale 1 without sim3/scale).
-    pub fn running_alignment(&self) -> (Matrix3<f64>, f64) {
-        (self.ape.running.rotation, self.ape.running.scale)
+    /// The running alignment of the estimate to the reference: rotation, scale (1 without
+    /// sim3/scale) and the pairs it was fitted on (identity, 1 and 0 before the first solve).
+    pub fn running_alignment(&self) -> (Matrix3<f64>, f64, u64) {
+        (self.ape.running.rotation, self.ape.running.scale, self.ape.running.fitted_pairs)
     }
 
     fn horizon(&self) -> Horizon {

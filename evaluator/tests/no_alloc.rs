@@ -76,6 +76,8 @@ fn push(engine: &mut StreamEngine, health: &mut HealthMonitor, s: &Sample, index
             *t
         }
     };
+    let (rotation, scale, fitted) = engine.running_alignment();
+    health.set_alignment(rotation, scale, fitted);
     engine.drain_decided(|d| match d {
         Decided::Pair { stamp_ns, est, reference } => health.on_pair(stamp_ns, &est, &reference, now),
         Decided::Knot { knot_ns, errors } => health.on_knot(knot_ns, errors, now),
@@ -102,8 +104,6 @@ fn measure(opts: &EvalOptions) -> ([u64; 3], u64) {
             if i % 64 == 0 {
                 matched = std::hint::black_box(engine.snapshot()).matched;
                 let now = (i / (ESTIMATE_EVERY + 1) * ESTIMATE_EVERY) as i64 * REFERENCE_PERIOD_NS;
-                let (rotation, scale) = engine.running_alignment();
-                health.set_alignment(rotation, scale);
                 health.tick(now);
                 let mut window = MetricsSnapshot::default();
                 health.fill_snapshot(&mut window, now);

@@ -45,6 +45,8 @@ pub const MAX_EPISODES: usize = 4096;
 const LEARN_INTERVALS: usize = 32;
 /// Spread of the paired reference positions from which the reference-based rules judge, m.
 pub const MIN_SPREAD_M: f64 = 2.0;
+/// Pairs the running alignment must rest on before an alarm keeps it.
+pub const MIN_ALIGNMENT_PAIRS: u64 = 128;
 /// A reference is "present" while one arrived within this much wall clock.
 const REFERENCE_PRESENT_NS: i64 = 1_000_000_000;
 
@@ -289,6 +291,7 @@ pub struct HealthMonitor {
     align_rotation: Matrix3<f64>,
     scale: f64,
     alignment_frozen: bool,
+    align_fitted: u64,
     /// Welford mean and sum of squares of the paired reference positions: their spread says when
     /// the running alignment is trustworthy for the translation rules.
     spread_n: u64,
@@ -360,6 +363,7 @@ impl HealthMonitor {
             align_rotation: Matrix3::identity(),
             scale: 1.0,
             alignment_frozen: false,
+            align_fitted: 0,
             spread_n: 0,
             spread_mean: Vector3::zeros(),
             spread_m2: 0.0,
@@ -371,13 +375,16 @@ impl HealthMonitor {
     /// (a lagging attitude on a fast drone) does not count as translation drift. From the first
     /// reference-based alarm on it is kept as it was: the running alignment then fits the failed
     /// stretch too, and would hide (or, after a recovery, fake) drift.
-    pub fn set_alignment(&mut self, rotation: Matrix3<f64>, scale: f64) {
+    /// `fitted_pairs`: the pairs the alignment was fitted on; it is kept at an alarm only once it
+    /// rests on [`MIN_ALIGNMENT_PAIRS`] (an alarm on a young alignment must not freeze it).
+    pub fn set_alignment(&mut self, rotation: Matrix3<f64>, scale: f64, fitted_pairs: u64) {
         if self.alignment_frozen {
             return;
         }
         if rotation.iter().all(|v| v.is_finite()) && scale.is_finite() && scale > 0.0 {
             self.align_rotation = rotation;
             self.scale = scale;
+            self.align_fitted = fitted_pairs;
         }
     }
 
@@ -520,7 +527,11 @@ impl HealthMonitor {
                 | health_rules::POSITION_JUMP
                 | health_rules::ATTITUDE_JUMP
         );
-        if reference_based && level != health_levels::OK && self.spread() >= MIN_SPREAD_M {
+        if reference_based
+            && level != health_levels::OK
+            && self.spread() >= MIN_SPREAD_M
+            && self.align_fitted >= MIN_ALIGNMENT_PAIRS
+        {
             self.alignment_frozen = true;
         }
         let measures_error = matches!(
