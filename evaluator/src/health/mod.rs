@@ -40,7 +40,7 @@ const LATENCIES: usize = 4096;
 /// Health changes waiting to be published.
 pub const EVENT_QUEUE: usize = 256;
 /// Episodes kept for the report (later ones are counted, not kept).
-pub const MAX_EPISODES: usize = 4096;
+pub const MAX_EPISODES: usize = 1024;
 /// Intervals that set the expected estimate rate when it is not given.
 const LEARN_INTERVALS: usize = 32;
 /// Spread of the paired reference positions from which the reference-based rules judge, m.
@@ -321,7 +321,11 @@ impl HealthMonitor {
     pub fn new(cfg: &HealthConfig, kappa: f64) -> Self {
         let est = EstPoint { stamp_ns: 0, p: Vector3::zeros(), r: Matrix3::identity(), v: None, confidence: f64::NAN };
         let pair = PairPoint { stamp_ns: 0, est: Pose::IDENTITY, reference: Pose::IDENTITY };
-        let mut episodes = Vec::with_capacity(MAX_EPISODES);
+        // Written once now (and emptied), so that listing episodes later touches no new page:
+        // the evaluator's resident memory stays what it was after set-up.
+        let placeholder =
+            Episode { rule: "", level: "", raised_ns: 0, cleared_ns: None, value: f64::NAN, threshold: f64::NAN };
+        let mut episodes = vec![placeholder; MAX_EPISODES];
         episodes.clear();
         Self {
             cfg: cfg.clone(),
