@@ -37,7 +37,7 @@ use criterion::{Criterion, SamplingMode, Throughput, criterion_group, criterion_
 use posegauge_evaluator::align::{AlignMethod, UmeyamaSums};
 use posegauge_evaluator::eval::EvalOptions;
 use posegauge_evaluator::health::{HealthConfig, HealthMonitor};
-use posegauge_evaluator::stream::{Decided, LostCounts, StreamEngine};
+use posegauge_evaluator::stream::{LostCounts, StreamEngine};
 use posegauge_shared::Pose;
 use posegauge_shared::formats::{Format, RecordReader};
 use posegauge_shared::se3::{isometry_from_pose, so3_exp};
@@ -183,13 +183,7 @@ impl Feed {
             health.on_reference(t, t);
         }
         health.on_latency(t, 20_000);
-        let (rotation, scale, fitted) = engine.running_alignment();
-        health.set_alignment(rotation, scale, fitted);
-        engine.drain_decided(|d| match d {
-            Decided::Pair { stamp_ns, est, reference } => health.on_pair(stamp_ns, &est, &reference, t),
-            Decided::Knot { knot_ns, errors } => health.on_knot(knot_ns, errors, t),
-        });
-        health.check_time(t);
+        health.take_decided(engine, t);
         self.next += 1;
         if self.next == self.period.len() {
             self.next = 0;

@@ -9,9 +9,10 @@
 
 mod common;
 
+use common::compare::json;
 use posegauge_evaluator::eval::EvalOptions;
 use posegauge_evaluator::health::{FailureAwareness, HealthConfig, HealthMonitor, HealthSection};
-use posegauge_evaluator::stream::{Decided, StreamEngine};
+use posegauge_evaluator::stream::StreamEngine;
 use posegauge_publisher::scenario::{ScenarioConfig, ScenarioName, generate};
 use posegauge_shared::Trajectory;
 
@@ -40,13 +41,7 @@ fn run(
             health.on_estimate(es[j], &estimate.poses[j], confidence.map(|c| c[j]), false, now);
             j += 1;
         }
-        let (rotation, scale, fitted) = engine.running_alignment();
-        health.set_alignment(rotation, scale, fitted);
-        engine.drain_decided(|d| match d {
-            Decided::Pair { stamp_ns, est, reference } => health.on_pair(stamp_ns, &est, &reference, now),
-            Decided::Knot { knot_ns, errors } => health.on_knot(knot_ns, errors, now),
-        });
-        health.check_time(now);
+        health.take_decided(&mut engine, now);
         if now >= next_tick {
             next_tick = now + 100_000_000;
             health.tick(now);
@@ -186,10 +181,7 @@ fn a_live_dropout_run_raises_its_faults_and_a_monitor_exits_4_on_error() {
     assert!(l.is_some_and(|s| s.success()), "listen {l:?}");
     let m = wait_or_kill(&mut monitor, Duration::from_secs(120));
     assert_eq!(m.and_then(|s| s.code()), Some(4), "monitor --exit-on error on a dropout run");
-    let report: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(&report).expect("report")).expect("JSON");
-    let truth: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(&truth).expect("truth")).expect("JSON");
+    let (report, truth) = (json(&report), json(&truth));
     let events = report["health"]["events"].as_array().expect("health.events");
     for fault in truth["events"].as_array().expect("truth events") {
         let start = fault["start_ns"].as_i64().expect("start_ns");
@@ -253,8 +245,7 @@ fn a_clean_scenario_replayed_live_at_full_speed_raises_no_alarm() {
     assert!(status.success(), "publish {status}");
     let l = wait_or_kill(&mut listener, Duration::from_secs(120));
     assert!(l.is_some_and(|s| s.success()), "listen {l:?}");
-    let report: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(&report).expect("report")).expect("JSON");
+    let report = json(&report);
     assert_eq!(report["health"]["events"], serde_json::json!([]), "{:#}", report["health"]["summary"]);
     assert_eq!(report["failure_awareness"], serde_json::Value::Null);
 }

@@ -15,7 +15,7 @@
 use crate::eval::EvalOptions;
 use crate::health::{HealthConfig, HealthMonitor};
 use crate::report::{EndReason, LatencySummary, Report, RunSection, TransportSection, WaitMode};
-use crate::stream::{Decided, LiveMetrics, StreamEngine, StreamKind};
+use crate::stream::{LiveMetrics, StreamEngine, StreamKind};
 use crate::timing::ListenTiming;
 use crate::validate::{StreamValidator, Verdict};
 use crossbeam_channel::{Receiver, TrySendError};
@@ -487,7 +487,7 @@ pub fn listen(opts: &ListenOptions) -> Result<ListenOutcome, ListenError> {
                             health.on_estimate(stamp_ns, &pose, confidence, monotonic, received_ns);
                         }
                     }
-                    feed_decided(&mut engine, &mut health, received_ns);
+                    health.take_decided(&mut engine, received_ns);
                     simulate_load(opts.simulate_load_ns);
                     timing.record_updated(k, &s, reset, received_ns, monotonic_now_ns());
                 }
@@ -504,7 +504,7 @@ pub fn listen(opts: &ListenOptions) -> Result<ListenOutcome, ListenError> {
                             health.set_estimate_ended(true);
                         }
                     }
-                    feed_decided(&mut engine, &mut health, received_ns);
+                    health.take_decided(&mut engine, received_ns);
                     simulate_load(opts.simulate_load_ns);
                 }
                 Verdict::Rejected => {
@@ -523,8 +523,10 @@ pub fn listen(opts: &ListenOptions) -> Result<ListenOutcome, ListenError> {
             first_sample_ns.get_or_insert(now);
             last_activity_ns = now;
         }
-        health.check_time(now);
-        publish_health(&mut health, &tx);
+        if received_any {
+            // The samples ran the health rules; their changes go out now (time alone runs them on the tick).
+            publish_health(&mut health, &tx);
+        }
         if inlets.iter().all(|i| i.validator.ended) {
             break EndReason::EndOfStream;
         }
@@ -630,18 +632,6 @@ pub fn listen(opts: &ListenOptions) -> Result<ListenOutcome, ListenError> {
     Ok(ListenOutcome { report, transport })
 }
 
-/// Hands what the engine decided to the health monitor, with the engine's alignment of now (the
-/// translation rules use it; per sample, since a replay at full speed passes seconds of stream
-/// between two ticks).
-fn feed_decided(engine: &mut StreamEngine, health: &mut HealthMonitor, mono_ns: i64) {
-    let (rotation, scale, fitted) = engine.running_alignment();
-    health.set_alignment(rotation, scale, fitted);
-    engine.drain_decided(|d| match d {
-        Decided::Pair { stamp_ns, est, reference } => health.on_pair(stamp_ns, &est, &reference, mono_ns),
-        Decided::Knot { knot_ns, errors } => health.on_knot(knot_ns, errors, mono_ns),
-    });
-}
-
 /// Hands the health changes to the reporter (which publishes them); never blocks: a full
 /// channel counts the change as unpublished (it stays in the report).
 fn publish_health(health: &mut HealthMonitor, tx: &crossbeam_channel::Sender<ReporterMessage>) {
@@ -651,9 +641,7 @@ fn publish_health(health: &mut HealthMonitor, tx: &crossbeam_channel::Sender<Rep
             unpublished += 1;
         }
     });
-    for _ in 0..unpublished {
-        health.count_unpublished();
-    }
+    health.count_unpublished(unpublished);
 }
 
 /// ` (rule, rule)` for the rules set in `active`, empty when none.

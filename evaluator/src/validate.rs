@@ -4,8 +4,8 @@
 //! counts lost samples from sequence gaps (and those sent before the evaluator joined).
 
 use posegauge_shared::Pose;
-use posegauge_shared::trajectory::{QUATERNION_NORM_MIN, QUATERNION_NORM_WARN};
-use posegauge_shared::wire::{POSE_MAGIC, PoseSample, WIRE_VERSION, flags};
+use posegauge_shared::trajectory::QUATERNION_NORM_WARN;
+use posegauge_shared::wire::{POSE_MAGIC, PoseFault, PoseSample, WIRE_VERSION, check_pose, flags};
 use serde::Serialize;
 
 pub use posegauge_shared::wire::{MAX_POSITION_M, MAX_STAMP_NS};
@@ -117,30 +117,18 @@ impl StreamValidator {
         // Content before sequence: a corrupt sample must not move the sequence state (a random
         // sequence number would count billions of losses); one that is exactly the next is
         // received, not lost.
-        if !s.position.iter().chain(&s.orientation_xyzw).all(|v| v.is_finite()) {
-            self.rejected.non_finite += 1;
-            self.skip_if_next(s.sequence);
-            return Verdict::Rejected;
-        }
-        if s.position.iter().any(|v| v.abs() > MAX_POSITION_M) || s.stamp_ns.unsigned_abs() > MAX_STAMP_NS as u64 {
-            self.rejected.absurd_magnitude += 1;
-            self.skip_if_next(s.sequence);
-            return Verdict::Rejected;
-        }
-        let [x, y, z, w] = s.orientation_xyzw;
-        // Scaled norm: large components must not overflow to infinity.
-        let scale = x.abs().max(y.abs()).max(z.abs()).max(w.abs());
-        let norm = if scale == 0.0 {
-            0.0
-        } else {
-            let (a, b, c, d) = (x / scale, y / scale, z / scale, w / scale);
-            scale * (a * a + b * b + c * c + d * d).sqrt()
+        let norm = match check_pose(s.stamp_ns, &s.position, &s.orientation_xyzw) {
+            Ok(norm) => norm,
+            Err(fault) => {
+                match fault {
+                    PoseFault::NonFinite => self.rejected.non_finite += 1,
+                    PoseFault::AbsurdMagnitude => self.rejected.absurd_magnitude += 1,
+                    PoseFault::ZeroQuaternion => self.rejected.zero_quaternion += 1,
+                }
+                self.skip_if_next(s.sequence);
+                return Verdict::Rejected;
+            }
         };
-        if norm < QUATERNION_NORM_MIN {
-            self.rejected.zero_quaternion += 1;
-            self.skip_if_next(s.sequence);
-            return Verdict::Rejected;
-        }
         // A reset (the producer restarted, or its clock jumped) starts the numbering and the
         // stamp order again.
         let reset = s.flags & flags::RESET != 0;
@@ -167,7 +155,9 @@ impl StreamValidator {
         }
         self.last_stamp_ns = Some(s.stamp_ns);
         self.accepted += 1;
-        let q = [x / scale, y / scale, z / scale, w / scale];
+        // Scaled as check_pose scales it, so that huge components do not overflow.
+        let scale = s.orientation_xyzw.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        let q = s.orientation_xyzw.map(|v| v / scale);
         let pose = Pose::from_translation_quaternion(nalgebra::Vector3::from(s.position), q);
         Verdict::Pose { stamp_ns: s.stamp_ns, pose, reset }
     }

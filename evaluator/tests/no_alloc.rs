@@ -15,7 +15,7 @@ use posegauge_evaluator::eval::{EvalOptions, RobustnessAlign};
 use posegauge_evaluator::health::{HealthConfig, HealthMonitor};
 use posegauge_evaluator::relative::{DeltaUnit, PairOptions};
 use posegauge_evaluator::robustness::Thresholds;
-use posegauge_evaluator::stream::{Decided, StreamEngine};
+use posegauge_evaluator::stream::StreamEngine;
 use posegauge_shared::Pose;
 use posegauge_shared::wire::MetricsSnapshot;
 
@@ -76,13 +76,7 @@ fn push(engine: &mut StreamEngine, health: &mut HealthMonitor, s: &Sample, index
             *t
         }
     };
-    let (rotation, scale, fitted) = engine.running_alignment();
-    health.set_alignment(rotation, scale, fitted);
-    engine.drain_decided(|d| match d {
-        Decided::Pair { stamp_ns, est, reference } => health.on_pair(stamp_ns, &est, &reference, now),
-        Decided::Knot { knot_ns, errors } => health.on_knot(knot_ns, errors, now),
-    });
-    health.check_time(now);
+    health.take_decided(engine, now);
 }
 
 /// Runs warm-up then the measured part; returns (allocations, deallocations, reallocations) of

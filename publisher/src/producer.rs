@@ -32,8 +32,8 @@ use iceoryx2::prelude::*;
 use posegauge_shared::Pose;
 use posegauge_shared::clock::monotonic_now_ns;
 use posegauge_shared::wire::{
-    self, Channel, MAX_POSITION_M, MAX_STAMP_NS, MetricsSnapshot, PoseSample, Stream, WireError, events, flags,
-    metrics_channel, metrics_flags, pose_channel,
+    self, Channel, MAX_POSITION_M, MAX_STAMP_NS, MetricsSnapshot, PoseFault, PoseSample, Stream, WireError, events,
+    flags, metrics_channel, metrics_flags, pose_channel,
 };
 use std::time::Duration;
 
@@ -285,26 +285,21 @@ impl Producer {
     /// returns the wire sample (sequence and publish time still to fill).
     fn sample(&self, stamp_ns: i64, pose: &OutPose) -> Result<PoseSample, ProducerError> {
         let invalid = |why: String| ProducerError::InvalidPose { stamp_ns, why };
-        if !pose.position.iter().chain(&pose.orientation_xyzw).all(|v| v.is_finite()) {
-            return Err(invalid(format!(
-                "non-finite number in position {:?} or orientation {:?}",
-                pose.position, pose.orientation_xyzw
-            )));
-        }
-        if let Some(c) = pose.position.iter().find(|c| c.abs() > MAX_POSITION_M) {
-            return Err(invalid(format!("position component {c} m is beyond ±{MAX_POSITION_M:e} m")));
-        }
-        if stamp_ns.unsigned_abs() > MAX_STAMP_NS as u64 {
-            return Err(invalid(format!("|stamp| is beyond 2^62 ns ({MAX_STAMP_NS})")));
-        }
-        let scale = pose.orientation_xyzw.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-        let norm = if scale == 0.0 {
-            0.0
-        } else {
-            scale * pose.orientation_xyzw.iter().map(|v| (v / scale).powi(2)).sum::<f64>().sqrt()
-        };
-        if norm < posegauge_shared::trajectory::QUATERNION_NORM_MIN {
-            return Err(invalid(format!("quaternion norm {norm:e} is below 1e-6: no rotation")));
+        let (p, q) = (&pose.position, &pose.orientation_xyzw);
+        match wire::check_pose(stamp_ns, p, q) {
+            Ok(_) => {}
+            Err(PoseFault::NonFinite) => {
+                return Err(invalid(format!("non-finite number in position {p:?} or orientation {q:?}")));
+            }
+            Err(PoseFault::AbsurdMagnitude) => {
+                return Err(invalid(match p.iter().find(|c| c.abs() > MAX_POSITION_M) {
+                    Some(c) => format!("position component {c} m is beyond ±{MAX_POSITION_M:e} m"),
+                    None => format!("|stamp| is beyond 2^62 ns ({MAX_STAMP_NS})"),
+                }));
+            }
+            Err(PoseFault::ZeroQuaternion) => {
+                return Err(invalid(format!("quaternion {q:?} has a norm below 1e-6: no rotation")));
+            }
         }
         let mut sample = PoseSample::new(0, stamp_ns, pose.position, pose.orientation_xyzw);
         if let Some(c) = pose.confidence {

@@ -59,6 +59,42 @@ pub const MAX_POSITION_M: f64 = 1e8;
 /// Largest accepted |stamp|, nanoseconds (±146 years: leaves room for offsets without overflow).
 pub const MAX_STAMP_NS: i64 = 1 << 62;
 
+/// Why the numbers of a pose cannot be used: the evaluator's content checks (WIRE.md §9), in
+/// the order it makes them.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PoseFault {
+    /// A NaN or infinity in the position or the quaternion.
+    NonFinite,
+    /// A position component beyond [`MAX_POSITION_M`] or a stamp beyond [`MAX_STAMP_NS`].
+    AbsurdMagnitude,
+    /// A quaternion of norm below [`crate::trajectory::QUATERNION_NORM_MIN`].
+    ZeroQuaternion,
+}
+
+/// Checks the numbers of a pose as the evaluator does; returns the quaternion's norm, scaled so
+/// that large components do not overflow to infinity. The one check both the validator and every
+/// producer run.
+pub fn check_pose(stamp_ns: i64, position: &[f64; 3], orientation_xyzw: &[f64; 4]) -> Result<f64, PoseFault> {
+    if !position.iter().chain(orientation_xyzw).all(|v| v.is_finite()) {
+        return Err(PoseFault::NonFinite);
+    }
+    if position.iter().any(|v| v.abs() > MAX_POSITION_M) || stamp_ns.unsigned_abs() > MAX_STAMP_NS as u64 {
+        return Err(PoseFault::AbsurdMagnitude);
+    }
+    let [x, y, z, w] = *orientation_xyzw;
+    let scale = x.abs().max(y.abs()).max(z.abs()).max(w.abs());
+    let norm = if scale == 0.0 {
+        0.0
+    } else {
+        let (a, b, c, d) = (x / scale, y / scale, z / scale, w / scale);
+        scale * (a * a + b * b + c * c + d * d).sqrt()
+    };
+    if norm < crate::trajectory::QUATERNION_NORM_MIN {
+        return Err(PoseFault::ZeroQuaternion);
+    }
+    Ok(norm)
+}
+
 /// Bits of [`PoseSample::flags`].
 pub mod flags {
     /// Last sample of the stream: no pose in it, only the final sequence number.

@@ -20,6 +20,7 @@
 pub mod config;
 
 use crate::ring::Ring;
+use crate::stream::{Decided, StreamEngine};
 pub use config::{HealthConfig, HealthConfigError, LOW_IS_BAD, RuleConfig};
 use nalgebra::{Matrix3, Vector3};
 use posegauge_shared::Pose;
@@ -63,7 +64,6 @@ pub struct RuleState {
     raised_ns: i64,
     peak: f64,
     episode: Option<usize>,
-    last_value: f64,
     /// The worst value seen (highest, or lowest for [`LOW_IS_BAD`] rules).
     worst: Option<f64>,
 }
@@ -428,7 +428,6 @@ impl HealthMonitor {
             health_levels::OK
         };
         let s = &mut self.rules[rule as usize];
-        s.last_value = value;
         if s.worst.is_none_or(|w| if low_is_bad { value < w } else { value > w }) {
             s.worst = Some(value);
         }
@@ -586,9 +585,21 @@ impl HealthMonitor {
         }
     }
 
-    /// A change could not be handed on for publishing.
-    pub fn count_unpublished(&mut self) {
-        self.unpublished += 1;
+    /// `n` changes could not be handed on for publishing.
+    pub fn count_unpublished(&mut self, n: u64) {
+        self.unpublished += n;
+    }
+
+    /// Takes what `engine` decided since the last call (its tap, [`StreamEngine::enable_tap`]),
+    /// with the engine's alignment of now: the translation rules use it, and it is handed over
+    /// with every sample because a replay at full speed passes seconds of stream between ticks.
+    pub fn take_decided(&mut self, engine: &mut StreamEngine, mono_ns: i64) {
+        let (rotation, scale, fitted) = engine.running_alignment();
+        self.set_alignment(rotation, scale, fitted);
+        engine.drain_decided(|d| match d {
+            Decided::Pair { stamp_ns, est, reference } => self.on_pair(stamp_ns, &est, &reference, mono_ns),
+            Decided::Knot { knot_ns, errors } => self.on_knot(knot_ns, errors, mono_ns),
+        });
     }
 
     /// The highest level of the rules now active, and the bitmask of active rules.
