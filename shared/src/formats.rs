@@ -1,8 +1,9 @@
 //! Trajectory file readers for the three formats SLAM benchmarks use, with the input rules of
 //! METRICS.md section 0.
 //!
-//! * **TUM** (`timestamp tx ty tz qx qy qz qw`): one pose a line, separated by spaces or tabs, the
-//!   stamp in decimal seconds (plain or `%.18e`), the quaternion scalar-last (`x y z w`).
+//! * **TUM** (`timestamp tx ty tz qx qy qz qw`): one pose a line, separated by spaces or tabs (a
+//!   line with a comma: by commas, a "TUM file with commas"), the stamp in decimal seconds (plain
+//!   or `%.18e`), the quaternion scalar-last (`x y z w`).
 //! * **KITTI** (`r11 r12 r13 tx r21 r22 r23 ty r31 r32 r33 tz`): the first three rows of the 4×4
 //!   pose matrix, row-major, 12 numbers a line and no stamps. A separate times file (one time in
 //!   seconds a line, as `KITTI_00_gt_times.txt`) can supply them, see [`ReadOptions::kitti_times`].
@@ -22,6 +23,17 @@
 //! a time for a file-replay publisher. Every failure is a [`ReadError`] naming the file, the
 //! 1-based line and, where it helps, the 1-based column (field) of the offending token:
 //! `evo/x.txt:12:3: non-finite number "nan" (expected a finite number)`.
+//!
+//! Common mistakes get the fix in the message (`hints`): a seconds stamp too large for seconds
+//! whose magnitude is that of milliseconds, microseconds or nanoseconds since the epoch
+//! ([`ReadErrorKind::StampUnit`]), decimal seconds in a EuRoC stamp
+//! ([`ReadErrorKind::SecondsForNanoseconds`]), a header line without `#`
+//! ([`ReadErrorKind::UncommentedHeader`]). A readable file with a likely mistake is read as
+//! written, and [`InputStats::hints`] says what was seen: stamps spaced like another unit
+//! (`stamps_look_like_milliseconds`, …), a comma-separated file read as TUM (`format_detected`).
+//!
+//! [`write_trajectory`] writes any of the three formats back (`write`), so that reading the
+//! written file gives the same stamps and poses.
 
 use std::fmt;
 use std::fs::File;
@@ -36,7 +48,13 @@ use crate::bag;
 pub use crate::bag::{BagErrorKind, BagStamps};
 use crate::pose::Pose;
 use crate::time::{NANOS_PER_SEC, SecondsParseError, parse_seconds_ns};
-use crate::trajectory::{InputStats, QUATERNION_NORM_MIN, QUATERNION_NORM_WARN, Trajectory};
+use crate::trajectory::{Hint, InputStats, QUATERNION_NORM_MIN, QUATERNION_NORM_WARN, Trajectory};
+pub use hints::TimeUnit;
+use hints::{StampSource, header_excerpt, is_decimal_number, looks_like_header, out_of_range_advice, stamp_unit_hint};
+pub use write::{WriteError, WriteErrorKind, Written, kitti_times_path, write_trajectory, write_trajectory_to};
+
+mod hints;
+mod write;
 
 /// Largest `‖RᵀR − I‖_F` a KITTI rotation block may have (real files are orthonormal to ~1e-7).
 pub const ROTATION_TOLERANCE: f64 = 1e-2;
@@ -262,11 +280,38 @@ pub enum ReadErrorKind {
         /// What the column holds, e.g. `"integer nanoseconds"`.
         expected: &'static str,
     },
+    /// A EuRoC stamp written as decimal seconds (`1403715524.907`) where integer nanoseconds belong.
+    #[error(
+        "unparsable token {token:?} (expected integer nanoseconds): it looks like decimal seconds; EuRoC stamps are integer nanoseconds, so multiply them by 1e9 (or pass --format tum if it is a TUM file with commas, 8 columns)"
+    )]
+    SecondsForNanoseconds {
+        /// The token as written.
+        token: String,
+    },
     /// A stamp does not fit in `i64` nanoseconds.
     #[error("stamp {token:?} out of range (expected at most ±9.2e9 s, the range of integer nanoseconds)")]
     StampOutOfRange {
         /// The token as written.
         token: String,
+    },
+    /// A seconds stamp too large for integer nanoseconds whose magnitude says it is written in
+    /// milliseconds, microseconds or nanoseconds (`1403715524907143168` in a TUM file).
+    #[error(
+        "stamp {token:?} out of range for seconds (expected at most ±9.2e9 s, the range of integer nanoseconds): {advice}"
+    )]
+    StampUnit {
+        /// The token as written.
+        token: String,
+        /// The unit the magnitude suggests.
+        unit: TimeUnit,
+        /// What it looks like and what to do, for a person.
+        advice: String,
+    },
+    /// The first data line is a column header written without the leading `#`.
+    #[error("line looks like a header without a leading \"#\" ({text:?}): add \"#\" at its start to make it a comment")]
+    UncommentedHeader {
+        /// The line (shortened).
+        text: String,
     },
     /// A quaternion's norm is below [`QUATERNION_NORM_MIN`] (or not finite): it has no rotation.
     #[error(
@@ -499,15 +544,18 @@ fn parse_number(token: &str, column: usize) -> Result<f64, LineError> {
     }
 }
 
-/// A decimal-seconds stamp in 1-based `column`, as exact nanoseconds.
-fn parse_stamp_seconds(token: &str, column: usize) -> Result<i64, LineError> {
+/// A decimal-seconds stamp in 1-based `column`, as exact nanoseconds; `source` words the
+/// advice when the stamp is too large for seconds.
+fn parse_stamp_seconds(token: &str, column: usize, source: StampSource) -> Result<i64, LineError> {
     parse_seconds_ns(token).map_err(|e| {
-        let token = token.to_owned();
         let kind = match e {
-            SecondsParseError::NonFinite => ReadErrorKind::NonFinite { token },
-            SecondsParseError::OutOfRange => ReadErrorKind::StampOutOfRange { token },
+            SecondsParseError::NonFinite => ReadErrorKind::NonFinite { token: token.to_owned() },
+            SecondsParseError::OutOfRange => match out_of_range_advice(token, source) {
+                Some((unit, advice)) => ReadErrorKind::StampUnit { token: token.to_owned(), unit, advice },
+                None => ReadErrorKind::StampOutOfRange { token: token.to_owned() },
+            },
             SecondsParseError::Empty | SecondsParseError::Invalid => {
-                ReadErrorKind::BadNumber { token, expected: "a time in decimal seconds" }
+                ReadErrorKind::BadNumber { token: token.to_owned(), expected: "a time in decimal seconds" }
             }
         };
         LineError::at(column, kind)
@@ -525,6 +573,8 @@ fn parse_stamp_integer_ns(token: &str, column: usize) -> Result<i64, LineError> 
         }
     } else if token.parse::<f64>().is_ok_and(|v| !v.is_finite()) {
         ReadErrorKind::NonFinite { token: token.to_owned() }
+    } else if is_decimal_number(token) && token.parse::<f64>().is_ok_and(|v| v.abs() < 1e11) {
+        ReadErrorKind::SecondsForNanoseconds { token: token.to_owned() }
     } else {
         ReadErrorKind::BadNumber { token: token.to_owned(), expected: "integer nanoseconds" }
     };
@@ -551,13 +601,15 @@ pub(crate) fn unit_quaternion_pose(translation: Vector3<f64>, q_xyzw: [f64; 4]) 
 /// `(stamp, pose, quaternion norm)` of one data line.
 type Parsed = (Option<i64>, Pose, Option<f64>);
 
+/// A TUM line, separated by whitespace or (a TUM file with commas) by commas.
 fn parse_tum(line: &str) -> Result<Parsed, LineError> {
     let mut f = [""; 8];
-    let found = split_whitespace_into(line, &mut f);
+    let commas = line.contains(',');
+    let found = if commas { split_commas_into(line, &mut f) } else { split_whitespace_into(line, &mut f) };
     if found != 8 {
         return Err(LineError::columns(found, TUM_EXPECTED));
     }
-    let stamp = parse_stamp_seconds(f[0], 1)?;
+    let stamp = parse_stamp_seconds(f[0], 1, StampSource::Tum { commas })?;
     let mut v = [0.0; 7];
     for (k, token) in f[1..].iter().enumerate() {
         v[k] = parse_number(token, k + 2)?;
@@ -621,12 +673,14 @@ pub struct RecordReader<R> {
     lines: DataLines<R>,
     format: Format,
     name: PathBuf,
+    /// No data line was read yet (a failing first line may be an uncommented header).
+    first: bool,
 }
 
 impl<R: BufRead> RecordReader<R> {
     /// A reader of `format` rows from `reader`; `name` (usually the path) appears in messages.
     pub fn new(reader: R, format: Format, name: impl Into<PathBuf>) -> Self {
-        Self { lines: DataLines::new(reader), format, name: name.into() }
+        Self { lines: DataLines::new(reader), format, name: name.into(), first: true }
     }
 
     /// The format being read.
@@ -649,8 +703,9 @@ impl<R: BufRead> Iterator for RecordReader<R> {
     type Item = Result<Record, ReadError>;
 
     fn next(&mut self) -> Option<Self::Item> {
+        let first = std::mem::replace(&mut self.first, false);
         let parsed = match self.lines.next_data()? {
-            Ok(text) => parse_line(self.format, text),
+            Ok(text) => parse_line(self.format, text).map_err(|e| header_error(first, text).unwrap_or(e)),
             Err(kind) => Err(LineError { column: None, kind }),
         };
         let line = self.lines.line;
@@ -659,6 +714,12 @@ impl<R: BufRead> Iterator for RecordReader<R> {
             Err(e) => Err(ReadError::new(&self.name, Some(line), e.column, e.kind)),
         })
     }
+}
+
+/// The error for the first data line of a file when it looks like a header without `#`.
+fn header_error(first: bool, text: &str) -> Option<LineError> {
+    (first && looks_like_header(text))
+        .then(|| LineError { column: None, kind: ReadErrorKind::UncommentedHeader { text: header_excerpt(text) } })
 }
 
 fn open(path: &Path) -> Result<BufReader<File>, ReadError> {
@@ -676,22 +737,106 @@ pub fn detect_format(path: &Path) -> Result<Format, ReadError> {
     detect_format_from(open(path)?, path)
 }
 
-/// Detects the format from the first data line of `reader` (blank and `#` lines skipped): a line
-/// with a comma is EuRoC, 8 whitespace-separated fields are TUM, 12 are KITTI; anything else is an
-/// error naming `name` and the line. Reads no further than that line.
+/// Detects the format from the first data line of `reader` (blank and `#` lines skipped), see
+/// [`detect_from`].
 pub fn detect_format_from<R: BufRead>(reader: R, name: &Path) -> Result<Format, ReadError> {
+    detect_from(reader, name).map(|d| d.format)
+}
+
+/// A format decided by content, and why.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Detection {
+    /// The format.
+    pub format: Format,
+    /// The 1-based line that decided it (the first data line).
+    pub line: u64,
+    /// Why, for a person: `line 2 has 8 whitespace-separated columns (timestamp tx ty tz qx qy qz qw)`.
+    pub reason: String,
+    /// When the decision is one a person may not expect (a TUM file with commas): a
+    /// `format_detected` hint for [`InputStats::hints`].
+    pub hint: Option<Hint>,
+}
+
+/// How many data lines decide between EuRoC and a TUM file with commas.
+const DETECT_LINES: usize = 16;
+
+/// Whether a data line is a TUM line with commas: 8 comma-separated fields, the first a decimal
+/// number that seconds since the Unix epoch can be (`1.5`, `1.4e9`: not `1.4e18`, nanoseconds).
+fn tum_with_commas(line: &str) -> bool {
+    let mut f = [""; 1];
+    split_commas_into(line, &mut f) == 8 && is_decimal_number(f[0]) && f[0].parse::<f64>().is_ok_and(|v| v.abs() < 1e11)
+}
+
+/// Detects the format of the file at `path`, with the reason, see [`detect_from`].
+pub fn detect(path: &Path) -> Result<Detection, ReadError> {
+    detect_from(open(path)?, path)
+}
+
+/// Detects the format from the first data line of `reader` (blank and `#` lines skipped):
+///
+/// * a line with a comma: 8 fields whose first is a decimal number (`1.5`, `1.4e9`), on this line
+///   and on the next data lines (up to 16 in all), are a TUM file with commas (EuRoC stamps are
+///   integer nanoseconds; a `format_detected` hint says so), anything else is EuRoC;
+/// * else 8 whitespace-separated fields are TUM, 12 are KITTI.
+///
+/// A line that looks like a column header written without `#` is an
+/// [`ReadErrorKind::UncommentedHeader`] error, any other layout [`ReadErrorKind::UnknownLayout`],
+/// both naming `name` and the line. Reads no further than that line (a comma-separated line with
+/// a decimal stamp: up to 15 more).
+pub fn detect_from<R: BufRead>(reader: R, name: &Path) -> Result<Detection, ReadError> {
     let mut lines = DataLines::new(reader);
-    let detected = match lines.next_data() {
+    let line_error = |line, kind| ReadError::new(name, Some(line), None, kind);
+    let text = match lines.next_data() {
         None => return Err(ReadError::new(name, None, None, ReadErrorKind::NoPoses)),
-        Some(Err(kind)) => Err(kind),
-        Some(Ok(text)) if text.contains(',') => Ok(Format::Euroc),
-        Some(Ok(text)) => match split_whitespace_into(text, &mut []) {
-            8 => Ok(Format::Tum),
-            12 => Ok(Format::Kitti),
-            found => Err(ReadErrorKind::UnknownLayout { found }),
-        },
+        Some(Err(kind)) => return Err(line_error(lines.line, kind)),
+        // Owned: the line number is read after the borrow of the line buffer ends.
+        Some(Ok(text)) => text.to_owned(),
     };
-    detected.map_err(|kind| ReadError::new(name, Some(lines.line), None, kind))
+    let line = lines.line;
+    let text = text.as_str();
+    if looks_like_header(text) {
+        return Err(line_error(line, ReadErrorKind::UncommentedHeader { text: header_excerpt(text) }));
+    }
+    let detection = |format, reason: String, hint| Ok(Detection { format, line, reason, hint });
+    if text.contains(',') {
+        let mut f = [""; 1];
+        let found = split_commas_into(text, &mut f);
+        if tum_with_commas(text)
+            && (1..DETECT_LINES).all(|_| lines.next_data().is_none_or(|l| l.is_err() || l.is_ok_and(tum_with_commas)))
+        {
+            let reason = format!(
+                "line {line} has 8 comma-separated columns and a decimal stamp {:?}, as do the lines after it (EuRoC stamps are integer nanoseconds)",
+                f[0]
+            );
+            let hint = Hint {
+                code: "format_detected",
+                message: format!(
+                    "read as TUM with commas as the delimiter (timestamp tx ty tz qx qy qz qw, stamps in seconds, quaternion x y z w): {reason}; TUM files are space-separated, and evo reads only those"
+                ),
+            };
+            return detection(Format::Tum, reason, Some(hint));
+        }
+        let stamp = if f[0].bytes().all(|b| b.is_ascii_digit()) && !f[0].is_empty() { "an integer" } else { "a" };
+        let reason = format!(
+            "line {line} has {found} comma-separated columns and {stamp} stamp (EuRoC: timestamp[ns], px, py, pz, qw, qx, qy, qz, ...)"
+        );
+        return detection(Format::Euroc, reason, None);
+    }
+    match split_whitespace_into(text, &mut []) {
+        8 => detection(
+            Format::Tum,
+            format!("line {line} has 8 whitespace-separated columns (TUM: timestamp tx ty tz qx qy qz qw)"),
+            None,
+        ),
+        12 => detection(
+            Format::Kitti,
+            format!(
+                "line {line} has 12 whitespace-separated columns (KITTI: r11 r12 r13 tx r21 r22 r23 ty r31 r32 r33 tz)"
+            ),
+            None,
+        ),
+        found => Err(line_error(line, ReadErrorKind::UnknownLayout { found })),
+    }
 }
 
 /// Reads a whole trajectory file or ROS 2 bag, applying the input rules of METRICS.md section 0.
@@ -725,14 +870,16 @@ pub fn read_trajectory(path: &Path, opts: &ReadOptions) -> Result<Trajectory, Re
         return Err(ReadError::new(path, None, None, kind.into()));
     }
     let mut reader = open(path)?;
+    let mut hints = Vec::new();
     let format = match opts.format {
         Some(format) => format,
         None => {
-            let format = detect_format_from(&mut reader, path)?;
+            let detection = detect_from(&mut reader, path)?;
             reader
                 .seek(SeekFrom::Start(0))
                 .map_err(|error| ReadError::new(path, None, None, ReadErrorKind::Io { error }))?;
-            format
+            hints.extend(detection.hint);
+            detection.format
         }
     };
     if opts.kitti_times.is_some() && format.has_stamps() {
@@ -757,6 +904,15 @@ pub fn read_trajectory(path: &Path, opts: &ReadOptions) -> Result<Trajectory, Re
         trajectory.stamps_ns = Some(stamps);
     }
     finish_stamps(&mut trajectory, opts.sort);
+    if let Some(stamps) = &trajectory.stamps_ns {
+        let source = match format {
+            Format::Tum => StampSource::Tum { commas: false },
+            Format::Euroc => StampSource::Euroc,
+            Format::Kitti => StampSource::Times,
+        };
+        hints.extend(stamp_unit_hint(stamps, source));
+    }
+    trajectory.input.hints = hints;
     Ok(trajectory)
 }
 
@@ -884,15 +1040,17 @@ fn read_times(path: &Path, sort: bool) -> Result<Vec<i64>, ReadError> {
     let mut stamps = Vec::new();
     let mut order = StampOrder::new(sort, RowKind::Line);
     loop {
+        let first = stamps.is_empty();
         let parsed = match lines.next_data() {
             None => return Ok(stamps),
             Some(Err(kind)) => Err(LineError { column: None, kind }),
             Some(Ok(text)) => {
                 let mut f = [""; 1];
                 match split_whitespace_into(text, &mut f) {
-                    1 => parse_stamp_seconds(f[0], 1),
+                    1 => parse_stamp_seconds(f[0], 1, StampSource::Times),
                     found => Err(LineError::columns(found, TIMES_EXPECTED)),
                 }
+                .map_err(|e| header_error(first, text).unwrap_or(e))
             }
         };
         let line = lines.line;
@@ -1315,7 +1473,10 @@ mod tests {
         for stamp in ["1403715524.907143168", "1.4e18", "12ab"] {
             let e = read_err("dec.csv", format!("#h\n{stamp},{EUROC_IDENTITY_TAIL}\n"), &euroc);
             assert_eq!((e.line, e.column), (Some(2), Some(1)));
-            assert!(matches!(&e.kind, ReadErrorKind::BadNumber { token, .. } if token == stamp), "{e:?}");
+            assert!(
+                matches!(&e.kind, ReadErrorKind::BadNumber { token, .. } | ReadErrorKind::SecondsForNanoseconds { token } if token == stamp),
+                "{e:?}"
+            );
             assert!(e.to_string().contains("expected integer nanoseconds"), "{e}");
         }
     }
@@ -1486,6 +1647,202 @@ mod tests {
         assert!(streamed.iter().zip(&t.poses).all(|(r, p)| r.pose == *p));
     }
 
+    fn hint_codes(t: &Trajectory) -> Vec<&'static str> {
+        t.input.hints.iter().map(|h| h.code).collect()
+    }
+
+    #[test]
+    fn nanosecond_stamps_in_a_tum_file_are_an_error_that_names_the_unit_and_the_fix() {
+        let text = format!("1403715524907143168 {IDENTITY_TAIL}\n1403715524957143168 {IDENTITY_TAIL}\n");
+        let e = read_err("ns.txt", &text, &ReadOptions::default());
+        assert_eq!((e.line, e.column), (Some(1), Some(1)));
+        let message = e.to_string();
+        assert!(message.contains("ns.txt:1:1: stamp \"1403715524907143168\" out of range for seconds"), "{message}");
+        assert!(
+            message.contains("it looks like nanoseconds since the Unix epoch (1403715524.907 s, 2014-06-25)"),
+            "{message}"
+        );
+        assert!(message.contains("TUM stamps are seconds: divide them by 1e9"), "{message}");
+        // Whitespace-separated: no EuRoC advice; comma-separated (forced TUM): the EuRoC advice.
+        assert!(!message.contains("--format euroc"), "{message}");
+        let e = read_err("ns.csv", format!("1403715524907143168,{EUROC_IDENTITY_TAIL}\n"), &tum());
+        assert!(e.to_string().contains("or pass --format euroc if it is a EuRoC csv file"), "{e}");
+        // Microseconds and milliseconds since the epoch, and a KITTI times file.
+        let e = read_err("us.txt", format!("1403715524907143 {IDENTITY_TAIL}\n"), &tum());
+        assert!(e.to_string().contains("it looks like microseconds since the Unix epoch"), "{e}");
+        assert!(e.to_string().contains("divide them by 1e6"), "{e}");
+        let e = read_err("ms.txt", format!("1403715524907.5 {IDENTITY_TAIL}\n"), &tum());
+        assert!(e.to_string().contains("it looks like milliseconds since the Unix epoch"), "{e}");
+        let poses = TempFile::new("kitti.txt", format!("{KITTI_IDENTITY}\n"));
+        let times = TempFile::new("times.txt", "1403715524907143168\n");
+        let opts = ReadOptions { kitti_times: Some(times.path.clone()), ..ReadOptions::default() };
+        let e = read_trajectory(&poses.path, &opts).expect_err("ns times");
+        assert_eq!(e.file, times.path);
+        assert!(e.to_string().contains("times-file stamps are seconds: divide them by 1e9"), "{e}");
+        // A stamp far out of any unit's range keeps the plain message.
+        let e = read_err("far.txt", tum_lines(&["1e30"]), &tum());
+        assert!(!e.to_string().contains("looks like"), "{e}");
+    }
+
+    #[test]
+    fn stamps_in_range_but_spaced_like_milliseconds_get_a_hint_and_unchanged_numbers() {
+        let stamps: Vec<String> = (0..50).map(|i| (i * 33).to_string()).collect();
+        let refs: Vec<&str> = stamps.iter().map(String::as_str).collect();
+        let t = read_str("ms.txt", &tum_lines(&refs), &ReadOptions::default());
+        assert_eq!(t.stamps_ns.as_ref().map(|s| s[1]), Some(33 * NANOS_PER_SEC));
+        assert_eq!(hint_codes(&t), vec!["stamps_look_like_milliseconds"]);
+        let message = &t.input.hints[0].message;
+        assert!(message.contains("median interval between poses is 33 s (0.0303 Hz) read as seconds"), "{message}");
+        assert!(message.contains("33 ms (30.3 Hz) if they are milliseconds"), "{message}");
+        assert!(message.contains("TUM stamps are seconds: divide them by 1e3"), "{message}");
+        // Relative nanoseconds in range: a nanoseconds hint.
+        let stamps: Vec<String> = (0..50).map(|i| (i * 33_333_333).to_string()).collect();
+        let refs: Vec<&str> = stamps.iter().map(String::as_str).collect();
+        let t = read_str("relns.txt", &tum_lines(&refs), &ReadOptions::default());
+        assert_eq!(hint_codes(&t), vec!["stamps_look_like_nanoseconds"]);
+        // EuRoC stamps in microseconds since the epoch (200 Hz): they look like microseconds.
+        let text: String =
+            (0..50).map(|i| format!("{},{EUROC_IDENTITY_TAIL}\n", 1_403_715_524_907_143_i64 + i * 5000)).collect();
+        let t = read_str("us.csv", &text, &ReadOptions::default());
+        assert_eq!(hint_codes(&t), vec!["stamps_look_like_microseconds"]);
+        let message = &t.input.hints[0].message;
+        assert!(message.contains("EuRoC stamps are integer nanoseconds: multiply them by 1e3"), "{message}");
+        // A plausible file has no hint.
+        let t = read_str("ok.txt", &tum_lines(&["1.0", "1.1", "1.2", "1.3"]), &ReadOptions::default());
+        assert!(t.input.hints.is_empty(), "{:?}", t.input.hints);
+    }
+
+    #[test]
+    fn a_comma_separated_tum_file_is_read_as_tum_with_a_format_detected_hint() {
+        let text = "# t,x,y,z,qx,qy,qz,qw\n1.5,1,2,3,0,0,0,1\n1.6, 4, 5, 6, 0, 0, 0, 1\n";
+        let file = TempFile::new("commas.txt", text);
+        assert_eq!(detect_format(&file.path).expect("detect"), Format::Tum);
+        let t = read(&file.path, &ReadOptions::default());
+        assert_eq!(t.stamps_ns, Some(vec![1_500_000_000, 1_600_000_000]));
+        assert_eq!(t.poses[1].translation, Vector3::new(4.0, 5.0, 6.0));
+        assert_eq!(hint_codes(&t), vec!["format_detected"]);
+        let message = &t.input.hints[0].message;
+        assert!(message.contains("read as TUM with commas as the delimiter"), "{message}");
+        assert!(message.contains("line 2 has 8 comma-separated columns and a decimal stamp \"1.5\""), "{message}");
+        // Forced TUM reads commas too, without a hint; an integer-stamp 8-column csv stays EuRoC.
+        assert!(read(&file.path, &tum()).input.hints.is_empty());
+        let euroc = TempFile::new("pose.csv", format!("1403715524907143168,{EUROC_IDENTITY_TAIL}\n"));
+        assert_eq!(detect_format(&euroc.path).expect("detect"), Format::Euroc);
+        // A decimal first stamp in a file of integer ones is a EuRoC file with a bad stamp.
+        let text = format!("1.5,{EUROC_IDENTITY_TAIL}\n1403715524907143168,{EUROC_IDENTITY_TAIL}\n");
+        let e = read_err("bad.csv", text, &ReadOptions::default());
+        assert_eq!((e.line, e.column), (Some(1), Some(1)));
+        assert!(
+            matches!(e.kind, ReadErrorKind::BadNumber { .. } | ReadErrorKind::SecondsForNanoseconds { .. }),
+            "{e:?}"
+        );
+        // EuRoC with decimal seconds (17 columns) says what the stamp looks like.
+        let e = read_err(
+            "sec.csv",
+            format!("1403715524.907,{EUROC_IDENTITY_TAIL},0,0,0,0,0,0,0,0,0\n"),
+            &ReadOptions::default(),
+        );
+        assert!(e.to_string().contains("(expected integer nanoseconds): it looks like decimal seconds; EuRoC stamps are integer nanoseconds, so multiply them by 1e9"), "{e}");
+    }
+
+    #[test]
+    fn an_uncommented_header_is_an_error_that_says_to_add_a_hash() {
+        for (name, text, opts) in [
+            ("hdr.txt", format!("timestamp tx ty tz qx qy qz qw\n1 {IDENTITY_TAIL}\n"), ReadOptions::default()),
+            ("hdr5.txt", format!("# c\ntime x y z q\n1 {IDENTITY_TAIL}\n"), ReadOptions::default()),
+            ("hdr.csv", format!("timestamp,px,py,pz,qw,qx,qy,qz\n1,{EUROC_IDENTITY_TAIL}\n"), ReadOptions::default()),
+            ("forced.txt", format!("timestamp tx ty tz qx qy qz qw\n1 {IDENTITY_TAIL}\n"), tum()),
+        ] {
+            let e = read_err(name, &text, &opts);
+            let line = if name == "hdr5.txt" { 2 } else { 1 };
+            assert_eq!(e.line, Some(line), "{name}");
+            let message = e.to_string();
+            assert!(message.starts_with(&format!("{}:{line}: ", e.file.display())), "{message}");
+            assert!(message.contains("looks like a header without a leading \"#\""), "{message}");
+            assert!(message.contains("add \"#\" at its start to make it a comment"), "{message}");
+        }
+        // A bad number on a data line is not a header.
+        let e = read_err("bad.txt", format!("1 {IDENTITY_TAIL}\nx 0 0 0 0 0 0 1\n"), &tum());
+        assert!(!e.to_string().contains("header"), "{e}");
+    }
+
+    /// Reads `t` back after writing it as `format`: same stamps, translations and rotations.
+    fn assert_round_trip(t: &Trajectory, format: Format, dir: &Path, rotation_tol: f64) {
+        let out = dir.join(format!("out.{}", format.name()));
+        let written = write_trajectory(&out, t, format).unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(written.poses, t.len());
+        let opts = ReadOptions { kitti_times: written.times_file.clone(), ..ReadOptions::default() };
+        assert_eq!(detect_format(&out).expect("detect"), format);
+        let back = read(&out, &opts);
+        assert!(back.input.hints.is_empty(), "{:?}", back.input.hints);
+        assert_eq!(back.stamps_ns, t.stamps_ns, "{format}");
+        assert_eq!(back.len(), t.len());
+        for (a, b) in t.poses.iter().zip(&back.poses) {
+            assert_eq!(a.translation, b.translation, "{format}");
+            assert!((a.rotation - b.rotation).norm() <= rotation_tol, "{format}: {}", (a.rotation - b.rotation).norm());
+        }
+    }
+
+    #[test]
+    fn writers_round_trip_every_format_exactly() {
+        let h = std::f64::consts::FRAC_1_SQRT_2;
+        let text = format!(
+            "-0.5 1e-7 -2.5e16 3 0 0 {h} {h}\n1403715524.907143168 0.1 0.2 0.30000000000000004 0.1 0.2 0.3 0.9\n1403715524.907143168 1 2 3 0 0 0 1\n"
+        );
+        let file = TempFile::new("src.txt", &text);
+        let t = read(&file.path, &ReadOptions::default());
+        for format in Format::ALL {
+            assert_round_trip(&t, format, &file.dir, 1e-14);
+        }
+        // KITTI stamps go to the times file beside; without stamps, TUM and EuRoC are refused.
+        let written = write_trajectory(&file.dir.join("k.kitti"), &t, Format::Kitti).expect("write");
+        assert_eq!(written.times_file.as_deref(), Some(file.dir.join("k_times.txt").as_path()));
+        let times = std::fs::read_to_string(file.dir.join("k_times.txt")).expect("times");
+        assert_eq!(times.lines().collect::<Vec<_>>(), ["-0.500000000", "1403715524.907143168", "1403715524.907143168"]);
+        let stampless = Trajectory { stamps_ns: None, ..t.clone() };
+        let e = write_trajectory(&file.dir.join("x.txt"), &stampless, Format::Tum).expect_err("no stamps");
+        assert!(matches!(e.kind, WriteErrorKind::NoStamps { format: Format::Tum }), "{e:?}");
+        assert!(!file.dir.join("x.txt").exists());
+        let written = write_trajectory(&file.dir.join("n.kitti"), &stampless, Format::Kitti).expect("write");
+        assert_eq!(written.times_file, None);
+        // The EuRoC header, and the TUM layout.
+        let mut euroc = Vec::new();
+        write_trajectory_to(&mut euroc, &t, Format::Euroc).expect("write");
+        let euroc = String::from_utf8(euroc).expect("utf-8");
+        assert!(euroc.starts_with("#timestamp [ns],p_RS_R_x [m],p_RS_R_y [m],p_RS_R_z [m],q_RS_w [],q_RS_x [],q_RS_y [],q_RS_z []\n-500000000,1e-7,-2.5e16,3.0,"), "{euroc}");
+        let mut tum = Vec::new();
+        write_trajectory_to(&mut tum, &t, Format::Tum).expect("write");
+        let tum = String::from_utf8(tum).expect("utf-8");
+        assert!(tum.lines().nth(3).expect("line 4").starts_with("1403715524.907143168 1.0 2.0 3.0 "), "{tum}");
+    }
+
+    #[test]
+    fn writers_round_trip_the_real_data_files() {
+        let root = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../../shared/data"));
+        if !root.is_dir() {
+            println!("skipping: shared data folder {} not found", root.display());
+            return;
+        }
+        let dir = TempFile::new("marker", "");
+        let kitti_times =
+            ReadOptions { kitti_times: Some(root.join("evo/KITTI_00_gt_times.txt")), ..ReadOptions::default() };
+        for (name, opts) in [
+            ("evo/V102.txt", ReadOptions::default()),
+            ("evo/V102_groundtruth.csv", ReadOptions::default()),
+            ("evo/fr2_desk_groundtruth.txt", ReadOptions::default()),
+            ("evo/georeferenced.tum", ReadOptions::default()),
+            ("evo/KITTI_00_gt.txt", kitti_times),
+        ] {
+            let t = read(&root.join(name), &opts);
+            for format in Format::ALL {
+                // KITTI rotations are orthonormal to ~1e-7 only: as a quaternion they become the
+                // nearest rotation; stored as a matrix they stay as given.
+                let tol = if name.contains("KITTI") && format != Format::Kitti { 1e-6 } else { 1e-14 };
+                assert_round_trip(&t, format, &dir.dir, tol);
+            }
+        }
+    }
+
     #[test]
     fn real_data_files_parse_with_the_documented_pose_counts() {
         let root = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../../shared/data"));
@@ -1526,6 +1883,7 @@ mod tests {
             assert_eq!(t.len(), count, "{name}");
             assert_eq!(t.stamps_ns.is_some(), format.has_stamps(), "{name}");
             assert_eq!(t.input.quaternion_norm_warnings, 0, "{name}");
+            assert!(t.input.hints.is_empty(), "{name}: {:?}", t.input.hints);
             assert!(t.input.max_quaternion_norm_error < 3e-4, "{name}");
             assert!(t.path_length_m() > 0.0, "{name}");
         }
@@ -1563,6 +1921,7 @@ mod tests {
                 if name.starts_with("stamped_") && name.contains("estimate") {
                     let t = read(&path, &ReadOptions::default());
                     assert!((179..=1452).contains(&t.len()), "{}: {}", path.display(), t.len());
+                    assert!(t.input.hints.is_empty(), "{}: {:?}", path.display(), t.input.hints);
                     estimates += 1;
                 }
             }

@@ -28,4 +28,4 @@ pub mod trajectory;
 pub mod wire;
 
 pub use pose::Pose;
-pub use trajectory::Trajectory;
+pub use trajectory::{Hint, Trajectory};

@@ -29,6 +29,19 @@ pub struct InputStats {
     pub duplicate_stamps: Vec<(u64, u64)>,
     /// The file was sorted by stamp on request (`--sort`) because it was not in order.
     pub sorted: bool,
+    /// Things about the file that look like a mistake but are not errors (a header line without
+    /// `#`, a delimiter that decided the format, …): they go to the report's `warnings[]` and to
+    /// stderr, and never change a number.
+    pub hints: Vec<Hint>,
+}
+
+/// A likely mistake in the input, with the fix: a `warnings[]` entry of the report.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Hint {
+    /// Stable machine-readable name (`uncommented_header`, `stamps_look_like_nanoseconds`, …).
+    pub code: &'static str,
+    /// One sentence for a person: what was seen and what to do.
+    pub message: String,
 }
 
 /// A quaternion norm off 1 by more than this is a warning (real ground truth is off by up to 2e-4).
@@ -55,5 +68,19 @@ impl Trajectory {
     /// Path length in metres: the sum of distances between consecutive positions.
     pub fn path_length_m(&self) -> f64 {
         self.poses.windows(2).map(|w| (w[1].translation - w[0].translation).norm()).sum()
+    }
+
+    /// The poses stamped in `[from_ns, to_ns]` (either end open when `None`), with their lines
+    /// and the reader's counts; `None` when the trajectory has no stamps.
+    pub fn within(&self, from_ns: Option<i64>, to_ns: Option<i64>) -> Option<Trajectory> {
+        let stamps = self.stamps_ns.as_ref()?;
+        let keep = |t: i64| from_ns.is_none_or(|f| t >= f) && to_ns.is_none_or(|e| t <= e);
+        let kept: Vec<usize> = (0..stamps.len()).filter(|&i| keep(stamps[i])).collect();
+        Some(Trajectory {
+            stamps_ns: Some(kept.iter().map(|&i| stamps[i]).collect()),
+            poses: kept.iter().map(|&i| self.poses[i]).collect(),
+            lines: kept.iter().map(|&i| self.lines.get(i).copied().unwrap_or(i as u64 + 1)).collect(),
+            input: self.input.clone(),
+        })
     }
 }

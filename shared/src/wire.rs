@@ -113,7 +113,9 @@ pub mod flags {
 
 /// Bits of [`MetricsSnapshot::flags`].
 pub mod metrics_flags {
-    /// The evaluator's final snapshot: it has every end of stream and wrote its report.
+    /// The evaluator's last snapshot: it wrote its report and stops. It has every end of stream
+    /// only when `REFERENCE_ENDED` and `ESTIMATE_ENDED` are set too (an evaluator stopped by a
+    /// signal sends `FINAL` without them).
     pub const FINAL: u32 = 1 << 0;
     /// The reference stream ended.
     pub const REFERENCE_ENDED: u32 = 1 << 1;
