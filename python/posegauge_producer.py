@@ -755,12 +755,14 @@ class _Core:
                 self.ended = True
 
     def wait_confirmed(self, timeout_s: float) -> bool:
-        """Waits until a metrics snapshot says this stream ended (or is the final one), or no
-        subscriber is left, or ``timeout_s`` passed; returns whether the evaluator confirmed."""
+        """Waits until a metrics snapshot says this stream ended, or no subscriber is left, or
+        ``timeout_s`` passed; returns whether the evaluator confirmed."""
         with self.lock:
             if self.closed:
                 return self.confirmed
-            wanted = METRICS_FINAL | _ENDED_FLAG[self.stream]
+            # Only a snapshot showing this stream ended confirms: an evaluator stopped early
+            # (SIGINT) sends its FINAL snapshot without having consumed the end of stream.
+            wanted = _ENDED_FLAG[self.stream]
             deadline = time.monotonic() + timeout_s
             next_cleanup = time.monotonic() + 0.5
             while not self.confirmed:

@@ -163,7 +163,9 @@ fn port_error(what: &'static str, service: &str, e: impl core::fmt::Debug) -> Pr
 pub struct Ended {
     /// Every evaluator subscribed at the end received the end of stream.
     pub delivered: bool,
-    /// An evaluator's metrics snapshot showed that it consumed the end of stream.
+    /// An evaluator's metrics snapshot showed that it consumed the end of stream (its
+    /// `*_ENDED` flag for this stream; a `FINAL` snapshot without it, from an evaluator stopped
+    /// early, does not count).
     pub taken: bool,
     /// That snapshot was the evaluator's final one: it has both streams and wrote its report.
     pub final_seen: bool,
@@ -181,6 +183,7 @@ pub struct Producer {
     topic: String,
     sequence: u64,
     sent: u64,
+    delivered: u64,
     unnotified: u32,
     last_stamp_ns: Option<i64>,
     pending_reset: bool,
@@ -231,6 +234,7 @@ impl Producer {
             topic: topic.to_string(),
             sequence: 0,
             sent: 0,
+            delivered: 0,
             unnotified: 0,
             last_stamp_ns: None,
             pending_reset: false,
@@ -255,6 +259,13 @@ impl Producer {
     /// Poses sent so far.
     pub fn sent(&self) -> u64 {
         self.sent
+    }
+
+    /// Poses sent so far that reached at least one evaluator (lossy: a subscriber was connected
+    /// when it went out; a full buffer may still have overwritten it there). 0 after a lossy
+    /// stream means no evaluator saw any of it.
+    pub fn delivered(&self) -> u64 {
+        self.delivered
     }
 
     /// Evaluators (subscribers) connected now.
@@ -327,13 +338,16 @@ impl Producer {
         let sample = self.sample(stamp_ns, pose)?;
         match self.opts.delivery {
             Delivery::Lossy => {
-                self.send_once(sample)?;
+                if self.send_once(sample)? > 0 {
+                    self.delivered += 1;
+                }
             }
             Delivery::Lossless => {
                 if !self.connected && !self.wait_for_evaluator(self.opts.connect_timeout_ns)? {
                     return Err(ProducerError::NoEvaluator(self.service.clone()));
                 }
                 self.send_lossless(sample)?;
+                self.delivered += 1;
             }
         }
         self.last_stamp_ns = Some(stamp_ns);
@@ -420,15 +434,15 @@ impl Producer {
                 return Ok(ended);
             }
         }
-        let ended_flag = match self.stream {
-            Stream::Reference => metrics_flags::REFERENCE_ENDED,
-            Stream::Estimate => metrics_flags::ESTIMATE_ENDED,
-        };
-        // Stay until the evaluator took it, left, or the linger time is over.
+        let ended_flag = self.ended_flag();
+        // Stay until the evaluator took it, left, or the linger time is over. Only a snapshot
+        // showing this stream ended counts: an evaluator stopped early (SIGINT) sends `FINAL`
+        // without having consumed the end of stream, and confirms nothing.
         while self.subscribers() > 0 {
             while let Ok(Some(snapshot)) = metrics.receive() {
-                ended.taken |= snapshot.flags & (ended_flag | metrics_flags::FINAL) != 0;
-                ended.final_seen |= snapshot.flags & metrics_flags::FINAL != 0;
+                let shows_end = snapshot.flags & ended_flag != 0;
+                ended.taken |= shows_end;
+                ended.final_seen |= shows_end && snapshot.flags & metrics_flags::FINAL != 0;
             }
             if ended.taken || monotonic_now_ns() > deadline || self.pause(Duration::from_millis(2)).is_err() {
                 break;
@@ -445,9 +459,10 @@ impl Producer {
     /// wrote its report). `Ok(true)` when it came.
     pub fn wait_final(&mut self, deadline_ns: i64) -> Result<bool, ProducerError> {
         let Some(metrics) = self.confirm.take() else { return Ok(false) };
+        let wanted = metrics_flags::FINAL | self.ended_flag();
         loop {
             while let Ok(Some(snapshot)) = metrics.receive() {
-                if snapshot.flags & metrics_flags::FINAL != 0 {
+                if snapshot.flags & wanted == wanted {
                     return Ok(true);
                 }
             }
@@ -455,6 +470,14 @@ impl Producer {
                 return Ok(false);
             }
             self.pause(Duration::from_millis(5))?;
+        }
+    }
+
+    /// The metrics flag that shows this stream's end of stream consumed.
+    fn ended_flag(&self) -> u32 {
+        match self.stream {
+            Stream::Reference => metrics_flags::REFERENCE_ENDED,
+            Stream::Estimate => metrics_flags::ESTIMATE_ENDED,
         }
     }
 

@@ -104,7 +104,11 @@ pub struct ReplayReport {
     pub max_pacing_error_ns: i64,
     /// Lateness against the pacing deadline of every sample, nanoseconds (empty for `Max`).
     pub pacing_error: SeriesSummary,
-    /// The evaluator confirmed end of stream with its final snapshot.
+    /// Poses that reached at least one evaluator ([`Producer::delivered`], both streams): 0
+    /// after a lossy replay means no evaluator saw any of it.
+    pub delivered: u64,
+    /// An evaluator confirmed end of stream with its final snapshot, having consumed the end of
+    /// stream (an evaluator stopped early does not confirm).
     pub confirmed: bool,
     /// The replay stopped early on SIGINT/SIGTERM.
     pub interrupted: bool,
@@ -318,6 +322,7 @@ pub fn replay(
     }
     let end_ns = clock.now_ns();
     report.duration_ns = end_ns - start_ns;
+    report.delivered = producers.iter().map(Producer::delivered).sum();
     report.pacing_error = pacing[0].summary();
     // Written now, reported at the end: end of stream must still go out.
     let logged = log.map_or(Ok(()), |log| log.finish(&mut pacing, end_ns));
