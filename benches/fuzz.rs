@@ -793,6 +793,7 @@ fn random_options(r: &mut Rng) -> EvalOptions {
             thresholds: if r.chance(0.1) { Some(Thresholds { start: 0.0, end: 1.0, step: 0.01 }) } else { None },
             kitti: false,
             rpg: false,
+            require_pairs: false,
         };
     }
     let unit =
@@ -836,6 +837,7 @@ fn random_options(r: &mut Rng) -> EvalOptions {
         },
         kitti: false,
         rpg: false,
+        require_pairs: false,
     }
 }
 

@@ -275,12 +275,12 @@ pub fn run(opts: &BenchOptions) -> anyhow::Result<Value> {
         .map(|s| s.to_string())
         .chain(["--duration".into(), format!("{duration_s}"), "--rate".into(), format!("{rate_factor}")])
         .collect();
-    println!(
+    crate::out::outln!(
         "posegauge bench: {} samples at {} Hz per latency run{}",
         opts.samples,
         opts.rate_hz,
         if opts.pin { ", consumers pinned to core 1, producers to core 0" } else { ", unpinned" }
-    );
+    )?;
     let mut result = serde_json::json!({});
     let mut engine = None;
     for wait in [PeerWait::Spin, PeerWait::Event] {
@@ -291,15 +291,15 @@ pub fn run(opts: &BenchOptions) -> anyhow::Result<Value> {
             engine = Some(series(&report, "compute"));
         }
         let ratio = |a: u64, b: u64| if b == 0 { f64::NAN } else { a as f64 / b as f64 };
-        println!(
+        crate::out::outln!(
             "  {:<5} bare     p50 {:>8.2} us  p99 {:>8.2} us  p99.9 {:>8.2} us  (n = {})",
             wait.name(),
             bare.p50_ns as f64 / 1e3,
             bare.p99_ns as f64 / 1e3,
             bare.p999_ns as f64 / 1e3,
             bare.count
-        );
-        println!(
+        )?;
+        crate::out::outln!(
             "  {:<5} pipeline p50 {:>8.2} us  p99 {:>8.2} us  p99.9 {:>8.2} us  (n = {})  ratio p50 {:.2}  p99 {:.2}",
             wait.name(),
             pipeline.p50_ns as f64 / 1e3,
@@ -308,7 +308,7 @@ pub fn run(opts: &BenchOptions) -> anyhow::Result<Value> {
             pipeline.count,
             ratio(pipeline.p50_ns, bare.p50_ns),
             ratio(pipeline.p99_ns, bare.p99_ns)
-        );
+        )?;
         let w = wait.name();
         result["bare"][w] = serde_json::to_value(bare)?;
         result["pipeline"][w] = serde_json::to_value(pipeline)?;
@@ -317,7 +317,11 @@ pub fn run(opts: &BenchOptions) -> anyhow::Result<Value> {
     }
     let engine = engine.unwrap_or_default();
     result["engine"]["update_ns"] = serde_json::json!({ "p50": engine.p50_ns, "p99": engine.p99_ns });
-    println!("  engine update (receive -> every metric updated): p50 {} ns  p99 {} ns", engine.p50_ns, engine.p99_ns);
+    crate::out::outln!(
+        "  engine update (receive -> every metric updated): p50 {} ns  p99 {} ns",
+        engine.p50_ns,
+        engine.p99_ns
+    )?;
     // Throughput: a lossless replay as fast as possible.
     let flat_out: Vec<String> = ["--scenario", "corridor", "--seed", "1", "--duration", "2000", "--max"]
         .iter()
@@ -330,7 +334,7 @@ pub fn run(opts: &BenchOptions) -> anyhow::Result<Value> {
     let seconds = t["duration_s"].as_f64().unwrap_or(f64::NAN);
     let throughput = received / seconds;
     result["throughput"]["lossless_poses_per_s"] = serde_json::json!(throughput);
-    println!("  lossless throughput: {throughput:.0} poses/s ({received} poses in {seconds:.3} s)");
+    crate::out::outln!("  lossless throughput: {throughput:.0} poses/s ({received} poses in {seconds:.3} s)")?;
     let _ = std::fs::remove_dir_all(&dir);
     if let Some(path) = &opts.json {
         std::fs::write(path, serde_json::to_string_pretty(&result)? + "\n")

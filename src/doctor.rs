@@ -178,7 +178,7 @@ pub fn run(topic: Option<&str>, json_out: bool) -> anyhow::Result<bool> {
             "healthy": healthy,
             "services": checked.iter().map(to_json).collect::<Vec<_>>(),
         });
-        println!("{}", serde_json::to_string_pretty(&report)?);
+        crate::out::outln!("{}", serde_json::to_string_pretty(&report)?)?;
         return Ok(healthy);
     }
     let mut out = format!(
@@ -211,6 +211,6 @@ pub fn run(topic: Option<&str>, json_out: bool) -> anyhow::Result<bool> {
             "\n{bad} service(s) differ from this build's wire contract (WIRE.md): posegauge refuses to open them until the peer is fixed"
         );
     }
-    print!("{out}");
+    crate::out::print(&out)?;
     Ok(healthy)
 }

@@ -4,9 +4,12 @@
 
 mod bench;
 mod doctor;
+mod info;
 mod monitor;
+mod out;
 mod plot;
 mod runs;
+mod save;
 mod table;
 
 use anyhow::Context as _;
@@ -54,6 +57,8 @@ enum Command {
     Listen(ListenArgs),
     /// Run a live evaluation of a built-in scenario: an evaluator and a publisher process.
     Demo(DemoArgs),
+    /// Describe trajectory files (format, poses, stamps, rate, gaps, path length, hints) and convert between formats.
+    Info(info::InfoArgs),
     /// Draw figures (PNG, SVG): trajectories, APE/RPE, velocity errors, motion, robustness curves, latency.
     Plot(PlotArgs),
     /// List the posegauge topics on this host and check each service against this build's wire contract.
@@ -401,11 +406,87 @@ struct EvalArgs {
     /// Image format of --plot.
     #[arg(long, value_enum, default_value = "png", requires = "plot")]
     plot_format: PlotFormatArg,
+    /// Scale of the fonts and line widths of --plot (2: twice as large).
+    #[arg(long, value_name = "X", default_value = "1", value_parser = plot_scale, requires = "plot")]
+    plot_scale: f64,
+    #[command(flatten)]
+    crop: CropArgs,
+    /// Write every APE error (one row per matched pose) and RPE error (one row per pair, with
+    /// both stamps) to FILE.csv (evo's --save_results); with several estimates FILE is a folder
+    /// that gets LABEL_errors.csv per run.
+    #[arg(long, value_name = "FILE.csv")]
+    save_errors: Option<PathBuf>,
+    /// Write the estimate under the APE/RPE alignment, every pose stamped as evaluated (with
+    /// --t-offset), in the estimate's format (a bag's as TUM) to FILE (evo's --save_as_tum); with
+    /// several estimates FILE is a folder that gets LABEL_aligned.EXT per run.
+    #[arg(long, value_name = "FILE")]
+    save_aligned: Option<PathBuf>,
+}
+
+/// evo's `--t_start`/`--t_end` (shared by `eval` and `plot`).
+#[derive(Args, Debug, Clone, Default)]
+struct CropArgs {
+    /// Evaluate only the poses from S seconds after the reference's first stamp on (evo's
+    /// --t_start); estimate stamps count with --t-offset added.
+    #[arg(long, value_name = "S", value_parser = seconds, allow_hyphen_values = true)]
+    t_start: Option<i64>,
+    /// Evaluate only the poses up to S seconds after the reference's first stamp (evo's --t_end).
+    #[arg(long, value_name = "S", value_parser = seconds, allow_hyphen_values = true)]
+    t_end: Option<i64>,
+}
+
+impl CropArgs {
+    /// Both trajectories cut to the window, or `None` when no window was asked for.
+    fn apply(
+        &self,
+        reference: &Trajectory,
+        estimate: &Trajectory,
+        t_offset_ns: i64,
+        estimate_path: &Path,
+        reference_path: &Path,
+    ) -> anyhow::Result<Option<(Trajectory, Trajectory)>> {
+        if self.t_start.is_none() && self.t_end.is_none() {
+            return Ok(None);
+        }
+        let s = |ns: Option<i64>| ns.map_or("-".to_string(), |ns| ns_to_s(ns).to_string());
+        if let (Some(a), Some(b)) = (self.t_start, self.t_end)
+            && b <= a
+        {
+            anyhow::bail!("--t-end {} s is not after --t-start {} s", s(Some(b)), s(Some(a)));
+        }
+        let no_stamps = |path: &Path| {
+            anyhow::anyhow!(
+                "--t-start/--t-end need stamps, and {} has none (a KITTI file: give --kitti-times)",
+                path.display()
+            )
+        };
+        let stamps = reference.stamps_ns.as_deref().ok_or_else(|| no_stamps(reference_path))?;
+        let (Some(&first), Some(&last)) = (stamps.first(), stamps.last()) else {
+            anyhow::bail!("the reference {} has no pose", reference_path.display());
+        };
+        let from = self.t_start.map(|t| first.saturating_add(t));
+        let to = self.t_end.map(|t| first.saturating_add(t));
+        let window = match (self.t_start, self.t_end) {
+            (Some(_), Some(_)) => format!("between {} s and {} s", s(self.t_start), s(self.t_end)),
+            (Some(_), None) => format!("from {} s on", s(self.t_start)),
+            _ => format!("up to {} s", s(self.t_end)),
+        } + " after the reference's first stamp";
+        let cut_reference = reference.within(from, to).ok_or_else(|| no_stamps(reference_path))?;
+        if cut_reference.is_empty() {
+            anyhow::bail!("no reference pose {window}: the reference spans {} s", ns_to_s(last.saturating_sub(first)));
+        }
+        let shift = |t: Option<i64>| t.map(|t| t.saturating_sub(t_offset_ns));
+        let cut_estimate = estimate.within(shift(from), shift(to)).ok_or_else(|| no_stamps(estimate_path))?;
+        if cut_estimate.is_empty() {
+            anyhow::bail!("no pose of the estimate {} {window}", estimate_path.display());
+        }
+        Ok(Some((cut_reference, cut_estimate)))
+    }
 }
 
 #[derive(Args, Debug)]
 #[command(
-    after_help = "Reports are `posegauge eval`/`listen` JSON files (posegauge.report/1) or many-run documents (posegauge.runs/1); runs are grouped by run.method and run.sequence (set them with --method/--sequence when evaluating).\n\nExit status: 0 success, 2 bad usage or a file that is not a report, 1 other failure."
+    after_help = "Reports are `posegauge eval`/`listen` JSON files (posegauge.report/1) or many-run documents (posegauge.runs/1); runs are grouped by run.method and run.sequence (set them with --method/--sequence when evaluating). Runs evaluated with different metric options (association, alignment, RPE delta and pairs, robustness settings: whatever changes the chosen metric) are refused in one table, naming the option and the reports on each side, unless --mixed-options.\n\nExit status: 0 success, 2 bad usage or a file that is not a report, 1 other failure."
 )]
 struct TableArgs {
     /// JSON reports to rank.
@@ -423,6 +504,12 @@ struct TableArgs {
     /// Write the table to FILE instead of stdout.
     #[arg(long, short, value_name = "FILE")]
     output: Option<PathBuf>,
+    /// Show each entry's spread: `mean ± std (n=N)`, the population std over its runs (CSV: SEQ_std and SEQ_n columns).
+    #[arg(long)]
+    spread: bool,
+    /// Combine runs evaluated with different metric options (alignment, association, RPE delta, robustness settings) in one table, with a warning, instead of refusing.
+    #[arg(long)]
+    mixed_options: bool,
 }
 
 impl MetricArgs {
@@ -479,6 +566,7 @@ impl MetricArgs {
             thresholds: self.thresholds,
             kitti: self.kitti,
             rpg: self.rpg,
+            require_pairs: true,
         }
     }
 }
@@ -518,7 +606,7 @@ struct ScenarioArgs {
 #[derive(Args, Debug)]
 #[command(
     group(clap::ArgGroup::new("source").required(true).multiple(true).args(["reference", "estimate", "scenario"])),
-    after_help = "Exit status: 0 success, 2 bad usage or bad input, 3 a lossless replay lost its evaluator, 1 other failure."
+    after_help = "Exit status: 0 success (a lossy replay that no evaluator received warns on stderr), 2 bad usage or bad input, 3 a lossless replay lost its evaluator, or --require-evaluator and no evaluator received any pose, 130 interrupted (SIGINT/SIGTERM to this process; the evaluator reports the stream as interrupted upstream), 1 other failure."
 )]
 struct PublishArgs {
     /// Topic: the services are posegauge/TOPIC/{reference,estimate,metrics}.
@@ -550,6 +638,10 @@ struct PublishArgs {
     /// on instead of exiting 3; the new evaluator reports what it missed.
     #[arg(long, requires = "lossless")]
     await_new_evaluator: bool,
+    /// Exit 3 when no evaluator received any pose (lossy: nothing was subscribed while
+    /// publishing); without it that is a warning on stderr and exit 0.
+    #[arg(long)]
+    require_evaluator: bool,
     /// How long a lossless replay waits for an evaluator, seconds.
     #[arg(long, value_name = "S", default_value = "30", value_parser = positive_seconds)]
     connect_timeout: i64,
@@ -585,7 +677,7 @@ enum WaitArg {
 
 #[derive(Args, Debug)]
 #[command(
-    after_help = "Exit status: 0 both streams ended, 3 a publisher vanished or nothing arrived within --idle-timeout (the report says what was received), 130 interrupted, 2 bad usage, 1 other failure."
+    after_help = "Exit status: 0 the run is complete (stream.complete: every sample of both streams from the first to the end of stream was seen), 3 the stream scored is incomplete: a publisher vanished or was interrupted (end reason publisher_died, publisher_interrupted), samples were missed before this evaluator joined or lost in transport, or nothing arrived within --idle-timeout (the text then leads with a PARTIAL RUN / INTERRUPTED UPSTREAM / PUBLISHER DIED / IDLE TIMEOUT line, and the report's stream.coverage says what is missing), 130 this process was interrupted (SIGINT/SIGTERM), 2 bad usage, 1 other failure."
 )]
 struct ListenArgs {
     /// Topic: the services are posegauge/TOPIC/{reference,estimate,metrics}.
@@ -619,6 +711,9 @@ struct ListenArgs {
     /// Image format of --plot.
     #[arg(long, value_enum, default_value = "png", requires = "plot")]
     plot_format: PlotFormatArg,
+    /// Scale of the fonts and line widths of --plot (2: twice as large).
+    #[arg(long, value_name = "X", default_value = "1", value_parser = plot_scale, requires = "plot")]
+    plot_scale: f64,
     #[command(flatten)]
     health: HealthArgs,
 }
@@ -693,12 +788,25 @@ impl PlotFormatArg {
             PlotFormatArg::Both => vec![plot::ImageFormat::Png, plot::ImageFormat::Svg],
         }
     }
+
+    /// These formats at `scale` (`--plot-scale`).
+    fn options(self, scale: f64) -> plot::PlotOptions {
+        plot::PlotOptions { formats: self.formats(), scale }
+    }
+}
+
+/// `--plot-scale`: a positive factor of at most 10.
+fn plot_scale(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(v) if v.is_finite() && v > 0.0 && v <= 10.0 => Ok(v),
+        _ => Err("expected a positive scale of at most 10, such as 1.5 (fonts and lines 1.5 times as large)".into()),
+    }
 }
 
 #[derive(Args, Debug)]
 #[command(
     group(clap::ArgGroup::new("plot_source").required(true).multiple(true).args(["estimate", "hgrm", "reports"])),
-    after_help = "Figures: with --ref/--est, per estimate LABEL_trajectory_top (LABEL_trajectory_side when the reference climbs at least 2 m and 10 % of its width), LABEL_ape, LABEL_rpe, LABEL_velocity_error, LABEL_motion, and for all estimates robustness and (two or more) motion_band; with --hgrm, latency; with REPORT.json files, robustness. LABEL is the estimate's file stem.\n\nExit status: 0 success, 2 bad usage or bad input, 1 other failure."
+    after_help = "Figures: with --ref/--est, per estimate RUN_trajectory_top (RUN_trajectory_side when the reference climbs at least 2 m and 10 % of its width), RUN_ape, RUN_rpe, RUN_velocity_error, RUN_motion, and for all estimates of a sequence SEQ_robustness and (two or more) SEQ_motion_band and SEQ_overlay_top (every aligned estimate over the reference); with --hgrm, latency and inter_arrival; with REPORT.json files (reports or many-run documents, whose every run is a curve labelled METHOD/SEQUENCE), SEQ_robustness per sequence. RUN is METHOD_LABEL_SEQUENCE (LABEL: the estimate's file stem; a part the label already holds is left out: fr2_desk_ORB_evo), SEQ is METHOD_SEQUENCE when every run of the figure has one method, else SEQUENCE (set both with --method/--sequence); names keep ASCII letters, digits, . - and _, anything else becomes _. --plot-scale scales fonts and lines.\n\nExit status: 0 success, 2 bad usage or bad input, 1 other failure."
 )]
 struct PlotArgs {
     /// Folder for the figures (created when missing).
@@ -707,6 +815,9 @@ struct PlotArgs {
     /// Image format.
     #[arg(long, value_enum, default_value = "png")]
     plot_format: PlotFormatArg,
+    /// Scale of the fonts and line widths (2: twice as large; fonts also grow with a figure's width).
+    #[arg(long, value_name = "X", default_value = "1", value_parser = plot_scale)]
+    plot_scale: f64,
     /// Reference (ground-truth) trajectory file.
     #[arg(long = "ref", value_name = "REF", requires = "estimate")]
     reference: Option<PathBuf>,
@@ -719,6 +830,8 @@ struct PlotArgs {
     #[command(flatten)]
     metrics: MetricArgs,
     #[command(flatten)]
+    crop: CropArgs,
+    #[command(flatten)]
     names: RunNameArgs,
     /// Threads for several runs (default: one per core).
     #[arg(long, value_name = "N", value_parser = clap::value_parser!(u32).range(1..=1024))]
@@ -727,8 +840,9 @@ struct PlotArgs {
     /// folder of `.hgrm` files; repeatable. All series go into one latency figure.
     #[arg(long, value_name = "FILE|DIR")]
     hgrm: Vec<PathBuf>,
-    /// JSON reports (`eval --json`, `listen --json`): their robustness curves in one figure,
-    /// labelled by file stem.
+    /// JSON reports (`eval --json`, `listen --json`) or many-run documents (`eval --est FOLDER
+    /// --json`, every run a curve labelled METHOD/SEQUENCE): their robustness curves, one figure
+    /// per sequence, a report labelled by file stem.
     #[arg(value_name = "REPORT.json")]
     reports: Vec<PathBuf>,
 }
@@ -785,6 +899,7 @@ struct Evaluator<'a> {
     names: &'a RunNameArgs,
     sequence: String,
     series: bool,
+    crop: CropArgs,
 }
 
 impl<'a> Evaluator<'a> {
@@ -796,7 +911,12 @@ impl<'a> Evaluator<'a> {
         series: bool,
     ) -> Self {
         let sequence = names.sequence.clone().unwrap_or_else(|| runs::default_sequence(reference_path));
-        Self { reference_path, given, opts: metrics.options(), names, sequence, series }
+        Self { reference_path, given, opts: metrics.options(), names, sequence, series, crop: CropArgs::default() }
+    }
+
+    /// Evaluates only the poses in the `--t-start`/`--t-end` window.
+    fn cropped(self, crop: &CropArgs) -> Self {
+        Self { crop: crop.clone(), ..self }
     }
 
     fn run_of(&self, estimate: &Path) -> RunSection {
@@ -810,6 +930,8 @@ impl<'a> Evaluator<'a> {
 
     fn evaluate(&self, reference: &Trajectory, estimate: &Trajectory, path: &Path) -> Evaluated {
         let context = || format!("evaluating {} against {}", path.display(), self.reference_path.display());
+        let cut = self.crop.apply(reference, estimate, self.opts.association.t_offset_ns, path, self.reference_path)?;
+        let (reference, estimate) = cut.as_ref().map_or((reference, estimate), |(r, e)| (r, e));
         let (mut report, series) = if self.series {
             let (report, series) = evaluate_with_series(reference, estimate, &self.opts).with_context(context)?;
             (report, Some(series))
@@ -817,6 +939,8 @@ impl<'a> Evaluator<'a> {
             (evaluate(reference, estimate, &self.opts).with_context(context)?, None)
         };
         report.run = self.run_of(path);
+        report.association.t_start_s = self.crop.t_start.map(ns_to_s);
+        report.association.t_end_s = self.crop.t_end.map(ns_to_s);
         Ok((report, series))
     }
 
@@ -865,11 +989,11 @@ impl<'a> Evaluator<'a> {
 /// Writes the run figures of `runs` to `dir`, and says which files.
 fn write_run_figures(
     dir: &Path,
-    format: PlotFormatArg,
+    opts: &plot::PlotOptions,
     runs: &[plot::RunData<'_>],
     quiet: bool,
 ) -> Result<(), Failure> {
-    let written = plot::run_figures(dir, runs, &format.formats()).map_err(plot_failure)?;
+    let written = plot::run_figures(dir, runs, opts).map_err(plot_failure)?;
     if !quiet {
         let mut out = std::io::stdout().lock();
         for path in &written {
@@ -879,9 +1003,60 @@ fn write_run_figures(
     Ok(())
 }
 
+/// `--save-errors` and `--save-aligned` of one run: FILE for a single estimate (`label` `None`),
+/// FOLDER/LABEL_errors.csv and FOLDER/LABEL_aligned.EXT for one of several. `estimate` is the
+/// trajectory when already read (it is read again otherwise).
+fn save_run(
+    args: &EvalArgs,
+    label: Option<&str>,
+    path: &Path,
+    estimate: Option<&Trajectory>,
+    report: &Report,
+    series: Option<&PlotSeries>,
+) -> Result<(), Failure> {
+    if let (Some(target), Some(series)) = (&args.save_errors, series) {
+        let file = match label {
+            None => target.clone(),
+            Some(label) => save::per_run_path(target, label, "errors.csv").map_err(other)?,
+        };
+        save::write_errors(&file, series).map_err(other)?;
+    }
+    let Some(target) = &args.save_aligned else { return Ok(()) };
+    let read;
+    let estimate = match estimate {
+        Some(e) => e,
+        None => {
+            read = args.input.read_estimate(path)?;
+            &read
+        }
+    };
+    let forced = args.input.est_format.unwrap_or(args.input.format).format();
+    let format = forced.unwrap_or_else(|| posegauge_shared::formats::detect_format(path).unwrap_or(Format::Tum));
+    let file = match label {
+        None => target.clone(),
+        Some(label) => {
+            let ext = if format == Format::Euroc { "csv" } else { "txt" };
+            save::per_run_path(target, label, &format!("aligned.{ext}")).map_err(other)?
+        }
+    };
+    let offset = args.metrics.t_offset;
+    let written = save::write_aligned(&file, estimate, &report.alignment, offset, format).map_err(other)?;
+    if let Some(times) = &written.times_file {
+        eprintln!("posegauge: the aligned estimate's stamps went to {} (KITTI rows have none)", times.display());
+    }
+    Ok(())
+}
+
 fn run_eval(args: &EvalArgs) -> Result<ExitCode, Failure> {
     let estimates = runs::expand_estimates(&args.estimates, &args.reference).map_err(bad_input)?;
-    let evaluator = Evaluator::new(&args.reference, &args.estimates, &args.metrics, &args.names, args.plot.is_some());
+    let evaluator = Evaluator::new(
+        &args.reference,
+        &args.estimates,
+        &args.metrics,
+        &args.names,
+        args.plot.is_some() || args.save_errors.is_some(),
+    )
+    .cropped(&args.crop);
     let json_to_stdout = args.json.as_deref().is_some_and(|p| p.as_os_str() == "-");
     let several = estimates.len() > 1 || args.estimates.iter().any(|e| e.is_dir() && estimates.first() != Some(e));
     let labels = runs::labels(&estimates);
@@ -892,15 +1067,19 @@ fn run_eval(args: &EvalArgs) -> Result<ExitCode, Failure> {
             return Err(other(anyhow::anyhow!("both files were read but one is missing")));
         };
         let (report, series) = evaluator.evaluate(&reference, &estimate, &estimates[0]).map_err(bad_input)?;
+        for w in &report.warnings {
+            eprintln!("posegauge: warning: {}", w.message);
+        }
         if !json_to_stdout {
-            print!("{}", report.summary());
+            out::print(&report.summary()).map_err(other)?;
         }
         if let Some(path) = &args.json {
             write_json(&report, path)?;
         }
+        save_run(args, None, &estimates[0], Some(&estimate), &report, series.as_ref())?;
         if let (Some(dir), Some(series)) = (&args.plot, &series) {
             let run = plot::RunData { label: &labels[0], report: &report, series };
-            write_run_figures(dir, args.plot_format, &[run], json_to_stdout)?;
+            write_run_figures(dir, &args.plot_format.options(args.plot_scale), &[run], json_to_stdout)?;
         }
         return Ok(ExitCode::SUCCESS);
     }
@@ -928,9 +1107,20 @@ fn run_eval(args: &EvalArgs) -> Result<ExitCode, Failure> {
         }
     }
     let (reports, series): (Vec<Report>, Vec<Option<PlotSeries>>) = reports.into_iter().unzip();
+    for (label, report) in kept.iter().zip(&reports) {
+        for w in &report.warnings {
+            eprintln!("posegauge: warning: {label}: {}", w.message);
+        }
+    }
+    if args.save_errors.is_some() || args.save_aligned.is_some() {
+        for ((label, report), series) in kept.iter().zip(&reports).zip(&series) {
+            let path = report.run.estimate.as_deref().map(PathBuf::from).unwrap_or_default();
+            save_run(args, Some(label), &path, None, report, series.as_ref())?;
+        }
+    }
     let aggregate = runs::Aggregate::of(&reports, &failed);
     if !json_to_stdout {
-        print!("{}", aggregate.summary(&kept, &reports, &failed));
+        out::print(&aggregate.summary(&kept, &reports, &failed)).map_err(other)?;
     }
     if let Some(path) = &args.json {
         let doc =
@@ -945,7 +1135,7 @@ fn run_eval(args: &EvalArgs) -> Result<ExitCode, Failure> {
             .filter_map(|((label, report), series)| Some(plot::RunData { label, report, series: series.as_ref()? }))
             .collect();
         if !runs.is_empty() {
-            write_run_figures(dir, args.plot_format, &runs, json_to_stdout)?;
+            write_run_figures(dir, &args.plot_format.options(args.plot_scale), &runs, json_to_stdout)?;
         }
     }
     if !failed.is_empty() {
@@ -963,8 +1153,14 @@ fn run_eval(args: &EvalArgs) -> Result<ExitCode, Failure> {
 fn run_table(args: &TableArgs) -> Result<(), Failure> {
     let paths: Vec<&Path> = args.reports.iter().map(PathBuf::as_path).collect();
     let mut warnings = Vec::new();
-    let text =
-        table::table(&paths, args.metric, args.format, usize::from(args.digits), &mut warnings).map_err(bad_input)?;
+    let opts = table::TableOptions {
+        metric: args.metric,
+        format: args.format,
+        digits: usize::from(args.digits),
+        spread: args.spread,
+        mixed_options: args.mixed_options,
+    };
+    let text = table::table(&paths, opts, &mut warnings).map_err(bad_input)?;
     for warning in &warnings {
         eprintln!("posegauge: warning: {warning}");
     }
@@ -976,7 +1172,7 @@ fn run_table(args: &TableArgs) -> Result<(), Failure> {
     }
 }
 
-fn run_publish(args: &PublishArgs) -> Result<(), Failure> {
+fn run_publish(args: &PublishArgs) -> Result<ExitCode, Failure> {
     let (reference, estimate, confidence) = match args.scenario.scenario {
         Some(name) => {
             let cfg = ScenarioConfig::new(name, args.scenario.duration, args.scenario.seed);
@@ -1024,7 +1220,23 @@ fn run_publish(args: &PublishArgs) -> Result<(), Failure> {
         if report.confirmed { ", evaluator confirmed end of stream" } else { "" },
         if report.interrupted { " (interrupted)" } else { "" }
     );
-    Ok(())
+    let sent = report.reference_sent + report.estimate_sent;
+    let unreceived = sent > 0 && report.delivered == 0;
+    if unreceived {
+        eprintln!(
+            "posegauge: {}: no evaluator received any of the {sent} poses published on topic {}: nothing was subscribed while publishing (start `posegauge listen --topic {}` first, or use --wait-for-evaluator or --lossless)",
+            if args.require_evaluator { "error" } else { "warning" },
+            args.topic,
+            args.topic
+        );
+    }
+    Ok(if report.interrupted {
+        ExitCode::from(130)
+    } else if unreceived && args.require_evaluator {
+        ExitCode::from(3)
+    } else {
+        ExitCode::SUCCESS
+    })
 }
 
 /// `publish --truth`: what the scenario scripted, on the sensor clock.
@@ -1078,29 +1290,52 @@ fn run_listen(args: &ListenArgs) -> Result<ExitCode, Failure> {
         other_error => other(other_error),
     })?;
     let json_to_stdout = args.json.as_deref().is_some_and(|p| p.as_os_str() == "-");
-    if !json_to_stdout {
-        print!("{}", outcome.report.summary());
+    for w in &outcome.report.warnings {
+        eprintln!("posegauge: warning: {}", w.message);
+    }
+    let t = &outcome.transport;
+    let nothing = t.reference.received == 0 && t.estimate.received == 0 && !t.reference.ended && !t.estimate.ended;
+    if nothing {
+        // A report of zeros says nothing useful: say what happened instead (--json still has the report).
+        let why = if outcome.publisher_seen {
+            "a publisher was connected but sent nothing"
+        } else {
+            "no publisher was connected (is `posegauge publish --topic` running with this topic?)"
+        };
+        let when = match t.end_reason {
+            EndReason::IdleTimeout => format!("within {} s", ns_to_s(args.idle_timeout.unwrap_or(0))),
+            EndReason::Interrupted => "before this evaluator was interrupted".to_string(),
+            _ => "before the stream ended".to_string(),
+        };
+        eprintln!("posegauge: nothing received on topic {} {when}: {why}", args.topic);
+    } else if !json_to_stdout {
+        out::print(&outcome.report.summary()).map_err(other)?;
+    } else if let Some(line) = outcome.report.incomplete_line() {
+        // stdout has the JSON: the warning goes to stderr.
+        eprintln!("{line}");
     }
     if let (Some(dir), Some(hgrm)) = (&args.plot, &opts.hgrm) {
-        let formats = args.plot_format.formats();
+        let formats = args.plot_format.options(args.plot_scale);
         let mut written = Vec::new();
         if outcome.report.robustness.is_some() {
             let report = serde_json::to_value(&outcome.report).map_err(other)?;
             written.extend(plot::curve_figures(dir, &[(args.topic.clone(), report)], &formats).map_err(plot_failure)?);
         } else {
-            eprintln!("posegauge: no robustness curve to plot: the stream gave the reference no valid velocity");
+            let why = outcome.report.robustness_not_computed.as_ref().map_or("", |n| n.reason.as_str());
+            eprintln!("posegauge: no robustness curve to plot: robustness was not computed: {why}");
         }
         written.extend(plot::latency_figures(dir, &hgrm_files(hgrm)?, &formats).map_err(plot_failure)?);
         if !json_to_stdout {
             for path in &written {
-                println!("wrote {}", path.display());
+                out::outln!("wrote {}", path.display()).map_err(other)?;
             }
         }
     }
+    // 130 only when this process was interrupted; any other incomplete stream is 3.
     Ok(match outcome.transport.end_reason {
-        EndReason::EndOfStream => ExitCode::SUCCESS,
-        EndReason::PublisherDied | EndReason::IdleTimeout => ExitCode::from(3),
         EndReason::Interrupted => ExitCode::from(130),
+        _ if outcome.transport.complete => ExitCode::SUCCESS,
+        _ => ExitCode::from(3),
     })
 }
 
@@ -1130,13 +1365,14 @@ fn hgrm_files(path: &Path) -> Result<Vec<PathBuf>, Failure> {
 }
 
 fn run_plot(args: &PlotArgs) -> Result<(), Failure> {
-    let formats = args.plot_format.formats();
+    let formats = args.plot_format.options(args.plot_scale);
     let mut written = Vec::new();
     let mut run_reports = Vec::new();
     if let (Some(reference_path), false) = (&args.reference, args.estimate.is_empty()) {
         let estimates = runs::expand_estimates(&args.estimate, reference_path).map_err(bad_input)?;
         let reference = args.input.read_reference(reference_path)?;
-        let evaluator = Evaluator::new(reference_path, &args.estimate, &args.metrics, &args.names, true);
+        let evaluator =
+            Evaluator::new(reference_path, &args.estimate, &args.metrics, &args.names, true).cropped(&args.crop);
         let mut evaluated = Vec::new();
         for result in evaluator.evaluate_all(&args.input, &reference, &estimates, args.jobs)? {
             match result {
@@ -1174,7 +1410,7 @@ fn run_plot(args: &PlotArgs) -> Result<(), Failure> {
             let value: serde_json::Value = serde_json::from_str(&text)
                 .with_context(|| format!("{} is not a JSON report", path.display()))
                 .map_err(bad_input)?;
-            run_reports.push((label, value));
+            run_reports.extend(plot::reports_of_document(&label, value));
         }
         written.extend(plot::curve_figures(&args.out, &run_reports, &formats).map_err(plot_failure)?);
     }
@@ -1192,14 +1428,15 @@ fn run_demo(args: &DemoArgs) -> Result<ExitCode, Failure> {
     let name = args.scenario.scenario.unwrap_or(ScenarioName::Corridor);
     let topic = format!("demo-{}", std::process::id());
     let json = args.json.clone();
-    println!(
+    out::outln!(
         "posegauge demo: scenario {} ({}), {} s at {}x real time, topic {topic}",
         name.name(),
         name.description(),
         ns_to_s(args.scenario.duration),
         args.rate
-    );
-    println!("starting an evaluator and a publisher process over iceoryx2 shared memory...");
+    )
+    .map_err(other)?;
+    out::outln!("starting an evaluator and a publisher process over iceoryx2 shared memory...").map_err(other)?;
     let mut listen = std::process::Command::new(&exe);
     listen.args(["listen", "--topic", &topic, "--idle-timeout", "30"]);
     if let Some(path) = &json {
@@ -1252,10 +1489,11 @@ fn main() -> ExitCode {
     let result = match &cli.command {
         Command::Eval(args) => run_eval(args),
         Command::Table(args) => run_table(args).map(|()| ExitCode::SUCCESS),
-        Command::Publish(args) => run_publish(args).map(|()| ExitCode::SUCCESS),
+        Command::Publish(args) => run_publish(args),
         Command::Listen(args) => run_listen(args),
         Command::Demo(args) => run_demo(args),
         Command::Plot(args) => run_plot(args).map(|()| ExitCode::SUCCESS),
+        Command::Info(args) => info::run(args),
         Command::Doctor(args) => doctor::run(args.topic.as_deref(), args.json)
             .map(|healthy| if healthy { ExitCode::SUCCESS } else { ExitCode::from(3) })
             .map_err(other),
@@ -1280,6 +1518,7 @@ fn main() -> ExitCode {
     };
     match result {
         Ok(code) => code,
+        Err(f) if out::is_broken_pipe(&f.error) => out::quiet_exit(),
         Err(f) => {
             eprintln!("posegauge: error: {:#}", f.error);
             ExitCode::from(f.status)

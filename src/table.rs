@@ -39,6 +39,36 @@ impl TableMetric {
         }
     }
 
+    /// The report keys of the options that change this metric's number: runs that differ in
+    /// one of them are not comparable (APE depends on the association and the alignment, RPE
+    /// also on its pair selection, robustness on the association and its own options).
+    pub fn option_keys(self) -> Vec<&'static str> {
+        let mut keys: Vec<&'static str> = ASSOCIATION_OPTIONS.to_vec();
+        match self {
+            TableMetric::Ate => keys.push("alignment.method"),
+            TableMetric::Rpe => {
+                keys.push("alignment.method");
+                keys.extend(RPE_OPTIONS);
+            }
+            TableMetric::RP | TableMetric::RR => keys.extend(ROBUSTNESS_OPTIONS),
+        }
+        keys
+    }
+
+    /// The metric options of one report, by key (`null` when the report does not record one).
+    fn options(self, report: &Value) -> Vec<(&'static str, Value)> {
+        self.option_keys()
+            .into_iter()
+            .map(|key| {
+                let mut v = report;
+                for part in key.split('.') {
+                    v = v.get(part).unwrap_or(&Value::Null);
+                }
+                (key, v.clone())
+            })
+            .collect()
+    }
+
     fn higher_is_better(self) -> bool {
         matches!(self, TableMetric::RP | TableMetric::RR)
     }
@@ -112,6 +142,10 @@ pub enum TableError {
         /// What is wrong with it.
         why: String,
     },
+    /// Runs evaluated with different metric options would share a cell or a table (without
+    /// `--mixed-options`).
+    #[error("{0}")]
+    MixedOptions(String),
 }
 
 /// Entries of one (method, sequence) cell.
@@ -120,7 +154,42 @@ struct Cell {
     values: Vec<f64>,
     /// Runs without the metric or failed.
     missing: usize,
+    /// Where each value came from (file, run) and the metric options it was evaluated with.
+    origins: Vec<Origin>,
 }
+
+/// A run that put a value in a cell: its file, its place in the file and its metric options.
+struct Origin {
+    file: String,
+    /// `None` for a single-run report, the index in `runs` for a many-run document.
+    run: Option<usize>,
+    options: Vec<(&'static str, Value)>,
+}
+
+/// Report keys of the association options: every metric depends on them.
+const ASSOCIATION_OPTIONS: [&str; 6] = [
+    "association.method",
+    "association.max_dt_s",
+    "association.max_gap_s",
+    "association.t_offset_s",
+    "association.t_start_s",
+    "association.t_end_s",
+];
+
+/// Report keys of the RPE pair selection.
+const RPE_OPTIONS: [&str; 4] = ["rpe.delta", "rpe.delta_unit", "rpe.all_pairs", "rpe.pairs_from"];
+
+/// Report keys of the robustness options.
+const ROBUSTNESS_OPTIONS: [&str; 8] = [
+    "robustness.method",
+    "robustness.thresholds",
+    "robustness.knot_spacing_s",
+    "robustness.knot_max_gap_s",
+    "robustness.spline",
+    "robustness.angular_frame",
+    "robustness.align",
+    "robustness.kappa",
+];
 
 /// Every run of every file, grouped.
 #[derive(Default)]
@@ -162,6 +231,11 @@ fn run_key(run: &Value) -> String {
 }
 
 fn collect(paths: &[&Path], metric: TableMetric, warnings: &mut Vec<String>) -> Result<Runs, TableError> {
+    #[derive(Clone, Copy)]
+    enum Place {
+        Single,
+        Run(usize),
+    }
     let mut runs = Runs::default();
     let mut seen = std::collections::HashSet::new();
     for path in paths {
@@ -170,8 +244,12 @@ fn collect(paths: &[&Path], metric: TableMetric, warnings: &mut Vec<String>) -> 
         let doc: Value =
             serde_json::from_str(&text).map_err(|error| TableError::Json { path: shown.clone(), error })?;
         let not = |why: &str| TableError::NotReport { path: shown.clone(), why: why.into() };
-        let mut add = |runs: &mut Runs, report: &Value, what: &str| -> Result<(), TableError> {
-            let (m, s) = names_of(report, &shown, what)?;
+        let mut add = |runs: &mut Runs, report: &Value, place: Place| -> Result<(), TableError> {
+            let what = match place {
+                Place::Single => "the report".to_string(),
+                Place::Run(k) => format!("run {k}"),
+            };
+            let (m, s) = names_of(report, &shown, &what)?;
             if !seen.insert(run_key(report)) {
                 warnings.push(format!("{shown}: {what} ({m} on {s}) was given before: counted once"));
                 return Ok(());
@@ -179,18 +257,28 @@ fn collect(paths: &[&Path], metric: TableMetric, warnings: &mut Vec<String>) -> 
             let value = metric.value(report).map_err(|why| not(&format!("{what}: {why}")))?;
             let cell = runs.cell(&m, &s);
             match value {
-                Some(v) => cell.values.push(v),
+                Some(v) => {
+                    cell.values.push(v);
+                    cell.origins.push(Origin {
+                        file: shown.clone(),
+                        run: match place {
+                            Place::Single => None,
+                            Place::Run(k) => Some(k),
+                        },
+                        options: metric.options(report),
+                    });
+                }
                 None => cell.missing += 1,
             }
             Ok(())
         };
         match doc.get("schema").and_then(Value::as_str) {
-            Some(s) if s == SCHEMA => add(&mut runs, &doc, "the report")?,
+            Some(s) if s == SCHEMA => add(&mut runs, &doc, Place::Single)?,
             Some(s) if s == RUNS_SCHEMA => {
                 let reports = doc.get("runs").and_then(Value::as_array).ok_or_else(|| not("no `runs` array"))?;
                 let failed = doc.get("failed").and_then(Value::as_array).ok_or_else(|| not("no `failed` array"))?;
                 for (k, report) in reports.iter().enumerate() {
-                    add(&mut runs, report, &format!("run {k}"))?;
+                    add(&mut runs, report, Place::Run(k))?;
                 }
                 for (k, f) in failed.iter().enumerate() {
                     let name = |key: &str| f.get(key).and_then(Value::as_str).map(str::to_string);
@@ -214,11 +302,130 @@ fn collect(paths: &[&Path], metric: TableMetric, warnings: &mut Vec<String>) -> 
     Ok(runs)
 }
 
+/// An option's value as the messages show it: strings bare, a missing key "not recorded".
+fn option_text(v: &Value) -> String {
+    match v {
+        Value::Null => "not recorded".into(),
+        Value::String(s) => s.clone(),
+        other => other.to_string(),
+    }
+}
+
+/// The runs behind one option value: each file once, with its runs (`runs 0–9`) when it is a
+/// many-run document, and the cell when `with_cell` (the table-wide check); at most four files.
+fn side_text(origins: &[(&Origin, &str)], with_cell: bool) -> String {
+    let mut files: Vec<(&str, &str, Vec<usize>)> = Vec::new();
+    for &(o, cell) in origins {
+        let at = files.iter().position(|f| f.0 == o.file && f.1 == cell);
+        let at = at.unwrap_or_else(|| {
+            files.push((&o.file, cell, Vec::new()));
+            files.len() - 1
+        });
+        files[at].2.extend(o.run);
+    }
+    let shown: Vec<String> = files
+        .iter()
+        .take(4)
+        .map(|(file, cell, ks)| {
+            let mut parts = Vec::new();
+            if with_cell {
+                parts.push(cell.to_string());
+            }
+            match ks.as_slice() {
+                [] => {}
+                [k] => parts.push(format!("run {k}")),
+                [first, .., last] if ks.windows(2).all(|w| w[1] == w[0] + 1) => {
+                    parts.push(format!("runs {first}–{last}"))
+                }
+                _ => parts.push(format!("runs {}", ks.iter().map(usize::to_string).collect::<Vec<_>>().join(", "))),
+            }
+            if parts.is_empty() { file.to_string() } else { format!("{file} ({})", parts.join(", ")) }
+        })
+        .collect();
+    let more = files.len().saturating_sub(4);
+    if more > 0 { format!("{} and {more} more", shown.join(", ")) } else { shown.join(", ") }
+}
+
+/// Which metric options differ among `origins`: `KEY is A in FILES, B in FILES` for every
+/// differing key, or `None` when they all agree.
+fn differences(origins: &[(&Origin, &str)], with_cell: bool) -> Option<String> {
+    let first = origins.first()?;
+    let mut out = Vec::new();
+    for (i, (key, _)) in first.0.options.iter().enumerate() {
+        let mut sides: Vec<(&Value, Vec<(&Origin, &str)>)> = Vec::new();
+        for &(o, cell) in origins {
+            let v = &o.options[i].1;
+            match sides.iter_mut().find(|s| s.0 == v) {
+                Some(side) => side.1.push((o, cell)),
+                None => sides.push((v, vec![(o, cell)])),
+            }
+        }
+        if sides.len() > 1 {
+            let each: Vec<String> =
+                sides.iter().map(|(v, side)| format!("{} in {}", option_text(v), side_text(side, with_cell))).collect();
+            out.push(format!("{key} is {}", each.join(" but ")));
+        }
+    }
+    (!out.is_empty()).then(|| out.join("; "))
+}
+
+/// Refuses runs evaluated with different metric options in one cell, and then in one table (a
+/// leaderboard whose rows or columns used different options ranks what does not compare):
+/// the error names each differing option and the files on each side. With `mixed` they are
+/// combined, with a warning each.
+fn check_options(runs: &Runs, mixed: bool, warnings: &mut Vec<String>) -> Result<(), TableError> {
+    let mut keys: Vec<(usize, usize)> = runs.cells.keys().copied().collect();
+    keys.sort_unstable();
+    let name = |(m, s): (usize, usize)| format!("{} on {}", runs.methods[m], runs.sequences[s]);
+    let names: Vec<String> = keys.iter().map(|&k| name(k)).collect();
+    let mut problems = Vec::new();
+    for (key, cell_name) in keys.iter().zip(&names) {
+        let origins: Vec<(&Origin, &str)> = runs.cells[key].origins.iter().map(|o| (o, cell_name.as_str())).collect();
+        if let Some(diff) = differences(&origins, false) {
+            problems.push(format!("runs evaluated with different metric options in one cell ({cell_name}): {diff}"));
+        }
+    }
+    if problems.is_empty() {
+        let origins: Vec<(&Origin, &str)> = keys
+            .iter()
+            .zip(&names)
+            .flat_map(|(key, cell_name)| runs.cells[key].origins.iter().map(move |o| (o, cell_name.as_str())))
+            .collect();
+        if let Some(diff) = differences(&origins, true) {
+            problems.push(format!("runs evaluated with different metric options in one table: {diff}"));
+        }
+    }
+    if problems.is_empty() {
+        return Ok(());
+    }
+    if mixed {
+        warnings.extend(problems.into_iter().map(|p| format!("{p} (combined anyway: --mixed-options)")));
+        return Ok(());
+    }
+    Err(TableError::MixedOptions(format!(
+        "{}; the entries would not compare: evaluate them again with the same options, or give --mixed-options to combine them anyway",
+        problems.join("; ")
+    )))
+}
+
+/// One entry of the leaderboard: the mean over the cell's runs, its rank in the column, and
+/// the spread (`--spread`).
+struct Entry {
+    mean: f64,
+    rank: usize,
+    /// Population standard deviation over the runs, as the aggregate of many runs has it.
+    std: f64,
+    /// Runs with the metric.
+    n: usize,
+    /// Runs in the cell, with or without the metric.
+    runs: usize,
+}
+
 /// One row of the leaderboard.
 struct Row {
     method: String,
-    /// Mean per sequence (`None`: no run has it) and its rank in the column.
-    entries: Vec<Option<(f64, usize)>>,
+    /// Per sequence (`None`: no run has it).
+    entries: Vec<Option<Entry>>,
     average: Option<f64>,
     complete: bool,
     rank: usize,
@@ -271,7 +478,15 @@ fn rows(runs: &Runs, metric: TableMetric) -> Vec<Row> {
     let mut rows: Vec<Row> = (0..runs.methods.len())
         .map(|m| Row {
             method: runs.methods[m].clone(),
-            entries: (0..n_seq).map(|s| means[m][s].map(|v| (v, column_ranks[s][m]))).collect(),
+            entries: (0..n_seq)
+                .map(|s| {
+                    let mean = means[m][s]?;
+                    let cell = runs.cells.get(&(m, s))?;
+                    let std = crate::runs::OverRuns::of(&cell.values).map_or(0.0, |o| o.std);
+                    let (n, all) = (cell.values.len(), cell.values.len() + cell.missing);
+                    Some(Entry { mean, rank: column_ranks[s][m], std, n, runs: all })
+                })
+                .collect(),
             average: averages[m],
             complete: complete[m],
             rank: overall[m],
@@ -282,17 +497,28 @@ fn rows(runs: &Runs, metric: TableMetric) -> Vec<Row> {
     rows
 }
 
-/// Builds the leaderboard of `metric` over the reports in `paths`, rendered in `format` with
-/// `digits` decimals (CSV keeps full precision).
-/// Warnings (runs given twice) are pushed to `warnings`.
-pub fn table(
-    paths: &[&Path],
-    metric: TableMetric,
-    format: TableFormat,
-    digits: usize,
-    warnings: &mut Vec<String>,
-) -> Result<String, TableError> {
+/// How a leaderboard is built and rendered.
+#[derive(Debug, Clone, Copy)]
+pub struct TableOptions {
+    /// The metric in the cells.
+    pub metric: TableMetric,
+    /// Output format.
+    pub format: TableFormat,
+    /// Decimals in Markdown and LaTeX (CSV keeps full precision).
+    pub digits: usize,
+    /// Show `± std (n=N)` in each entry (CSV: `_std` and `_n` columns).
+    pub spread: bool,
+    /// Combine runs evaluated with different metric options (with a warning) instead of refusing.
+    pub mixed_options: bool,
+}
+
+/// Builds the leaderboard over the reports in `paths`. Runs evaluated with different metric
+/// options ([`TableMetric::option_keys`]) in one table are refused unless `mixed_options`.
+/// Warnings (runs given twice, options combined anyway) are pushed to `warnings`.
+pub fn table(paths: &[&Path], opts: TableOptions, warnings: &mut Vec<String>) -> Result<String, TableError> {
+    let TableOptions { metric, format, digits, spread, mixed_options } = opts;
     let runs = collect(paths, metric, warnings)?;
+    check_options(&runs, mixed_options, warnings)?;
     let rows = rows(&runs, metric);
     let runs_per_entry: Vec<usize> = {
         let mut v: Vec<usize> = runs.cells.values().map(|c| c.values.len() + c.missing).collect();
@@ -301,9 +527,9 @@ pub fn table(
         v
     };
     Ok(match format {
-        TableFormat::Md => markdown(&runs.sequences, &rows, metric, digits, &runs_per_entry),
-        TableFormat::Csv => csv(&runs.sequences, &rows),
-        TableFormat::Latex => latex(&runs.sequences, &rows, metric, digits),
+        TableFormat::Md => markdown(&runs.sequences, &rows, metric, digits, &runs_per_entry, spread),
+        TableFormat::Csv => csv(&runs.sequences, &rows, spread),
+        TableFormat::Latex => latex(&runs.sequences, &rows, metric, digits, spread),
     })
 }
 
@@ -323,7 +549,19 @@ fn rank_text(rank: usize) -> String {
     if rank == 0 { "-".into() } else { rank.to_string() }
 }
 
-fn markdown(sequences: &[String], rows: &[Row], metric: TableMetric, digits: usize, per_entry: &[usize]) -> String {
+/// `n=10`, or `n=9 of 10` when a run of the cell lacks the metric.
+fn count_text(e: &Entry) -> String {
+    if e.n == e.runs { format!("n={}", e.n) } else { format!("n={} of {}", e.n, e.runs) }
+}
+
+fn markdown(
+    sequences: &[String],
+    rows: &[Row],
+    metric: TableMetric,
+    digits: usize,
+    per_entry: &[usize],
+    spread: bool,
+) -> String {
     let esc = |s: &str| s.replace('\\', "\\\\").replace('|', "\\|").replace(['\r', '\n'], " ");
     let mut o = String::new();
     let _ = write!(o, "| Rank | Method |");
@@ -337,8 +575,12 @@ fn markdown(sequences: &[String], rows: &[Row], metric: TableMetric, digits: usi
         let _ = write!(o, "| {} | {}{star} |", rank_text(r.rank), esc(&r.method));
         for e in &r.entries {
             match e {
-                Some((v, rank)) => {
-                    let _ = write!(o, " {} ({rank}) |", number(*v, digits));
+                Some(e) if spread => {
+                    let (v, sd, rank) = (number(e.mean, digits), number(e.std, digits), e.rank);
+                    let _ = write!(o, " {v} ± {sd} ({}) ({rank}) |", count_text(e));
+                }
+                Some(e) => {
+                    let _ = write!(o, " {} ({}) |", number(e.mean, digits), e.rank);
                 }
                 None => o.push_str(" - |"),
             }
@@ -351,21 +593,32 @@ fn markdown(sequences: &[String], rows: &[Row], metric: TableMetric, digits: usi
         }
     }
     let runs = per_entry.iter().map(usize::to_string).collect::<Vec<_>>().join(" or ");
-    let _ = writeln!(
-        o,
-        "\n{}. Each entry is the mean over its runs ({runs} per entry), (n) its rank in the column; `*` marks an incomplete submission.",
-        metric.title()
-    );
+    if spread {
+        let _ = writeln!(
+            o,
+            "\n{}. Each entry is the mean ± population standard deviation over its n runs ({runs} per entry), then its rank in the column; `*` marks an incomplete submission.",
+            metric.title()
+        );
+    } else {
+        let _ = writeln!(
+            o,
+            "\n{}. Each entry is the mean over its runs ({runs} per entry), (n) its rank in the column; `*` marks an incomplete submission.",
+            metric.title()
+        );
+    }
     o
 }
 
-fn csv(sequences: &[String], rows: &[Row]) -> String {
+fn csv(sequences: &[String], rows: &[Row], spread: bool) -> String {
     let field = |s: &str| {
         if s.contains([',', '"', '\n', '\r']) { format!("\"{}\"", s.replace('"', "\"\"")) } else { s.to_string() }
     };
     let mut o = String::from("rank,method,complete");
     for s in sequences {
         let _ = write!(o, ",{},{}", field(s), field(&format!("{s}_rank")));
+        if spread {
+            let _ = write!(o, ",{},{}", field(&format!("{s}_std")), field(&format!("{s}_n")));
+        }
     }
     o.push_str(",average\r\n");
     for r in rows {
@@ -378,10 +631,13 @@ fn csv(sequences: &[String], rows: &[Row]) -> String {
         );
         for e in &r.entries {
             match e {
-                Some((v, rank)) => {
-                    let _ = write!(o, ",{v},{rank}");
+                Some(e) => {
+                    let _ = write!(o, ",{},{}", e.mean, e.rank);
+                    if spread {
+                        let _ = write!(o, ",{},{}", e.std, e.n);
+                    }
                 }
-                None => o.push_str(",,"),
+                None => o.push_str(if spread { ",,,," } else { ",," }),
             }
         }
         let _ = write!(o, ",{}\r\n", r.average.map_or_else(String::new, |a| a.to_string()));
@@ -407,9 +663,12 @@ fn latex_escape(s: &str) -> String {
     o
 }
 
-fn latex(sequences: &[String], rows: &[Row], metric: TableMetric, digits: usize) -> String {
+fn latex(sequences: &[String], rows: &[Row], metric: TableMetric, digits: usize, spread: bool) -> String {
     let mut o = String::new();
     let _ = writeln!(o, "% posegauge table: {}", metric.title());
+    if spread {
+        let _ = writeln!(o, "% entry: mean $\\pm$ population std over n runs");
+    }
     let _ = writeln!(o, "% superscript: rank in the column; $^*$: incomplete submission");
     let _ = writeln!(o, "\\begin{{tabular}}{{rl{}r}}", "r".repeat(sequences.len()));
     let _ = writeln!(o, "\\toprule");
@@ -429,8 +688,12 @@ fn latex(sequences: &[String], rows: &[Row], metric: TableMetric, digits: usize)
         );
         for e in &r.entries {
             match e {
-                Some((v, rank)) => {
-                    let _ = write!(o, " & {}\\textsuperscript{{{rank}}}", number(*v, digits));
+                Some(e) if spread => {
+                    let (v, sd, rank) = (number(e.mean, digits), number(e.std, digits), e.rank);
+                    let _ = write!(o, " & {v} $\\pm$ {sd} ({})\\textsuperscript{{{rank}}}", count_text(e));
+                }
+                Some(e) => {
+                    let _ = write!(o, " & {}\\textsuperscript{{{}}}", number(e.mean, digits), e.rank);
                 }
                 None => o.push_str(" & --"),
             }

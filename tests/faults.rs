@@ -468,9 +468,10 @@ fn a_lossy_publisher_keeps_its_pace_when_its_evaluator_is_killed_and_a_restarted
     assert!(took_s >= duration_s, "paced replay finished early ({took_s} s)");
     eprintln!("lossy publisher: {stderr}");
 
-    assert_eq!(code(e), Some(0), "the restarted evaluator: {}", second.stderr());
+    // It missed the start: an incomplete stream (issue 12), exit 3.
+    assert_eq!(code(e), Some(3), "the restarted evaluator: {}", second.stderr());
     let live = report(&json);
-    assert_eq!(at(&live, "stream.transport.complete"), &Value::Bool(true));
+    assert_eq!(at(&live, "stream.transport.complete"), &Value::Bool(false));
     for stream in ["reference", "estimate"] {
         let missed = count(&live, &format!("stream.transport.{stream}.missed_before_join"));
         assert!(missed > 0, "the restarted evaluator does not report the {stream} samples it missed");
@@ -520,9 +521,10 @@ fn a_lossless_publisher_asked_to_await_a_new_evaluator_goes_on_with_the_next_one
     let s = second.wait(REACT_GUARD);
     assert_no_panic(&publisher);
     assert_eq!(code(p), Some(0), "publisher: {}", publisher.stderr());
-    assert_eq!(code(s), Some(0), "second evaluator: {}", second.stderr());
+    // It missed what the first one had: an incomplete stream (issue 12), exit 3.
+    assert_eq!(code(s), Some(3), "second evaluator: {}", second.stderr());
     let live = report(&json);
-    assert_eq!(at(&live, "stream.transport.complete"), &Value::Bool(true));
+    assert_eq!(at(&live, "stream.transport.complete"), &Value::Bool(false));
     assert!(
         count(&live, "stream.transport.reference.missed_before_join") > 0,
         "the second evaluator must report what it missed"
@@ -556,7 +558,8 @@ fn evaluator_interrupted(name: &str, signal: i32) {
 }
 
 /// Signals the publisher mid-stream: it stops cleanly (handles the signal and says so); the
-/// evaluator's report says the stream was interrupted, not complete, and it exits 130; nothing of
+/// evaluator's report says the stream was interrupted upstream (`publisher_interrupted`), not
+/// complete, and it exits 3 (it was not interrupted itself, issue 12); nothing of
 /// the topic is left.
 fn publisher_interrupted(name: &str, signal: i32) {
     let _load = shared_load();
@@ -579,10 +582,10 @@ fn publisher_interrupted(name: &str, signal: i32) {
     let (sent_reference, _) = sent_counts(&stderr);
     let live = report(&json);
     let transport = at(&live, "stream.transport");
-    if at(transport, "end_reason") != "interrupted" || at(transport, "complete") != &Value::Bool(false) {
+    if at(transport, "end_reason") != "publisher_interrupted" || at(transport, "complete") != &Value::Bool(false) {
         failures.push(format!(
             "signal {signal} to the publisher {} s into the stream ({} reference samples at 200 Hz), which then sent \
-             {sent_reference} of 12001: the evaluator reports end_reason {} and complete {} (expected \"interrupted\", \
+             {sent_reference} of 12001: the evaluator reports end_reason {} and complete {} (expected \"publisher_interrupted\", \
              false)",
             STREAM_BEFORE_FAULT.as_secs(),
             200 * STREAM_BEFORE_FAULT.as_secs(),
@@ -590,8 +593,11 @@ fn publisher_interrupted(name: &str, signal: i32) {
             at(transport, "complete")
         ));
     }
-    if code(e) != Some(130) {
-        failures.push(format!("the evaluator exited {e:?}, expected 130"));
+    if code(e) != Some(3) {
+        failures.push(format!("the evaluator exited {e:?}, expected 3"));
+    }
+    if code(p) != Some(130) {
+        failures.push(format!("the publisher exited {p:?} after signal {signal}, expected 130"));
     }
     let (nodes, files) = (d.nodes(), d.leftovers());
     if !nodes.is_empty() || !files.is_empty() {
@@ -1225,12 +1231,18 @@ fn overload(d: &Domain, name: &str, samples: u64) -> (u64, Vec<u64>, Value) {
     assert_no_panic(&evaluator);
     assert_no_panic(&publisher);
     assert_eq!(code(p), Some(0), "{name}: publisher {p:?}: {}", publisher.stderr());
-    assert_eq!(e, Some(0), "{name}: evaluator exit {e:?}: {}", evaluator.stderr());
     let sent = sent_counts(&publisher.stderr());
     assert!(sent.0 + sent.1 >= samples, "{name}: sent {sent:?} of {samples}");
     let live = report(&json);
     assert_accounted(&live, sent, name);
-    assert_eq!(at(&live, "stream.transport.complete"), &Value::Bool(true));
+    // Complete (exit 0) only when nothing was lost (issue 12); a lossy overload is exit 3.
+    let whole = ["reference", "estimate"].iter().all(|s| {
+        count(&live, &format!("stream.transport.{s}.lost"))
+            + count(&live, &format!("stream.transport.{s}.missed_before_join"))
+            == 0
+    });
+    assert_eq!(e, Some(if whole { 0 } else { 3 }), "{name}: evaluator exit {e:?}: {}", evaluator.stderr());
+    assert_eq!(at(&live, "stream.transport.complete"), &Value::Bool(whole));
     eprintln!(
         "{name}: sent {} + {}, received {} + {}, lost {} + {}; evaluator peak RSS {:.1} MiB",
         sent.0,

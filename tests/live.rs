@@ -143,7 +143,8 @@ fn a_lossy_replay_against_a_slow_evaluator_counts_exactly_what_it_lost() {
     let out = publisher.wait_with_output().expect("publisher output");
     assert!(out.status.success(), "publisher: {}", String::from_utf8_lossy(&out.stderr));
     let l = wait_or_kill(&mut listener, HANG_GUARD);
-    assert!(l.is_some_and(|s| s.success()), "listener {l:?}");
+    // Samples were lost: an incomplete stream, exit 3 (issue 12).
+    assert_eq!(l.and_then(|s| s.code()), Some(3), "listener {l:?}");
     let (sent_ref, sent_est) = sent_counts(&String::from_utf8_lossy(&out.stderr));
     let live = json(&live_json);
     for (stream, sent) in [("reference", sent_ref), ("estimate", sent_est)] {
@@ -153,5 +154,7 @@ fn a_lossy_replay_against_a_slow_evaluator_counts_exactly_what_it_lost() {
         assert_eq!(received + lost, sent, "{stream}: received {received} + lost {lost} != sent {sent}");
     }
     assert!(num(&live["stream"]["transport"]["reference"], "lost") > 0.0, "the slow evaluator lost nothing: no test");
-    assert_eq!(live["stream"]["transport"]["complete"], Value::Bool(true));
+    assert_eq!(live["stream"]["transport"]["complete"], Value::Bool(false));
+    assert_eq!(live["stream"]["complete"], Value::Bool(false));
+    assert_eq!(num(&live, "stream.coverage.reference.lost"), num(&live["stream"]["transport"]["reference"], "lost"));
 }

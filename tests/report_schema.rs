@@ -222,11 +222,12 @@ fn summary_on_stdout_mentions_ape_and_both_robustness_values() {
 }
 
 #[test]
-fn report_of_a_kitti_pair_without_stamps_has_null_robustness_and_motion() {
+fn report_of_a_kitti_pair_without_stamps_has_no_robustness_and_null_motion() {
     let Some(data) = common::shared_data() else { return };
     let (r, _) = report("kitti_no_stamps", &data, KITTI_REF, KITTI_EST, &[]);
     assert_eq!(string(&r, "schema"), "posegauge.report/1");
-    assert!(at(&r, "robustness").is_null(), "robustness: {}", at(&r, "robustness"));
+    assert_eq!(at(&r, "robustness.computed"), &serde_json::Value::Bool(false), "robustness: {}", at(&r, "robustness"));
+    assert!(at(&r, "robustness.reason").as_str().is_some_and(|s| s.contains("stamps")), "{}", at(&r, "robustness"));
     assert!(at(&r, "motion").is_null(), "motion: {}", at(&r, "motion"));
     assert_eq!(count(&r, "ape.translation_m.count"), 4541);
     assert_eq!(count(&r, "association.matched"), 4541);

@@ -160,7 +160,10 @@ fn many_runs_piped_print_no_progress_bar() {
         .output()
         .expect("run");
     assert!(out.status.success());
-    assert!(out.stderr.is_empty(), "stderr is not a terminal: {}", String::from_utf8_lossy(&out.stderr));
+    // The runs' warnings (their world frames differ: a frame warning each) are lines of their own.
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    let other: Vec<&str> = stderr.lines().filter(|l| !l.starts_with("posegauge: warning: ")).collect();
+    assert!(other.is_empty(), "stderr is not a terminal, yet it got: {other:?}");
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert_eq!(stdout.lines().filter(|l| l.starts_with("stamped_traj_estimate")).count(), 10, "{stdout}");
 }

@@ -217,3 +217,123 @@ fn values_no_report_holds_are_refused_and_huge_ones_print_as_exponents() {
     let tex = table(&[multiline], &["--format", "latex"]);
     assert!(tex.contains("line one line two"), "{tex}");
 }
+
+/// A report like [`report`] with the metric options a real report records.
+fn report_with(dir: &Scratch, name: &str, method: &str, sequence: &str, ate: f64, align: &str, delta: f64) -> PathBuf {
+    let doc = serde_json::json!({
+        "schema": "posegauge.report/1",
+        "run": { "method": method, "sequence": sequence },
+        "association": { "method": "nearest", "max_dt_s": 0.01, "max_gap_s": 0.1, "t_offset_s": 0.0 },
+        "alignment": { "method": align },
+        "ape": { "translation_m": { "rmse": ate } },
+        "rpe": { "delta": delta, "delta_unit": "frames", "all_pairs": false, "pairs_from": "estimate",
+                 "translation_m": { "rmse": ate / 10.0 } },
+        "robustness": { "computed": false, "reason": "the reference is too sparse", "fix": "--knot-spacing 1" },
+    });
+    dir.file(name, &doc.to_string())
+}
+
+#[test]
+fn one_align_none_run_among_ten_posyaw_ones_is_refused_in_a_cell_unless_mixed_options() {
+    let Some(data) = shared_data() else { return };
+    let scratch = Scratch::new("table-mixed");
+    let ten = ten_trials(&data, &scratch, "rp", "MH_04");
+    let gt = data.join(format!("{RPG}/vislam_rp/laptop_vislam_rp_MH_04/stamped_groundtruth.txt"));
+    let est = data.join(format!("{RPG}/vislam_rp/laptop_vislam_rp_MH_04/stamped_traj_estimate0.txt"));
+    let none = scratch.path("align_none.json");
+    run(posegauge()
+        .args(["eval", "--align", "none", "--robustness-align", "se3", "--method", "vislam_rp", "--sequence", "MH_04"])
+        .arg("--ref")
+        .arg(&gt)
+        .arg("--est")
+        .arg(&est)
+        .arg("--json")
+        .arg(&none));
+    let out = posegauge().arg("table").arg(&ten).arg(&none).output().expect("run");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "mixed alignments were averaged: {}", String::from_utf8_lossy(&out.stdout));
+    assert!(
+        err.contains(
+            "runs evaluated with different metric options in one cell (vislam_rp on MH_04): alignment.method is posyaw in "
+        ) && err.contains("rp_MH_04.json (runs 0–9) but none in ")
+            && err.contains("align_none.json")
+            && err.contains("give --mixed-options to combine them anyway"),
+        "{err}"
+    );
+    // R_p does not depend on the APE alignment: both use --robustness-align se3, so no refusal.
+    let ok = posegauge().arg("table").arg(&ten).arg(&none).args(["--metric", "r_p"]).output().expect("run");
+    assert!(ok.status.success(), "{}", String::from_utf8_lossy(&ok.stderr));
+
+    let out = posegauge().arg("table").arg(&ten).arg(&none).args(["--mixed-options", "--format", "csv"]).output();
+    let out = out.expect("run");
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("warning") && err.contains("(combined anyway: --mixed-options)"), "{err}");
+}
+
+#[test]
+fn rows_evaluated_with_different_options_are_refused_in_one_table_and_the_option_is_named() {
+    let s = Scratch::new("table-mixed-rows");
+    let a = report_with(&s, "a.json", "A", "s1", 1.0, "se3", 1.0);
+    let b = report_with(&s, "b.json", "B", "s1", 2.0, "sim3", 1.0);
+    let out = posegauge().arg("table").args([&a, &b]).output().expect("run");
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    let want = format!(
+        "runs evaluated with different metric options in one table: alignment.method is se3 in {} (A on s1) but sim3 in {} (B on s1)",
+        a.display(),
+        b.display()
+    );
+    assert!(err.contains(&want), "{err}");
+    // The RPE delta matters for RPE only.
+    let c = report_with(&s, "c.json", "B", "s1", 2.0, "se3", 10.0);
+    let ate = posegauge().arg("table").args([&a, &c]).output().expect("run");
+    assert!(ate.status.success(), "{}", String::from_utf8_lossy(&ate.stderr));
+    let rpe = posegauge().arg("table").args([&a, &c]).args(["--metric", "rpe"]).output().expect("run");
+    assert_eq!(rpe.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&rpe.stderr);
+    let want = format!("rpe.delta is 1.0 in {} (A on s1) but 10.0 in {} (B on s1)", a.display(), c.display());
+    assert!(err.contains(&want), "{err}");
+    // Robustness not computed (`{"computed": false, …}`): no value, the row is incomplete.
+    let csv = table(&[a], &["--metric", "r_p", "--format", "csv"]);
+    assert!(csv.contains(",A,false,,,\r\n"), "{csv}");
+}
+
+#[test]
+fn spread_shows_the_population_std_and_run_count_of_each_entry() {
+    let s = Scratch::new("table-spread");
+    let files = vec![
+        report(&s, "a1.json", "A", "s1", 1.0, Some(0.9)),
+        report(&s, "a2.json", "A", "s1", 3.0, None),
+        report(&s, "a3.json", "A", "s1", 2.0, Some(0.5)),
+        report(&s, "b1.json", "B", "s1", 4.0, Some(0.1)),
+    ];
+    let md = table(&files, &["--spread", "--digits", "3"]);
+    // A: 1, 3, 2: mean 2, population std sqrt(2/3) = 0.816.
+    assert!(md.contains("| 1 | A | 2.000 ± 0.816 (n=3) (1) | 2.000 |"), "{md}");
+    assert!(md.contains("| 2 | B | 4.000 ± 0.000 (n=1) (2) | 4.000 |"), "{md}");
+    assert!(md.contains("mean ± population standard deviation over its n runs"), "{md}");
+    let md = table(&files, &["--spread", "--metric", "r_p", "--digits", "2"]);
+    assert!(md.contains("0.70 ± 0.20 (n=2 of 3) (1)"), "a run without R_p: {md}");
+    let tex = table(&files, &["--spread", "--format", "latex"]);
+    assert!(tex.contains("2.000 $\\pm$ 0.816 (n=3)\\textsuperscript{1}"), "{tex}");
+    let csv = table(&files, &["--spread", "--format", "csv"]);
+    let lines: Vec<&str> = csv.lines().collect();
+    assert_eq!(lines[0], "rank,method,complete,s1,s1_rank,s1_std,s1_n,average");
+    assert_eq!(lines[1], format!("1,A,true,2,1,{},3,2", (2.0f64 / 3.0).sqrt()));
+}
+
+#[test]
+fn spread_of_ten_trials_is_the_aggregate_std_of_their_runs_document() {
+    let Some(data) = shared_data() else { return };
+    let scratch = Scratch::new("table-spread-rpg");
+    let doc = ten_trials(&data, &scratch, "ba", "V1_02");
+    let csv = table(std::slice::from_ref(&doc), &["--spread", "--format", "csv"]);
+    let runs: serde_json::Value = serde_json::from_slice(&std::fs::read(&doc).expect("read")).expect("json");
+    let agg = &runs["aggregate"]["metrics"]["ape_translation_rmse_m"];
+    let row: Vec<&str> = csv.lines().nth(1).expect("row").split(',').collect();
+    let (mean, std): (f64, f64) = (row[3].parse().expect("mean"), row[5].parse().expect("std"));
+    assert!(common::rel(mean, agg["mean"].as_f64().expect("mean")) < 1e-12, "{csv}");
+    assert!(common::rel(std, agg["std"].as_f64().expect("std")) < 1e-9, "{csv} vs {agg}");
+    assert_eq!(row[6], "10");
+}

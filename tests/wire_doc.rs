@@ -887,11 +887,21 @@ fn reject_reasons_limits_and_counts_are_the_documented_ones() {
 }
 
 /// Every end reason; a variant added to `EndReason` fails to compile here until it is listed.
-fn end_reasons() -> [EndReason; 4] {
-    let all = [EndReason::EndOfStream, EndReason::Interrupted, EndReason::PublisherDied, EndReason::IdleTimeout];
+fn end_reasons() -> [EndReason; 5] {
+    let all = [
+        EndReason::EndOfStream,
+        EndReason::Interrupted,
+        EndReason::PublisherInterrupted,
+        EndReason::PublisherDied,
+        EndReason::IdleTimeout,
+    ];
     for r in all {
         match r {
-            EndReason::EndOfStream | EndReason::Interrupted | EndReason::PublisherDied | EndReason::IdleTimeout => {}
+            EndReason::EndOfStream
+            | EndReason::Interrupted
+            | EndReason::PublisherInterrupted
+            | EndReason::PublisherDied
+            | EndReason::IdleTimeout => {}
         }
     }
     all

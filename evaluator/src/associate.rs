@@ -67,9 +67,13 @@ pub struct Unmatched {
     pub before_reference: u64,
     /// After the reference span.
     pub after_reference: u64,
-    /// Inside the span, but no reference pose within max-dt (nearest) or the bracket is wider
-    /// than max-gap (interpolate).
+    /// Inside the span, in a real gap of the reference: the two reference poses around the stamp
+    /// are more than max-gap apart (both methods; for interpolate this is why there is no pose).
     pub reference_gap: u64,
+    /// Nearest only: inside the span, where the reference is not in a gap (its poses around the
+    /// stamp are at most max-gap apart), but none is within max-dt (a max-dt below half the
+    /// reference's sample interval, or a time offset).
+    pub no_reference_within_max_dt: u64,
     /// Estimate poses that evo's reversed walk (estimate longer than reference) never picked.
     pub not_nearest: u64,
 }
@@ -77,7 +81,11 @@ pub struct Unmatched {
 impl Unmatched {
     /// Total unmatched estimate poses.
     pub fn total(&self) -> u64 {
-        self.before_reference + self.after_reference + self.reference_gap + self.not_nearest
+        self.before_reference
+            + self.after_reference
+            + self.reference_gap
+            + self.no_reference_within_max_dt
+            + self.not_nearest
     }
 }
 
@@ -200,18 +208,34 @@ pub fn nearest_index(stamps: &[f64], t: f64, max_diff: f64) -> Option<usize> {
     }
 }
 
-/// Counts one unmatched estimate pose (stamp `t` with the offset added) by reason, given the
-/// first and last reference stamps (`None` without reference poses) and the tolerance `tol`.
-pub fn classify_unmatched_stamp(unmatched: &mut Unmatched, first: Option<i64>, last: Option<i64>, t: i64, tol: i64) {
+/// Counts one unmatched estimate pose of the nearest association (stamp `t` with the offset
+/// added) by reason, given the first and last reference stamps (`None` without reference poses),
+/// the tolerance `tol` (max-dt), the stamps `(lower, upper)` of the reference poses around `t`
+/// (`lower ≤ t < upper`) when there are such, and max-gap: inside the span, a bracket wider than
+/// max-gap is a reference gap, anything else "no reference pose within max-dt".
+pub fn classify_unmatched_stamp(
+    unmatched: &mut Unmatched,
+    (first, last): (Option<i64>, Option<i64>),
+    t: i64,
+    tol: i64,
+    bracket: Option<(i64, i64)>,
+    max_gap_ns: i64,
+) {
     match (first, last) {
         (Some(first), _) if t < first.saturating_sub(tol) => unmatched.before_reference += 1,
         (_, Some(last)) if t > last.saturating_add(tol) => unmatched.after_reference += 1,
-        _ => unmatched.reference_gap += 1,
+        _ => match bracket {
+            Some((lo, hi)) if lo <= t && t < hi && hi.saturating_sub(lo) > max_gap_ns => unmatched.reference_gap += 1,
+            _ => unmatched.no_reference_within_max_dt += 1,
+        },
     }
 }
 
-fn classify_unmatched(unmatched: &mut Unmatched, ref_stamps: &[i64], t: i64, tol: i64) {
-    classify_unmatched_stamp(unmatched, ref_stamps.first().copied(), ref_stamps.last().copied(), t, tol);
+fn classify_unmatched(unmatched: &mut Unmatched, ref_stamps: &[i64], t: i64, opts: &AssociationOptions) {
+    let k = ref_stamps.partition_point(|&s| s <= t);
+    let bracket = (k > 0 && k < ref_stamps.len()).then(|| (ref_stamps[k - 1], ref_stamps[k]));
+    let span = (ref_stamps.first().copied(), ref_stamps.last().copied());
+    classify_unmatched_stamp(unmatched, span, t, opts.max_dt_ns, bracket, opts.max_gap_ns);
 }
 
 /// evo's nearest-time association. Its decisions (which stamp is nearer, and whether `|Δt| ≤
@@ -243,7 +267,7 @@ fn associate_nearest(
                     out.pairs.push(MatchedPair { stamp_ns: Some(shifted(t)), est_index: i, ref_index: j });
                     out.reference_poses.push(reference.poses[j]);
                 }
-                None => classify_unmatched(&mut out.unmatched, ref_stamps, shifted(t), opts.max_dt_ns),
+                None => classify_unmatched(&mut out.unmatched, ref_stamps, shifted(t), opts),
             }
         }
     } else {
@@ -264,7 +288,7 @@ fn associate_nearest(
                 if nearest_index(&ref_s, est_s[i], max_diff).is_some() {
                     out.unmatched.not_nearest += 1;
                 } else {
-                    classify_unmatched(&mut out.unmatched, ref_stamps, shifted(t), opts.max_dt_ns);
+                    classify_unmatched(&mut out.unmatched, ref_stamps, shifted(t), opts);
                 }
             }
         }
@@ -375,13 +399,24 @@ mod tests {
     fn nearest_association_counts_unmatched_poses_by_reason() {
         let reference = traj(&[100, 110, 120, 130, 300, 310, 320, 330]);
         let est = traj(&[50, 105, 200, 325, 400]);
-        let opts = AssociationOptions { max_dt_ns: 10, ..Default::default() };
+        let opts = AssociationOptions { max_dt_ns: 10, max_gap_ns: 100, ..Default::default() };
         let a = associate(&reference, &est, &opts).unwrap();
         assert_eq!(a.pairs.iter().map(|p| (p.est_index, p.ref_index)).collect::<Vec<_>>(), vec![(1, 0), (3, 6)]);
         assert_eq!(
             a.unmatched,
-            Unmatched { before_reference: 1, after_reference: 1, reference_gap: 1, not_nearest: 0 }
+            Unmatched {
+                before_reference: 1,
+                after_reference: 1,
+                reference_gap: 1,
+                no_reference_within_max_dt: 0,
+                not_nearest: 0
+            }
         );
+        // A max-dt below half the sample interval is no gap of the reference.
+        let dense = traj(&[100, 110, 120, 130]);
+        let est = traj(&[105, 115, 121]);
+        let a = associate(&dense, &est, &AssociationOptions { max_dt_ns: 2, ..Default::default() }).unwrap();
+        assert_eq!((a.unmatched.reference_gap, a.unmatched.no_reference_within_max_dt), (0, 2));
     }
 
     #[test]
@@ -392,7 +427,8 @@ mod tests {
         assert!(a.walked_reference);
         assert_eq!(a.pairs.iter().map(|p| (p.est_index, p.ref_index)).collect::<Vec<_>>(), vec![(1, 0), (3, 1)]);
         assert_eq!(a.unmatched.not_nearest, 1);
-        assert_eq!(a.unmatched.reference_gap, 1);
+        // 150 sits between reference poses 100 ns apart: no gap (max-gap 0.1 s), just too far.
+        assert_eq!((a.unmatched.reference_gap, a.unmatched.no_reference_within_max_dt), (0, 1));
     }
 
     #[test]
@@ -406,7 +442,13 @@ mod tests {
         assert_eq!(a.reference_poses[1].translation.x, 10.0);
         assert_eq!(
             a.unmatched,
-            Unmatched { before_reference: 1, after_reference: 1, reference_gap: 1, not_nearest: 0 }
+            Unmatched {
+                before_reference: 1,
+                after_reference: 1,
+                reference_gap: 1,
+                no_reference_within_max_dt: 0,
+                not_nearest: 0
+            }
         );
     }
 }

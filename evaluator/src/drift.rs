@@ -2,7 +2,8 @@
 //!
 //! * KITTI odometry segment drift (Geiger et al., devkit `evaluate_odometry.cpp`): segments of
 //!   100…800 m of reference path starting every 10 frames; for each, the error pose
-//!   `(Pᵢ⁻¹Pⱼ)⁻¹(Qᵢ⁻¹Qⱼ)`, `t_err = ‖t‖/len` (reported in %) and `r_err = angle/len` (deg/m);
+//!   `(Pᵢ⁻¹Pⱼ)⁻¹(Qᵢ⁻¹Qⱼ)`, `t_err = ‖t‖/len` (reported in %) and `r_err = angle/len` (deg/m,
+//!   and deg/100 m as the devkit's leaderboard prints it);
 //!   `j` is the first frame whose reference path from `i` exceeds the length.
 //! * rpg_trajectory_evaluation sub-trajectory relative error (Zhang & Scaramuzza, IROS 2018):
 //!   lengths `d = ⌊p·L⌋` m for `p` = 10, 20, 30, 40, 50 % of the reference path length `L`,
@@ -32,6 +33,8 @@ pub struct KittiLength {
     pub t_err_percent: f64,
     /// Mean rotation drift, degrees per metre.
     pub r_err_deg_per_m: f64,
+    /// The same in the devkit's convention, degrees per 100 m.
+    pub r_err_deg_per_100m: f64,
 }
 
 /// KITTI drift over every length that has a segment.
@@ -43,6 +46,8 @@ pub struct KittiDrift {
     pub t_err_percent: Option<f64>,
     /// Mean over all segments of all lengths, degrees per metre.
     pub r_err_deg_per_m: Option<f64>,
+    /// The same in the devkit's convention (the KITTI leaderboard's), degrees per 100 m.
+    pub r_err_deg_per_100m: Option<f64>,
     /// Total segments.
     pub segments: u64,
 }
@@ -85,6 +90,7 @@ pub fn kitti_drift(reference: &[Pose], est: &[Pose]) -> KittiDrift {
                 segments: n,
                 t_err_percent: 100.0 * t_sum / n as f64,
                 r_err_deg_per_m: (r_sum / n as f64).to_degrees(),
+                r_err_deg_per_100m: 100.0 * (r_sum / n as f64).to_degrees(),
             });
             t_all += t_sum;
             r_all += r_sum;
@@ -95,6 +101,7 @@ pub fn kitti_drift(reference: &[Pose], est: &[Pose]) -> KittiDrift {
         lengths,
         t_err_percent: (n_all > 0).then(|| 100.0 * t_all / n_all as f64),
         r_err_deg_per_m: (n_all > 0).then(|| (r_all / n_all as f64).to_degrees()),
+        r_err_deg_per_100m: (n_all > 0).then(|| 100.0 * (r_all / n_all as f64).to_degrees()),
         segments: n_all,
     }
 }

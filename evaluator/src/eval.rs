@@ -3,7 +3,7 @@
 //! [`evaluate_with_series`] also keeps the per-sample values behind it for the figures.
 
 use crate::align::{AlignError, AlignMethod, Alignment, UmeyamaSums, origin_alignment};
-use crate::associate::{AssociateError, Association, AssociationOptions, Unmatched, associate};
+use crate::associate::{AssociateError, Association, AssociationMethod, AssociationOptions, Unmatched, associate};
 use crate::drift::{KittiDrift, RpgLength, kitti_drift, rpg_relative_errors};
 use crate::relative::{DeltaUnit, PairError, PairOptions, ape_errors, pairs_from_delta, rpe_errors};
 use crate::report::*;
@@ -15,9 +15,10 @@ use crate::series::{
     VelocityErrorSample,
 };
 use crate::stats::ErrorStats;
+use posegauge_shared::pose::rotation_angle_rad;
 use posegauge_shared::se3::isometry_from_pose;
 use posegauge_shared::time::ns_to_s;
-use posegauge_shared::{Pose, Trajectory};
+use posegauge_shared::{Hint, Pose, Trajectory};
 
 /// Alignment applied before the robustness metric (`--robustness-align`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
@@ -54,6 +55,10 @@ pub struct EvalOptions {
     pub kitti: bool,
     /// Compute rpg sub-trajectory relative errors (10…50 % of the path).
     pub rpg: bool,
+    /// An RPE delta, or KITTI/rpg lengths, giving no pair at all is an error
+    /// ([`EvalError::NoPairs`], naming the largest delta that works) instead of a report without
+    /// those statistics (`posegauge eval` sets it).
+    pub require_pairs: bool,
 }
 
 impl Default for EvalOptions {
@@ -71,6 +76,7 @@ impl Default for EvalOptions {
             thresholds: None,
             kitti: false,
             rpg: false,
+            require_pairs: false,
         }
     }
 }
@@ -90,6 +96,9 @@ pub enum EvalError {
     /// RPE pairs impossible.
     #[error(transparent)]
     Pairs(#[from] PairError),
+    /// The RPE delta, or the KITTI/rpg segment lengths, give no pair at all.
+    #[error("{0}")]
+    NoPairs(String),
     /// The robustness metric has no reference velocity.
     #[error(
         "the reference has no valid velocity sample: it needs 4 consecutive valid knots (knot spacing {spacing_s} s, max gap {gap_s} s)"
@@ -108,15 +117,20 @@ pub const CURVE_STEPS: usize = 100;
 pub const CURVE_STEP: f64 = 0.01;
 
 fn explain_unmatched(u: &Unmatched, opts: &AssociationOptions) -> String {
-    format!(
-        "{} before the reference, {} after it, {} in reference gaps (max-dt {} s, max-gap {} s, t-offset {} s)",
-        u.before_reference,
-        u.after_reference,
-        u.reference_gap,
-        ns_to_s(opts.max_dt_ns),
-        ns_to_s(opts.max_gap_ns),
-        ns_to_s(opts.t_offset_ns)
-    )
+    let (b, a, g) = (u.before_reference, u.after_reference, u.reference_gap);
+    let gap = ns_to_s(opts.max_gap_ns);
+    let offset = ns_to_s(opts.t_offset_ns);
+    match opts.method {
+        AssociationMethod::Interpolate => format!(
+            "{b} before the reference, {a} after it, {g} in reference gaps wider than max-gap {gap} s (t-offset {offset} s)"
+        ),
+        _ => format!(
+            "{b} before the reference, {a} after it, {g} in reference gaps (reference poses more than max-gap {gap} s apart), {} with no reference pose within max-dt {} s, {} not nearest (t-offset {offset} s)",
+            u.no_reference_within_max_dt,
+            ns_to_s(opts.max_dt_ns),
+            u.not_nearest
+        ),
+    }
 }
 
 /// Evaluates `est` against `reference`.
@@ -187,9 +201,23 @@ fn run(
     });
     let (ape, rpe, kitti, rpg) = relative?;
     let (robustness, motion) = match spline {
-        Ok(result) => result?,
+        Ok(result) => result,
         Err(panic) => std::panic::resume_unwind(panic),
     };
+    let (mut robustness, robustness_not_computed) = match robustness {
+        Ok(section) => (Some(section), None),
+        Err(why) => (None, Some(why)),
+    };
+    let mut warnings = input_hints(reference, est);
+    if opts.robustness_align == RobustnessAlign::None
+        && let Some(fw) = frame_check(&association, est, &alignment.alignment)
+    {
+        warnings.push(Hint { code: "robustness_frames_apart", message: fw.message.clone() });
+        if let Some(r) = robustness.as_mut() {
+            r.frame_warning = Some(fw);
+        }
+    }
+    warnings.extend(plausibility_checks(reference, est, &association, &alignment.alignment, &ape, opts));
 
     Ok(Report {
         schema: SCHEMA,
@@ -199,6 +227,8 @@ fn run(
             max_dt_s: ns_to_s(opts.association.max_dt_ns),
             max_gap_s: ns_to_s(opts.association.max_gap_ns),
             t_offset_s: ns_to_s(opts.association.t_offset_ns),
+            t_start_s: None,
+            t_end_s: None,
             reference_poses: reference.len() as u64,
             estimate_poses: est.len() as u64,
             matched: association.pairs.len() as u64,
@@ -215,6 +245,8 @@ fn run(
         motion,
         input: InputSection::of(reference, est),
         stream: None,
+        robustness_not_computed,
+        warnings,
     })
 }
 
@@ -253,13 +285,16 @@ fn relative_metrics(
     let stamps: Option<Vec<i64>> = association.pairs.iter().map(|p| p.stamp_ns).collect();
     let pair_source = if opts.pairs_from_reference { refs } else { &aligned };
     let ids = pairs_from_delta(pair_source, stamps.as_deref(), &opts.rpe)?;
+    if ids.is_empty() && opts.require_pairs {
+        return Err(EvalError::NoPairs(no_rpe_pair(pair_source, stamps.as_deref(), opts)));
+    }
     let (mut rpe_t, mut rpe_r): (Vec<f64>, Vec<f64>) =
         ids.iter().map(|&(i, j)| rpe_errors(&refs[i], &refs[j], &aligned[i], &aligned[j])).unzip();
     if let Some(s) = series {
         s.rpe = ids
             .iter()
             .zip(rpe_t.iter().zip(&rpe_r))
-            .map(|(&(_, j), (&t, &r))| RpeSample { at: at(j), translation_m: t, rotation_deg: r })
+            .map(|(&(i, j), (&t, &r))| RpeSample { from: at(i), at: at(j), translation_m: t, rotation_deg: r })
             .collect();
     }
     let rpe = RpeSection {
@@ -271,7 +306,27 @@ fn relative_metrics(
         rotation_deg: ErrorStats::from_errors(&mut rpe_r),
     };
     let kitti = opts.kitti.then(|| kitti_drift(refs, &aligned));
+    if let Some(k) = &kitti
+        && k.segments == 0
+        && opts.require_pairs
+    {
+        return Err(EvalError::NoPairs(format!(
+            "--kitti: the matched reference path is {:.3} m over {} poses, shorter than KITTI's shortest segment (100 m): no segment to score; leave out --kitti, or use --rpg (10-50 % of the path) or --delta D --delta-unit meters",
+            path_length(refs),
+            refs.len()
+        )));
+    }
     let rpg = opts.rpg.then(|| rpg_relative_errors(refs, &aligned));
+    if let Some(r) = &rpg
+        && r.iter().all(|l| l.translation_m.is_none())
+        && opts.require_pairs
+    {
+        return Err(EvalError::NoPairs(format!(
+            "--rpg: the matched reference path is {:.3} m over {} poses: its sub-trajectories of 10-50 % of the path (whole metres, ending within 20 % of their length) give no pair; rpg needs at least 2 m of path, or use --delta D --delta-unit meters",
+            path_length(refs),
+            refs.len()
+        )));
+    }
     Ok((ape, rpe, kitti, rpg))
 }
 
@@ -282,15 +337,25 @@ fn robustness_and_motion(
     g: Option<&Alignment>,
     opts: &EvalOptions,
     series: Option<&mut SplineSeries>,
-) -> Result<(Option<RobustnessSection>, Option<MotionSection>), EvalError> {
-    let (Some(rs), Some(es)) = (&reference.stamps_ns, &est.stamps_ns) else { return Ok((None, None)) };
+) -> (Result<RobustnessSection, RobustnessNotComputed>, Option<MotionSection>) {
+    let (Some(rs), Some(es)) = (&reference.stamps_ns, &est.stamps_ns) else {
+        let why = RobustnessNotComputed::new(
+            "the files have no stamps (velocities need time)",
+            Some(
+                "give the KITTI files their times files (--kitti-times FILE) or use stamped formats (TUM, EuRoC)"
+                    .into(),
+            ),
+        );
+        return (Err(why), None);
+    };
     let est_poses = est.poses.iter().map(|p| isometry_from_pose(&g.map_or(*p, |g| g.apply(p))));
     let ref_poses = reference.poses.iter().map(isometry_from_pose);
     let est_shifted: Vec<i64> = es.iter().map(|&t| t.saturating_add(opts.association.t_offset_ns)).collect();
     let ref_knots = knot_states(rs, ref_poses, &opts.robustness);
     let est_knots = knot_states(&est_shifted, est_poses, &opts.robustness);
     let mut series = series;
-    let robustness = robustness_section(&ref_knots, &est_knots, opts, series.as_deref_mut())?;
+    let robustness = robustness_section(&ref_knots, &est_knots, opts, series.as_deref_mut())
+        .map_err(|_| no_reference_velocity(reference, rs, &opts.robustness));
     let dt = opts.robustness.knot_spacing_ns;
     let motion =
         MotionSection { reference: motion_of(reference, &ref_knots, dt), estimate: motion_of(est, &est_knots, dt) };
@@ -298,7 +363,7 @@ fn robustness_and_motion(
         s.motion_reference = ref_knots.iter().map(|k| MotionSample::at_knot(k, dt)).collect();
         s.motion_estimate = est_knots.iter().map(|k| MotionSample::at_knot(k, dt)).collect();
     }
-    Ok((Some(robustness), Some(motion)))
+    (robustness, Some(motion))
 }
 
 struct FittedAlignment {
@@ -427,6 +492,7 @@ fn robustness_section(
         linear_error_m_per_s: ErrorStats::from_errors(&mut dv.clone()),
         angular_error_rad_per_s: ErrorStats::from_errors(&mut dw.clone()),
         curve,
+        frame_warning: None,
     })
 }
 
@@ -462,6 +528,311 @@ fn motion_of(t: &Trajectory, knots: &[KnotState], spacing_ns: i64) -> Motion {
         max_acceleration_m_per_s2: accel.last().copied(),
         p95_acceleration_m_per_s2: percentile(&accel, 95.0),
     }
+}
+
+/// Frame warning bound, rotation: with `--robustness-align none` the robustness metric compares
+/// world-frame velocities, so a rotation `θ` between the two world frames alone gives a velocity
+/// error of `2·sin(θ/2)·|v|` (9 % of the speed at 5°). The report warns
+/// (`robustness.frame_warning`, `warnings[]` code `robustness_frames_apart`) when the alignment
+/// that takes the estimate into the reference frame (the report's se3/sim3 fit, or an se3
+/// Umeyama fit of all matched pairs for the other `--align` methods) rotates by more than this.
+/// How far it moves the estimate's centroid is reported too (`translation_m`) but is no part of
+/// the bound: a translation between the frames changes no velocity. Measured on the shared data:
+/// freiburg1_xyz rgbdslam 2.2° (R_p 0.604, 0.608 with se3: no warning), fr2_desk ORB 132.7°
+/// (0.166 against 0.811), rpg MH_04 estimate 0 130.5° (0.005 against 0.358), V102 26.4°.
+pub const FRAME_WARN_ROTATION_DEG: f64 = 5.0;
+/// w-first quaternion check: the APE rotation median above which, with positions fitting
+/// (APE translation rmse within [`W_FIRST_MAX_TRANSLATION_FRACTION`] of the extent), the
+/// quaternion columns look swapped.
+pub const W_FIRST_MEDIAN_DEG: f64 = 150.0;
+/// See [`W_FIRST_MEDIAN_DEG`].
+pub const W_FIRST_MAX_TRANSLATION_FRACTION: f64 = 0.25;
+/// Unit check: an estimate/reference matched path-length ratio above this (or below its inverse)
+/// is a warning, unless a scale is aligned (sim3, scale).
+pub const UNIT_RATIO: f64 = 10.0;
+/// Coverage check: a matched span below this fraction of the estimate's or the reference's
+/// duration is a warning.
+pub const MIN_COVERAGE: f64 = 0.5;
+
+/// The readers' hints of both files, each message prefixed with its file.
+fn input_hints(reference: &Trajectory, est: &Trajectory) -> Vec<Hint> {
+    let mut out = Vec::new();
+    for (name, t) in [("reference", reference), ("estimate", est)] {
+        for h in &t.input.hints {
+            out.push(Hint { code: h.code, message: format!("{name} file: {}", h.message) });
+        }
+    }
+    out
+}
+
+fn path_length(poses: &[Pose]) -> f64 {
+    poses.windows(2).map(|w| (w[1].translation - w[0].translation).norm()).sum()
+}
+
+/// Diagonal of the bounding box of `poses`' positions, metres.
+fn extent(poses: &[Pose]) -> f64 {
+    let Some(first) = poses.first() else { return 0.0 };
+    let (mut lo, mut hi) = (first.translation, first.translation);
+    for p in poses {
+        lo = lo.inf(&p.translation);
+        hi = hi.sup(&p.translation);
+    }
+    (hi - lo).norm()
+}
+
+/// The frame warning of the report, when the world frames look apart beyond the bound of
+/// [`FRAME_WARN_ROTATION_DEG`].
+fn frame_check(association: &Association, est: &Trajectory, fitted: &Alignment) -> Option<FrameWarning> {
+    let own;
+    let a = match fitted.method {
+        AlignMethod::Se3 | AlignMethod::Sim3 if fitted.fitted_pairs > 0 => fitted,
+        _ => {
+            own = umeyama_sums(association, est, None).solve(AlignMethod::Se3).ok()?.alignment;
+            &own
+        }
+    };
+    let n = association.pairs.len() as f64;
+    let centroid =
+        association.pairs.iter().map(|p| est.poses[p.est_index].translation).sum::<nalgebra::Vector3<f64>>() / n;
+    let moved = a.scale * (a.rotation * centroid) + a.translation - centroid;
+    let rotation_deg = rotation_angle_rad(&a.rotation).to_degrees();
+    let translation_m = moved.norm();
+    if rotation_deg.is_nan() || rotation_deg <= FRAME_WARN_ROTATION_DEG {
+        return None;
+    }
+    Some(FrameWarning {
+        rotation_deg,
+        translation_m: Some(translation_m),
+        message: format!(
+            "the estimate's world frame is rotated {rotation_deg:.1} deg from the reference's ({} alignment; centroid moved {translation_m:.3} m), and robustness compares world-frame velocities unaligned (--robustness-align none): R_p and R_r measure the frame difference too; use --robustness-align se3 unless the estimate is meant to be in the reference frame",
+            a.method.name()
+        ),
+    })
+}
+
+/// A rotation read from a TUM file whose quaternion columns were `w x y z`, re-read as they were
+/// meant.
+fn w_first_reread(r: &nalgebra::Matrix3<f64>) -> nalgebra::Matrix3<f64> {
+    let q = posegauge_shared::pose::matrix_to_quaternion(r);
+    // Read as (x, y, z, w) = (w', x', y', z'): the true quaternion is w = x, x = y, y = z, z = w.
+    let meant = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(q.i, q.j, q.k, q.w));
+    *meant.to_rotation_matrix().matrix()
+}
+
+fn median_of(mut v: Vec<f64>) -> f64 {
+    v.sort_unstable_by(f64::total_cmp);
+    let n = v.len();
+    if n == 0 {
+        return f64::NAN;
+    }
+    if n % 2 == 1 { v[n / 2] } else { 0.5 * (v[n / 2 - 1] + v[n / 2]) }
+}
+
+/// The evaluation's own plausibility checks: w-first quaternions, a unit mismatch, low coverage.
+fn plausibility_checks(
+    reference: &Trajectory,
+    est: &Trajectory,
+    association: &Association,
+    alignment: &Alignment,
+    ape: &ApeSection,
+    opts: &EvalOptions,
+) -> Vec<Hint> {
+    let mut out = Vec::new();
+    let refs = &association.reference_poses;
+    let matched_est: Vec<Pose> = association.pairs.iter().map(|p| est.poses[p.est_index]).collect();
+    let size = extent(refs);
+    if let (Some(r), Some(t)) = (&ape.rotation_deg, &ape.translation_m)
+        && let Some(median) = r.median
+        && median > W_FIRST_MEDIAN_DEG
+        && t.rmse <= W_FIRST_MAX_TRANSLATION_FRACTION * size
+    {
+        let median_with = |est_reread: bool| {
+            median_of(
+                refs.iter()
+                    .zip(&matched_est)
+                    .map(|(q, p)| {
+                        let (q, p) = if est_reread {
+                            (*q, Pose::new(w_first_reread(&p.rotation), p.translation))
+                        } else {
+                            (Pose::new(w_first_reread(&q.rotation), q.translation), *p)
+                        };
+                        ape_errors(&q, &alignment.apply(&p)).1
+                    })
+                    .collect(),
+            )
+        };
+        let (est_m, ref_m) = (median_with(true), median_with(false));
+        let which = if est_m < 0.5 * median && est_m <= ref_m {
+            format!(
+                "the estimate's quaternions look w-first (w x y z): read as w x y z, the median would be {est_m:.1} deg"
+            )
+        } else if ref_m < 0.5 * median {
+            format!(
+                "the reference's quaternions look w-first (w x y z): read as w x y z, the median would be {ref_m:.1} deg"
+            )
+        } else {
+            "one file's quaternion columns may be in another order".to_string()
+        };
+        out.push(Hint {
+            code: "quaternions_look_w_first",
+            message: format!(
+                "APE rotation median is {median:.1} deg while positions fit (APE translation rmse {:.3} m over {size:.3} m of extent): {which}; TUM wants qx qy qz qw after the position",
+                t.rmse
+            ),
+        });
+    }
+    if !matches!(opts.align, AlignMethod::Sim3 | AlignMethod::Scale) {
+        let (le, lr) = (path_length(&matched_est), path_length(refs));
+        if lr > 0.0 && le > 0.0 {
+            let ratio = le / lr;
+            if !(1.0 / UNIT_RATIO..=UNIT_RATIO).contains(&ratio) {
+                out.push(Hint {
+                    code: "unit_mismatch",
+                    message: format!(
+                        "the matched estimate path is {ratio:.4} times the reference's ({le:.3} m against {lr:.3} m): are the files in different units (millimetres against metres)? Convert one, or align a scale (--align sim3) for a monocular estimate"
+                    ),
+                });
+            }
+        }
+    }
+    if let (Some(rs), Some(es)) = (&reference.stamps_ns, &est.stamps_ns) {
+        let stamps = association.pairs.iter().filter_map(|p| p.stamp_ns);
+        let (lo, hi) = stamps.fold((i64::MAX, i64::MIN), |(lo, hi), t| (lo.min(t), hi.max(t)));
+        let span = if hi >= lo { ns_to_s(hi - lo) } else { 0.0 };
+        let duration = |s: &[i64]| s.first().zip(s.last()).map_or(0.0, |(a, b)| ns_to_s(b - a));
+        for (name, d) in [("estimate", duration(es)), ("reference", duration(rs))] {
+            if d > 0.0 && span < MIN_COVERAGE * d {
+                out.push(Hint {
+                    code: "low_coverage",
+                    message: format!(
+                        "the matched poses span {span:.3} s, {:.0} % of the {name}'s {d:.3} s: the metrics describe only that part (check that the files are of the same run, and --t-offset)",
+                        100.0 * span / d
+                    ),
+                });
+            }
+        }
+    }
+    out
+}
+
+/// Up to this many poses the no-pair message searches every pair for the largest rotation.
+const ALL_PAIRS_SEARCH_MAX: usize = 4096;
+
+/// The message of an RPE delta that gives no pair: the trajectory's extent in the delta's unit
+/// and the largest delta that would give one.
+fn no_rpe_pair(poses: &[Pose], stamps: Option<&[i64]>, opts: &EvalOptions) -> String {
+    let r = &opts.rpe;
+    let on = if opts.pairs_from_reference { "matched reference" } else { "aligned estimate" };
+    let n = poses.len();
+    let (what, largest) = match r.unit {
+        DeltaUnit::Frames => (format!("{n} matched poses"), (n > 1).then(|| format!("{}", n - 1))),
+        DeltaUnit::Meters => {
+            let l = path_length(poses);
+            (format!("a path of {l:.6} m over {n} poses"), (l > 0.0).then(|| format!("{}", floor_sig(l))))
+        }
+        DeltaUnit::Degrees | DeltaUnit::Radians => {
+            let total = if r.all_pairs {
+                // Every pair up to a few thousand poses; beyond, the pairs from the first pose
+                // (a delta up to that still gives a pair), so that bad input never costs O(n²).
+                let starts = if n <= ALL_PAIRS_SEARCH_MAX { n } else { 1 };
+                let mut best = 0.0f64;
+                for i in 0..starts {
+                    for j in i + 1..n {
+                        best = best.max(poses[i].between(&poses[j]).rotation_angle_rad());
+                    }
+                }
+                best
+            } else {
+                poses.windows(2).map(|w| w[0].between(&w[1]).rotation_angle_rad()).sum::<f64>()
+            };
+            let total = total.min(std::f64::consts::PI);
+            let v = if r.unit == DeltaUnit::Degrees { total.to_degrees() } else { total };
+            let kind = match (r.all_pairs, n <= ALL_PAIRS_SEARCH_MAX) {
+                (true, true) => "largest rotation between two poses",
+                (true, false) => "largest rotation from the first pose",
+                (false, _) => "accumulated rotation",
+            };
+            (
+                format!("an {kind} of {v:.6} {} over {n} poses", r.unit.name()),
+                (v > 0.0).then(|| format!("{}", floor_sig(v))),
+            )
+        }
+        DeltaUnit::Seconds => {
+            let d = stamps.and_then(|s| Some(ns_to_s(s.last()? - s.first()?))).unwrap_or(0.0);
+            (format!("{d:.6} s over {n} poses"), (d > 0.0).then(|| format!("{}", floor_sig(d))))
+        }
+    };
+    format!(
+        "the RPE delta {} {} gives no pair: the {on} has {what}; {}",
+        r.delta,
+        r.unit.name(),
+        largest.map_or("there is no delta that gives a pair".into(), |l| format!(
+            "the largest delta that gives a pair is --delta {l} --delta-unit {}",
+            r.unit.name()
+        ))
+    )
+}
+
+/// `v` rounded down to 4 significant digits (a delta at most `v`).
+fn floor_sig(v: f64) -> f64 {
+    if v <= 0.0 || !v.is_finite() {
+        return v;
+    }
+    let p = 10f64.powi(3 - v.log10().floor() as i32);
+    let r = (v * p).floor() / p;
+    if r > v { v } else { r }
+}
+
+/// Seconds rounded up to a tidy value (two significant digits).
+pub(crate) fn tidy_ceil_s(v: f64) -> f64 {
+    if v <= 0.0 {
+        return v;
+    }
+    let p = 10f64.powi(1 - v.log10().floor() as i32);
+    (v * p - 1e-9).ceil() / p
+}
+
+/// Why the reference gives no velocity, and knot options that give it some, checked on it.
+fn no_reference_velocity(reference: &Trajectory, stamps: &[i64], r: &RobustnessOptions) -> RobustnessNotComputed {
+    let intervals: Vec<i64> = stamps.windows(2).map(|w| w[1] - w[0]).filter(|&d| d > 0).collect();
+    let largest = intervals.iter().copied().max().unwrap_or(0);
+    let median = median_of(intervals.iter().map(|&d| d as f64).collect());
+    let duration = stamps.first().zip(stamps.last()).map_or(0, |(a, b)| b - a);
+    let base =
+        EvalError::NoReferenceVelocity { spacing_s: ns_to_s(r.knot_spacing_ns), gap_s: ns_to_s(r.knot_max_gap_ns) };
+    let reason = if intervals.is_empty() {
+        format!("{base}; the reference has {} distinct stamps", stamps.len().min(1))
+    } else {
+        format!(
+            "{base}, and the reference's samples are up to {:.3} s apart (median {:.3} s) over {:.3} s",
+            ns_to_s(largest),
+            median * 1e-9,
+            ns_to_s(duration)
+        )
+    };
+    let works = |spacing_ns: i64, gap_ns: i64| {
+        let o = RobustnessOptions { knot_spacing_ns: spacing_ns, knot_max_gap_ns: gap_ns, ..*r };
+        !knot_states(stamps, reference.poses.iter().map(isometry_from_pose), &o).is_empty()
+    };
+    let to_ns = |s: f64| (s * 1e9).round() as i64;
+    let mut fix = None;
+    if !intervals.is_empty() {
+        let gap = to_ns(tidy_ceil_s(ns_to_s(largest))).max(r.knot_max_gap_ns);
+        let mut spacing = to_ns(tidy_ceil_s(median * 1e-9)).max(r.knot_spacing_ns);
+        // Shorter spacings until four knots fit in the reference's duration.
+        for _ in 0..20 {
+            if works(spacing, gap) {
+                fix = Some(format!(
+                    "--knot-spacing {} --knot-max-gap {} give this reference velocities (control poses bridge its largest sample interval)",
+                    ns_to_s(spacing),
+                    ns_to_s(gap)
+                ));
+                break;
+            }
+            spacing = to_ns(tidy_ceil_s(ns_to_s(spacing) / 2.0)).max(1_000_000);
+        }
+    }
+    RobustnessNotComputed::new(reason, fix)
 }
 
 #[cfg(test)]

@@ -14,7 +14,9 @@
 
 use crate::eval::EvalOptions;
 use crate::health::{HealthConfig, HealthMonitor};
-use crate::report::{EndReason, LatencySummary, Report, RunSection, TransportSection, WaitMode};
+use crate::report::{
+    Coverage, EndReason, LatencySummary, Report, RunSection, StreamCoverage, TransportSection, WaitMode,
+};
 use crate::stream::{LiveMetrics, StreamEngine, StreamKind};
 use crate::timing::ListenTiming;
 use crate::validate::{StreamValidator, Verdict};
@@ -93,6 +95,9 @@ pub struct ListenOutcome {
     pub report: Report,
     /// Transport counts.
     pub transport: TransportSection,
+    /// A publisher was connected to either stream at some point (nothing received and no
+    /// publisher seen: the topic is probably wrong, or no producer was started).
+    pub publisher_seen: bool,
 }
 
 /// Why the live evaluator could not run.
@@ -248,10 +253,11 @@ fn reporter(topic: String, rx: Receiver<ReporterMessage>, print: bool) -> Result
     let line = |s: &Status| {
         let m = &s.metrics;
         format!(
-            "poses ref {} est {}  lost {}  rejected {}  matched {}  ATE {} m  R_p {}  R_r {}  latency p50 {} us p99 {} us  end-to-end p99 {} us  health {}{}",
+            "poses ref {} est {}  lost {} (missed before join {})  rejected {}  matched {}  ATE {} m  R_p {}  R_r {}  latency p50 {} us p99 {} us  end-to-end p99 {} us  health {}{}",
             s.reference.accepted,
             s.estimate.accepted,
             s.estimate.lost + s.reference.lost + s.estimate.missed_before_join + s.reference.missed_before_join,
+            s.estimate.missed_before_join + s.reference.missed_before_join,
             s.estimate.rejected.total() + s.reference.rejected.total(),
             m.matched,
             fmt_opt(m.ate_rmse_m, 4),
@@ -316,6 +322,35 @@ struct Inlet {
     subscriber: iceoryx2::port::subscriber::Subscriber<ipc::Service, PoseSample, ()>,
     validator: StreamValidator,
     seen_publisher: bool,
+    /// Stamp span of the accepted samples (`stream.coverage.*.seconds_scored`).
+    span: StampSpan,
+}
+
+/// The stamp span of one stream's accepted samples, summed over its segments (a reset starts a
+/// new one). Plain integers: updated on the hot path.
+#[derive(Debug, Clone, Copy, Default)]
+struct StampSpan {
+    first_ns: Option<i64>,
+    last_ns: i64,
+    closed_ns: i64,
+}
+
+impl StampSpan {
+    fn push(&mut self, stamp_ns: i64, reset: bool) {
+        match self.first_ns {
+            Some(first) if reset => {
+                self.closed_ns = self.closed_ns.saturating_add(self.last_ns.saturating_sub(first));
+                self.first_ns = Some(stamp_ns);
+            }
+            Some(_) => {}
+            None => self.first_ns = Some(stamp_ns),
+        }
+        self.last_ns = stamp_ns;
+    }
+
+    fn total_ns(&self) -> i64 {
+        self.closed_ns.saturating_add(self.first_ns.map_or(0, |first| self.last_ns.saturating_sub(first)))
+    }
 }
 
 type Listener = iceoryx2::port::listener::Listener<ipc::Service>;
@@ -329,7 +364,17 @@ fn open_inlet(node: &Node<ipc::Service>, topic: &str, stream: Stream) -> Result<
         Stream::Reference => StreamKind::Reference,
         Stream::Estimate => StreamKind::Estimate,
     };
-    Ok((Inlet { kind, channel, subscriber, validator: StreamValidator::default(), seen_publisher: false }, listener))
+    Ok((
+        Inlet {
+            kind,
+            channel,
+            subscriber,
+            validator: StreamValidator::default(),
+            seen_publisher: false,
+            span: StampSpan::default(),
+        },
+        listener,
+    ))
 }
 
 /// Runs the live evaluation on `opts.topic` until both streams end (or a producer dies, a signal
@@ -465,6 +510,7 @@ pub fn listen(opts: &ListenOptions) -> Result<ListenOutcome, ListenError> {
             }
             match verdict {
                 Verdict::Pose { stamp_ns, pose, reset } => {
+                    inlet.span.push(stamp_ns, reset);
                     if reset {
                         engine.reset(inlet.kind);
                     }
@@ -572,11 +618,19 @@ pub fn listen(opts: &ListenOptions) -> Result<ListenOutcome, ListenError> {
             }
         }
     };
-    // A producer that stopped on a signal says so in its end of stream: the stream is cut.
+    // A producer that stopped on a signal says so in its end of stream: the stream is cut
+    // upstream (this process was not interrupted).
     let end_reason = if end_reason == EndReason::EndOfStream && inlets.iter().any(|i| i.validator.interrupted) {
-        EndReason::Interrupted
+        EndReason::PublisherInterrupted
     } else {
         end_reason
+    };
+    // Whole only when every sample from the first to the end of stream of both streams was seen.
+    let complete = end_reason == EndReason::EndOfStream
+        && inlets.iter().all(|i| i.validator.lost == 0 && i.validator.missed_before_join == 0);
+    let coverage = Coverage {
+        reference: StreamCoverage::of(&inlets[0].validator, inlets[0].span.total_ns()),
+        estimate: StreamCoverage::of(&inlets[1].validator, inlets[1].span.total_ns()),
     };
     let end_ns = monotonic_now_ns();
     let live = engine.snapshot();
@@ -596,7 +650,7 @@ pub fn listen(opts: &ListenOptions) -> Result<ListenOutcome, ListenError> {
     let transport = TransportSection {
         topic: opts.topic.clone(),
         wait: opts.wait,
-        complete: end_reason == EndReason::EndOfStream,
+        complete,
         end_reason,
         reference: inlets[0].validator,
         estimate: inlets[1].validator,
@@ -610,6 +664,8 @@ pub fn listen(opts: &ListenOptions) -> Result<ListenOutcome, ListenError> {
     report.run = opts.run.clone();
     if let Some(stream) = report.stream.as_mut() {
         stream.transport = Some(transport.clone());
+        stream.complete = Some(complete);
+        stream.coverage = Some(coverage);
     }
     if let Some(path) = &opts.json {
         let text = serde_json::to_string_pretty(&report).map_err(|e| ipc("serialize the report", e))?;
@@ -629,7 +685,8 @@ pub fn listen(opts: &ListenOptions) -> Result<ListenOutcome, ListenError> {
         Err(panic) => std::panic::resume_unwind(panic),
     }
     timing_written?;
-    Ok(ListenOutcome { report, transport })
+    let publisher_seen = inlets.iter().any(|i| i.seen_publisher);
+    Ok(ListenOutcome { report, transport, publisher_seen })
 }
 
 /// Hands the health changes to the reporter (which publishes them); never blocks: a full

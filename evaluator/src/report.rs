@@ -9,9 +9,9 @@ use crate::relative::DeltaUnit;
 use crate::robustness::{AngularFrame, Thresholds};
 use crate::stats::ErrorStats;
 use crate::validate::StreamValidator;
-use posegauge_shared::Trajectory;
 use posegauge_shared::spline::SplineKind;
 use posegauge_shared::timing::SeriesSummary;
+use posegauge_shared::{Hint, Trajectory};
 use serde::Serialize;
 use std::fmt::Write as _;
 
@@ -48,6 +48,13 @@ pub struct Report {
     pub input: InputSection,
     /// Streaming bookkeeping and which statistics are exact (`null` for `posegauge eval`).
     pub stream: Option<StreamSection>,
+    /// Why `robustness` is `None`, and the flag that fixes it; serialized in place of the
+    /// section as `robustness: {"computed": false, "reason": …, "fix": …}`.
+    pub robustness_not_computed: Option<RobustnessNotComputed>,
+    /// Likely mistakes in the input (the readers' hints, prefixed with the file, and the
+    /// evaluation's own checks, [`crate::eval`]); never a change of any number. Top-level
+    /// `warnings: [{"code": …, "message": …}]`, serialized after `failure_awareness`.
+    pub warnings: Vec<Hint>,
 }
 
 impl Report {
@@ -74,9 +81,23 @@ impl Report {
 impl Serialize for Report {
     fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
         use serde::ser::SerializeStruct as _;
-        let Report { schema, run, association, alignment, ape, rpe, kitti, rpg, robustness, motion, input, stream } =
-            self;
-        let mut out = serializer.serialize_struct("Report", 15)?;
+        let Report {
+            schema,
+            run,
+            association,
+            alignment,
+            ape,
+            rpe,
+            kitti,
+            rpg,
+            robustness,
+            motion,
+            input,
+            stream,
+            robustness_not_computed,
+            warnings,
+        } = self;
+        let mut out = serializer.serialize_struct("Report", 16)?;
         out.serialize_field("schema", schema)?;
         out.serialize_field("run", run)?;
         out.serialize_field("association", association)?;
@@ -85,15 +106,68 @@ impl Serialize for Report {
         out.serialize_field("rpe", rpe)?;
         out.serialize_field("kitti", kitti)?;
         out.serialize_field("rpg", rpg)?;
-        out.serialize_field("robustness", robustness)?;
+        match (robustness, robustness_not_computed) {
+            (Some(section), _) => out.serialize_field("robustness", &ComputedRobustness { computed: true, section })?,
+            (None, Some(why)) => out.serialize_field("robustness", why)?,
+            (None, None) => out.serialize_field("robustness", &None::<()>)?,
+        }
         out.serialize_field("motion", motion)?;
         out.serialize_field("input", input)?;
         out.serialize_field("stream", stream)?;
         out.serialize_field("timing", &self.timing())?;
         out.serialize_field("health", &self.health())?;
         out.serialize_field("failure_awareness", &self.failure_awareness())?;
+        let warnings: Vec<WarningJson<'_>> =
+            warnings.iter().map(|h| WarningJson { code: h.code, message: &h.message }).collect();
+        out.serialize_field("warnings", &warnings)?;
         out.end()
     }
+}
+
+/// A computed robustness section in JSON: `"computed": true` first, then the section.
+#[derive(Serialize)]
+struct ComputedRobustness<'a> {
+    computed: bool,
+    #[serde(flatten)]
+    section: &'a RobustnessSection,
+}
+
+/// One `warnings[]` entry.
+#[derive(Serialize)]
+struct WarningJson<'a> {
+    code: &'a str,
+    message: &'a str,
+}
+
+/// `robustness` when it could not be computed: `{"computed": false, "reason": …, "fix": …}`.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct RobustnessNotComputed {
+    /// Always `false`.
+    pub computed: bool,
+    /// Why (no stamps, no reference velocity, …).
+    pub reason: String,
+    /// What to change (a flag with its value), when something can be changed.
+    pub fix: Option<String>,
+}
+
+impl RobustnessNotComputed {
+    /// Not computed for `reason`; `fix` says what to change.
+    pub fn new(reason: impl Into<String>, fix: Option<String>) -> Self {
+        Self { computed: false, reason: reason.into(), fix }
+    }
+}
+
+/// The two world frames look apart (METRICS-like contract, see [`crate::eval::FRAME_WARN_ROTATION_DEG`]):
+/// `robustness.frame_warning` with `--robustness-align none`.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct FrameWarning {
+    /// Rotation angle of the alignment that takes the estimate into the reference frame, degrees.
+    pub rotation_deg: f64,
+    /// How far that alignment moves the estimate's centroid, metres (`null` live: the running
+    /// alignment gives no translation).
+    pub translation_m: Option<f64>,
+    /// For a person, naming the flag.
+    pub message: String,
 }
 
 /// What was evaluated (`run`): the names a leaderboard groups by (`posegauge table`) and the sources.
@@ -228,8 +302,10 @@ pub struct StreamUnmatched {
     pub before_reference: u64,
     /// After the reference span.
     pub after_reference: u64,
-    /// No reference pose within max-dt (nearest) or a bracket wider than max-gap (interpolate).
+    /// In a gap of the reference: its poses around the stamp more than max-gap apart.
     pub reference_gap: u64,
+    /// Nearest: not in a gap, but no reference pose within max-dt.
+    pub no_reference_within_max_dt: u64,
     /// The reference pose it needed had already left the reference window (the reference ran
     /// ahead of the estimate by more than the window).
     pub lost_to_reference_window: u64,
@@ -293,8 +369,11 @@ pub enum WaitMode {
 pub enum EndReason {
     /// Both streams sent end of stream.
     EndOfStream,
-    /// SIGINT or SIGTERM.
+    /// SIGINT or SIGTERM to the evaluator itself.
     Interrupted,
+    /// The producer stopped on SIGINT/SIGTERM: its end of stream carried `INTERRUPTED`, so the
+    /// stream was cut short upstream.
+    PublisherInterrupted,
     /// A producer vanished (died or left) without end of stream.
     PublisherDied,
     /// Nothing arrived within the idle timeout.
@@ -321,7 +400,9 @@ pub struct TransportSection {
     pub topic: String,
     /// Waiting mode.
     pub wait: WaitMode,
-    /// Both streams delivered their end of stream (nothing was cut off).
+    /// The evaluator saw every sample of both streams from the first to the end of stream:
+    /// end reason `end_of_stream`, nothing lost, nothing missed before it joined, and no producer
+    /// interrupted (the same as `stream.complete`).
     pub complete: bool,
     /// Why the stream ended.
     pub end_reason: EndReason,
@@ -345,11 +426,67 @@ pub struct TransportSection {
     pub failure_awareness: Option<crate::health::FailureAwareness>,
 }
 
+/// What part of one live stream the evaluator scored, and what it never saw
+/// (`stream.coverage.reference`, `stream.coverage.estimate`).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct StreamCoverage {
+    /// Stamp span of the accepted samples, seconds (summed over the segments between resets).
+    pub seconds_scored: f64,
+    /// Samples accepted (scored).
+    pub samples_scored: u64,
+    /// Samples the producer sent before the evaluator joined.
+    pub missed_before_join: u64,
+    /// About how much stream time those were, seconds, at the mean period of the scored samples
+    /// (`null` when fewer than two samples were scored).
+    pub missed_before_join_s: Option<f64>,
+    /// Samples lost in transport (gaps in the sequence numbers after the first one seen).
+    pub lost: u64,
+    /// About how much stream time those were, seconds (as `missed_before_join_s`).
+    pub lost_s: Option<f64>,
+    /// Samples received but rejected by validation.
+    pub rejected: u64,
+    /// The stream's end of stream arrived.
+    pub ended: bool,
+}
+
+impl StreamCoverage {
+    /// From a stream's validator counts and the stamp span of its accepted samples.
+    pub fn of(v: &StreamValidator, span_ns: i64) -> Self {
+        let seconds_scored = span_ns.max(0) as f64 * 1e-9;
+        let period_s = (v.accepted >= 2 && span_ns > 0).then(|| seconds_scored / (v.accepted - 1) as f64);
+        Self {
+            seconds_scored,
+            samples_scored: v.accepted,
+            missed_before_join: v.missed_before_join,
+            missed_before_join_s: period_s.map(|p| p * v.missed_before_join as f64),
+            lost: v.lost,
+            lost_s: period_s.map(|p| p * v.lost as f64),
+            rejected: v.rejected.total(),
+            ended: v.ended,
+        }
+    }
+}
+
+/// Coverage of both live streams (`stream.coverage`).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct Coverage {
+    /// Reference stream.
+    pub reference: StreamCoverage,
+    /// Estimate stream.
+    pub estimate: StreamCoverage,
+}
+
 /// What the streaming engine did and how exact each statistic is (METRICS.md section 7).
 #[derive(Debug, Clone, Serialize)]
 pub struct StreamSection {
     /// Transport counts (`null` until the live evaluator sets them).
     pub transport: Option<TransportSection>,
+    /// The evaluator saw every sample of both streams from the first to the end of stream
+    /// ([`TransportSection::complete`]; `null` until the live evaluator sets it).
+    pub complete: Option<bool>,
+    /// What part of each stream was scored and what is missing (`null` until the live evaluator
+    /// sets it).
+    pub coverage: Option<Coverage>,
     /// Which trajectory the association walked: always `estimate` (see `walk_note`).
     pub walked: &'static str,
     /// When walking the estimate can differ from the batch rule.
@@ -404,7 +541,13 @@ pub struct AssociationSection {
     pub max_gap_s: f64,
     /// Offset added to estimate stamps, s.
     pub t_offset_s: f64,
-    /// Reference poses read.
+    /// `--t-start`: only poses from this many seconds after the reference's first stamp were
+    /// evaluated (`null`: from the start).
+    pub t_start_s: Option<f64>,
+    /// `--t-end`: only poses up to this many seconds after the reference's first stamp (`null`:
+    /// to the end).
+    pub t_end_s: Option<f64>,
+    /// Reference poses read (in the `t_start_s`…`t_end_s` window when one is set).
     pub reference_poses: u64,
     /// Estimate poses read.
     pub estimate_poses: u64,
@@ -516,6 +659,9 @@ pub struct RobustnessSection {
     pub angular_error_rad_per_s: Option<ErrorStats>,
     /// F-score curve.
     pub curve: Curve,
+    /// With `--robustness-align none`: the world frames look apart, so the world-frame velocities
+    /// compared are rotated against each other (`null` when they do not, or another alignment ran).
+    pub frame_warning: Option<FrameWarning>,
 }
 
 /// Motion statistics of one trajectory (from the spline at the knots).
@@ -587,7 +733,9 @@ impl InputSection {
     }
 }
 
-fn stats_line(out: &mut String, name: &str, unit: &str, s: &Option<ErrorStats>) {
+/// One statistics line; `binned`: the median is a live report's histogram value (printed `~`,
+/// marked "binned"), not the batch's exact one.
+fn stats_line(out: &mut String, name: &str, unit: &str, s: &Option<ErrorStats>, binned: bool) {
     match s {
         Some(s) => {
             let _ = writeln!(
@@ -595,7 +743,11 @@ fn stats_line(out: &mut String, name: &str, unit: &str, s: &Option<ErrorStats>) 
                 "  {name:<16} rmse {:.6} {unit}  mean {:.6}  median {}  std {:.6}  min {:.6}  max {:.6}  (n = {})",
                 s.rmse,
                 s.mean,
-                s.median.map_or("-".to_string(), |m| format!("{m:.6}")),
+                s.median.map_or("-".to_string(), |m| if binned {
+                    format!("~{m:.6} (binned)")
+                } else {
+                    format!("{m:.6}")
+                }),
                 s.std,
                 s.min,
                 s.max,
@@ -638,25 +790,106 @@ fn timing_lines(out: &mut String, t: &TimingSection) {
 }
 
 impl Report {
+    /// The line a live report's summary leads with when the run is not whole (cut short, joined
+    /// late, samples lost): what happened and what is missing, in samples and seconds. `None`
+    /// for a complete live run and for `posegauge eval`.
+    pub fn incomplete_line(&self) -> Option<String> {
+        let st = self.stream.as_ref()?;
+        let t = st.transport.as_ref()?;
+        if t.complete {
+            return None;
+        }
+        let c = st.coverage.unwrap_or_default();
+        let streams = [("reference", &c.reference), ("estimate", &c.estimate)];
+        let counted = |f: fn(&StreamCoverage) -> (u64, Option<f64>)| -> Option<String> {
+            let items: Vec<String> = streams
+                .iter()
+                .filter_map(|(name, s)| {
+                    let (n, secs) = f(s);
+                    (n > 0).then(|| {
+                        format!("{n} {name} samples{}", secs.map_or(String::new(), |s| format!(" (about {s:.1} s)")))
+                    })
+                })
+                .collect();
+            (!items.is_empty()).then(|| items.join(" and "))
+        };
+        let mut parts = Vec::new();
+        if let Some(missed) = counted(|s| (s.missed_before_join, s.missed_before_join_s)) {
+            parts.push(format!("the evaluator joined late and missed {missed}"));
+        }
+        if let Some(lost) = counted(|s| (s.lost, s.lost_s)) {
+            parts.push(format!("lost {lost} in transport"));
+        }
+        parts.push(format!(
+            "scored {:.1} s of the reference ({} samples) and {:.1} s of the estimate ({} samples); the metrics cover only that",
+            c.reference.seconds_scored, c.reference.samples_scored, c.estimate.seconds_scored, c.estimate.samples_scored
+        ));
+        let head = match t.end_reason {
+            EndReason::EndOfStream => "PARTIAL RUN",
+            EndReason::Interrupted => {
+                "INTERRUPTED: this evaluator was stopped (SIGINT/SIGTERM) before the end of stream"
+            }
+            EndReason::PublisherInterrupted => {
+                "INTERRUPTED UPSTREAM: the publisher was stopped (SIGINT/SIGTERM) and ended its stream early"
+            }
+            EndReason::PublisherDied => "PUBLISHER DIED: a producer vanished without sending its end of stream",
+            EndReason::IdleTimeout => "IDLE TIMEOUT: nothing arrived within --idle-timeout and the stream did not end",
+        };
+        let sep = if t.end_reason == EndReason::EndOfStream { ": " } else { "; " };
+        Some(format!("{head}{sep}{}", parts.join("; ")))
+    }
+
     /// The readable summary printed on stdout.
     pub fn summary(&self) -> String {
         let mut o = String::new();
+        if let Some(line) = self.incomplete_line() {
+            let _ = writeln!(o, "{line}");
+        }
         if !self.run.method.is_empty() || !self.run.sequence.is_empty() {
             let _ = writeln!(o, "run          {} on {}", self.run.method, self.run.sequence);
         }
         let a = &self.association;
         let u = &a.unmatched_by_reason;
+        let method = match a.method {
+            AssociationMethod::Nearest => "nearest stamp",
+            AssociationMethod::Interpolate => "interpolated reference",
+            AssociationMethod::Index => "by line index",
+        };
         let _ = writeln!(
             o,
-            "association  {:?}: {} reference poses, {} estimate poses, {} matched, {} unmatched",
-            a.method, a.reference_poses, a.estimate_poses, a.matched, a.unmatched
+            "association  {method}: {} reference poses, {} estimate poses, {} matched, {} unmatched{}",
+            a.reference_poses,
+            a.estimate_poses,
+            a.matched,
+            a.unmatched,
+            match (a.t_start_s, a.t_end_s) {
+                (None, None) => String::new(),
+                (from, to) => format!(
+                    " (only {} s to {} s after the reference's first stamp)",
+                    from.unwrap_or(0.0),
+                    to.map_or("its end".to_string(), |t| t.to_string())
+                ),
+            }
         );
         if a.unmatched > 0 {
-            let _ = writeln!(
-                o,
-                "             unmatched: {} before the reference, {} after it, {} in reference gaps, {} not nearest (max-dt {} s)",
-                u.before_reference, u.after_reference, u.reference_gap, u.not_nearest, a.max_dt_s
-            );
+            let _ = match a.method {
+                AssociationMethod::Interpolate => writeln!(
+                    o,
+                    "             unmatched: {} before the reference, {} after it, {} in reference gaps wider than max-gap {} s",
+                    u.before_reference, u.after_reference, u.reference_gap, a.max_gap_s
+                ),
+                _ => writeln!(
+                    o,
+                    "             unmatched: {} before the reference, {} after it, {} in reference gaps (poses more than max-gap {} s apart), {} with no reference pose within max-dt {} s, {} not nearest",
+                    u.before_reference,
+                    u.after_reference,
+                    u.reference_gap,
+                    a.max_gap_s,
+                    u.no_reference_within_max_dt,
+                    a.max_dt_s,
+                    u.not_nearest
+                ),
+            };
         }
         let al = &self.alignment;
         let _ = writeln!(
@@ -703,9 +936,10 @@ impl Report {
                 f.confidence_error_correlation.map_or("-".into(), |r| format!("{r:.2}"))
             );
         }
+        let binned = |key: &str| self.stream.as_ref().is_some_and(|st| st.binned.contains(&key));
         let _ = writeln!(o, "APE");
-        stats_line(&mut o, "translation", "m", &self.ape.translation_m);
-        stats_line(&mut o, "rotation", "deg", &self.ape.rotation_deg);
+        stats_line(&mut o, "translation", "m", &self.ape.translation_m, binned("ape.translation_m.median"));
+        stats_line(&mut o, "rotation", "deg", &self.ape.rotation_deg, binned("ape.rotation_deg.median"));
         let r = &self.rpe;
         let _ = writeln!(
             o,
@@ -715,14 +949,14 @@ impl Report {
             if r.all_pairs { "all pairs" } else { "consecutive" },
             r.pairs_from
         );
-        stats_line(&mut o, "translation", "m", &r.translation_m);
-        stats_line(&mut o, "rotation", "deg", &r.rotation_deg);
+        stats_line(&mut o, "translation", "m", &r.translation_m, binned("rpe.translation_m.median"));
+        stats_line(&mut o, "rotation", "deg", &r.rotation_deg, binned("rpe.rotation_deg.median"));
         if let Some(k) = &self.kitti {
-            match (k.t_err_percent, k.r_err_deg_per_m) {
+            match (k.t_err_percent, k.r_err_deg_per_100m) {
                 (Some(t), Some(rr)) => {
                     let _ = writeln!(
                         o,
-                        "KITTI drift  t_err {t:.4} %  r_err {rr:.6} deg/m over {} segments of 100-800 m",
+                        "KITTI drift  t_err {t:.4} %  r_err {rr:.4} deg/100 m over {} segments of 100-800 m",
                         k.segments
                     );
                 }
@@ -740,24 +974,39 @@ impl Report {
                 );
             }
         }
-        match &self.robustness {
-            Some(rb) => {
+        match (&self.robustness, &self.robustness_not_computed) {
+            (Some(rb), _) => {
                 let _ = writeln!(
                     o,
-                    "robustness   R_p {:.6}  R_r {:.6}  ({}, {:?} spline, {:?} angular velocity, knots every {} s; |G| {}, |E| {}, {} estimate knots unverifiable)",
+                    "robustness   R_p {:.6}  R_r {:.6}  ({}, {} spline, {} angular velocity, knots every {} s; |G| {} reference velocity samples, |E| {} matched by the estimate, {} estimate knots unverifiable)",
                     rb.r_p,
                     rb.r_r,
-                    rb.method,
-                    rb.spline,
-                    rb.angular_frame,
+                    if rb.method == "closed_form" { "closed form" } else { rb.method },
+                    match rb.spline {
+                        SplineName::Se3 => "SE(3)",
+                        SplineName::Split => "split R3 x SO(3)",
+                    },
+                    match rb.angular_frame {
+                        AngularFrame::World => "world-frame",
+                        AngularFrame::Body => "body-frame",
+                    },
                     rb.knot_spacing_s,
                     rb.reference_samples,
                     rb.matched_samples,
                     rb.unverifiable_estimate_samples
                 );
+                if let Some(fw) = &rb.frame_warning {
+                    let _ = writeln!(o, "             warning: {}", fw.message);
+                }
             }
-            None => {
-                let _ = writeln!(o, "robustness   not computed: the files have no stamps");
+            (None, Some(why)) => {
+                let _ = match &why.fix {
+                    Some(fix) => writeln!(o, "robustness   not computed: {}; {fix}", why.reason),
+                    None => writeln!(o, "robustness   not computed: {}", why.reason),
+                };
+            }
+            (None, None) => {
+                let _ = writeln!(o, "robustness   not computed");
             }
         }
         if let Some(m) = &self.motion {
@@ -775,11 +1024,16 @@ impl Report {
         if let Some(st) = &self.stream {
             let lost =
                 st.unmatched_by_reason.lost_to_reference_window + st.unmatched_by_reason.dropped_pending_overflow;
+            // Missed before join and lost in transport first: "0 lost to buffers" alone would
+            // read as "nothing lost".
+            let c = st.coverage.unwrap_or_default();
             let _ = writeln!(
                 o,
-                "stream       {} reference / {} estimate samples received, {} resets, {} estimate samples lost to buffers, {} RPE starts lost to the window",
+                "stream       {} reference / {} estimate samples received ({} missed before join, {} lost in transport), {} resets, {} estimate samples lost to buffers, {} RPE starts lost to the window",
                 st.received.reference,
                 st.received.estimate,
+                c.reference.missed_before_join + c.estimate.missed_before_join,
+                c.reference.lost + c.estimate.lost,
                 st.resets.reference + st.resets.estimate,
                 lost,
                 st.overflow.rpe_starts_lost_to_window
@@ -787,9 +1041,21 @@ impl Report {
             for note in &st.notes {
                 let _ = writeln!(o, "             {note}");
             }
+            if !st.binned.is_empty() {
+                let _ = writeln!(
+                    o,
+                    "             binned, within half a histogram bin ({:.1} %) of the batch value, not equal to it: {}",
+                    50.0 * st.capacities.histogram_relative_bin_width,
+                    st.binned.join(", ")
+                );
+            }
         }
         if let Some(t) = self.timing() {
             timing_lines(&mut o, t);
+        }
+        // The frame warning is printed with the robustness line.
+        for w in self.warnings.iter().filter(|w| w.code != "robustness_frames_apart") {
+            let _ = writeln!(o, "warning      {}", w.message);
         }
         for (name, c) in [("reference", &self.input.reference), ("estimate", &self.input.estimate)] {
             if c.quaternion_norm_warnings > 0 || !c.duplicate_stamps.is_empty() || c.sorted {

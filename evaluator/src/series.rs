@@ -44,7 +44,9 @@ pub struct ApeSample {
 /// One RPE pair, placed at its end.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RpeSample {
-    /// Stamp (ns) or index of the pair's end, see [`PlotSeries::abscissa`].
+    /// Stamp (ns) or index of the pair's start, see [`PlotSeries::abscissa`].
+    pub from: i64,
+    /// Stamp (ns) or index of the pair's end.
     pub at: i64,
     /// RPE translation, m.
     pub translation_m: f64,

@@ -71,9 +71,9 @@ use crate::associate::{
 use crate::eval::{CURVE_STEP, CURVE_STEPS, EvalError, EvalOptions, RobustnessAlign};
 use crate::relative::{DELTA_REL_TOL, DeltaUnit, PairError, ape_errors, check_delta, rpe_errors, seconds_window_ns};
 use crate::report::{
-    ApeSection, AssociationSection, Curve, InputCounts, InputSection, Motion, MotionSection, PerStream, Report,
-    RobustnessSection, RpeSection, RunSection, SCHEMA, StreamCapacities, StreamOverflow, StreamSection,
-    StreamUnmatched,
+    ApeSection, AssociationSection, Curve, FrameWarning, InputCounts, InputSection, Motion, MotionSection, PerStream,
+    Report, RobustnessNotComputed, RobustnessSection, RpeSection, RunSection, SCHEMA, StreamCapacities, StreamOverflow,
+    StreamSection, StreamUnmatched,
 };
 use crate::ring::Ring;
 use crate::robustness::{
@@ -82,9 +82,9 @@ use crate::robustness::{
 };
 use crate::stats::{ErrorStats, RunningStats};
 use nalgebra::{Matrix3, Vector3};
-use posegauge_shared::Pose;
 use posegauge_shared::se3::isometry_from_pose;
 use posegauge_shared::time::ns_to_s;
+use posegauge_shared::{Hint, Pose};
 
 /// Reference samples kept for association (≈ 41 s of a 200 Hz ground truth).
 pub const REFERENCE_WINDOW: usize = 8192;
@@ -579,9 +579,9 @@ impl Associator {
         })
     }
 
-    fn classify(&mut self, shifted: i64) -> Option<Pose> {
-        let (first, last) = (self.first.map(|f| f.ns), self.latest.map(|l| l.ns));
-        classify_unmatched_stamp(&mut self.unmatched, first, last, shifted, self.max_dt_ns);
+    fn classify(&mut self, shifted: i64, bracket: Option<(i64, i64)>) -> Option<Pose> {
+        let span = (self.first.map(|f| f.ns), self.latest.map(|l| l.ns));
+        classify_unmatched_stamp(&mut self.unmatched, span, shifted, self.max_dt_ns, bracket, self.max_gap_ns);
         None
     }
 
@@ -594,9 +594,9 @@ impl Associator {
     fn nearest(&mut self, e: &EstSample, shifted: i64, ended: bool) -> Option<Pose> {
         let t = e.s;
         let max_diff = self.max_diff_s;
-        let (Some(first), Some(latest)) = (self.first, self.latest) else { return self.classify(shifted) };
+        let (Some(first), Some(latest)) = (self.first, self.latest) else { return self.classify(shifted, None) };
         if self.refs.is_empty() || t < first.s - max_diff || (ended && t > latest.s + max_diff) {
-            return self.classify(shifted);
+            return self.classify(shifted, None);
         }
         let n = self.refs.len();
         let upper = self.refs.iter().position(|r| r.s > t).unwrap_or(n - 1);
@@ -616,7 +616,14 @@ impl Associator {
                 Some(p) => Some(p),
                 None => self.lost(),
             },
-            None => self.classify(shifted),
+            None => {
+                let lower_ns = upper
+                    .checked_sub(1)
+                    .and_then(|i| self.refs.get(i))
+                    .map(|l| l.ns)
+                    .or(self.popped.filter(|p| p.s <= t).map(|p| p.ns));
+                self.classify(shifted, lower_ns.map(|lo| (lo, up.ns)))
+            }
         }
     }
 
@@ -1357,6 +1364,9 @@ struct KnotTrack {
     window: SplineWindow,
     /// Latest stamp given to the sampler (offset included for the estimate), across segments.
     latest_ns: Option<i64>,
+    /// Largest interval between consecutive stamps given to the sampler, ns (for the fix named
+    /// when the reference gives no velocity).
+    max_interval_ns: i64,
     /// Last knot index queued (knot indices must increase).
     last_knot: Option<i64>,
     motion: MotionAccumulator,
@@ -1369,6 +1379,7 @@ impl KnotTrack {
             sampler: KnotSampler::new(r.knot_spacing_ns, r.knot_max_gap_ns),
             window: SplineWindow::new(r.spline, r.knot_spacing_ns, r.angular_frame),
             latest_ns: None,
+            max_interval_ns: 0,
             last_knot: None,
             motion: MotionAccumulator::new(),
         }
@@ -1773,6 +1784,9 @@ impl StreamEngine {
                 merge.enqueue(kind, state, &horizon);
             }
         });
+        if let Some(l) = track.latest_ns {
+            track.max_interval_ns = track.max_interval_ns.max(ns.saturating_sub(l));
+        }
         track.latest_ns = Some(track.latest_ns.map_or(ns, |l| l.max(ns)));
         let horizon = self.horizon();
         self.merge.drain(&horizon);
@@ -2032,7 +2046,18 @@ impl StreamEngine {
         };
 
         // Robustness.
-        let robustness = self.robustness_section(&mut notes);
+        let (robustness, robustness_not_computed) = match self.robustness_section(&mut notes) {
+            Ok(section) => (Some(section), None),
+            Err(why) => (None, Some(why)),
+        };
+        let mut warnings = Vec::new();
+        let robustness = robustness.map(|mut r| {
+            r.frame_warning = self.frame_warning();
+            if let Some(fw) = &r.frame_warning {
+                warnings.push(Hint { code: "robustness_frames_apart", message: fw.message.clone() });
+            }
+            r
+        });
         if self.opts.thresholds.is_some() {
             exact.push("robustness.r_p/r_r discrete sum (exact counters on the threshold grid)");
         }
@@ -2054,10 +2079,11 @@ impl StreamEngine {
         if a.matched == 0 {
             notes.push(
                 EvalError::NoMatches(format!(
-                    "{} before the reference, {} after it, {} in reference gaps, {} lost to buffers",
+                    "{} before the reference, {} after it, {} in reference gaps, {} with no reference pose within max-dt, {} lost to buffers",
                     a.unmatched.before_reference,
                     a.unmatched.after_reference,
                     a.unmatched.reference_gap,
+                    a.unmatched.no_reference_within_max_dt,
                     a.lost_to_window + a.dropped_pending
                 ))
                 .to_string(),
@@ -2068,6 +2094,8 @@ impl StreamEngine {
             max_dt_s: ns_to_s(self.opts.association.max_dt_ns),
             max_gap_s: ns_to_s(self.opts.association.max_gap_ns),
             t_offset_s: ns_to_s(self.opts.association.t_offset_ns),
+            t_start_s: None,
+            t_end_s: None,
             reference_poses,
             estimate_poses,
             matched: a.matched,
@@ -2077,6 +2105,8 @@ impl StreamEngine {
         };
         let stream = StreamSection {
             transport: None,
+            complete: None,
+            coverage: None,
             walked: "estimate",
             walk_note: "batch (evo) walks the shorter trajectory; with an estimate sparser than its reference both give the same pairs",
             received: self.received,
@@ -2087,6 +2117,7 @@ impl StreamEngine {
                 before_reference: a.unmatched.before_reference,
                 after_reference: a.unmatched.after_reference,
                 reference_gap: a.unmatched.reference_gap,
+                no_reference_within_max_dt: a.unmatched.no_reference_within_max_dt,
                 lost_to_reference_window: a.lost_to_window,
                 dropped_pending_overflow: a.dropped_pending,
             },
@@ -2139,15 +2170,39 @@ impl StreamEngine {
             }),
             input: InputSection { reference: no_input(), estimate: no_input() },
             stream: Some(stream),
+            robustness_not_computed,
+            warnings,
         }
     }
 
-    fn robustness_section(&self, notes: &mut Vec<String>) -> Option<RobustnessSection> {
+    /// With `--robustness-align none`: the running alignment's rotation beyond
+    /// [`crate::eval::FRAME_WARN_ROTATION_DEG`] (the stream has no translation bound: its running
+    /// alignment keeps none).
+    fn frame_warning(&self) -> Option<FrameWarning> {
+        if self.opts.robustness_align != RobustnessAlign::None {
+            return None;
+        }
+        let (rotation, _, fitted) = self.running_alignment();
+        if fitted == 0 {
+            return None;
+        }
+        let rotation_deg = posegauge_shared::pose::rotation_angle_rad(&rotation).to_degrees();
+        (rotation_deg > crate::eval::FRAME_WARN_ROTATION_DEG).then(|| FrameWarning {
+            rotation_deg,
+            translation_m: None,
+            message: format!(
+                "the estimate's world frame is rotated {rotation_deg:.1} deg from the reference's (running alignment, {fitted} pairs), and robustness compares world-frame velocities unaligned (--robustness-align none): R_p and R_r measure the frame difference too; use --robustness-align origin unless the estimate is meant to be in the reference frame"
+            ),
+        })
+    }
+
+    fn robustness_section(&self, notes: &mut Vec<String>) -> Result<RobustnessSection, RobustnessNotComputed> {
         let m = &self.merge;
         let r = &self.opts.robustness;
         if m.needs_g && m.g.is_none() {
-            notes.push("no robustness: --robustness-align origin needs a matched pair, and there is none".into());
-            return None;
+            let why = "--robustness-align origin needs a matched pair, and there is none";
+            notes.push(format!("no robustness: {why}"));
+            return Err(RobustnessNotComputed::new(why, None));
         }
         let Some((closed_p, closed_r)) = m.acc.value() else {
             let why = EvalError::NoReferenceVelocity {
@@ -2155,7 +2210,21 @@ impl StreamEngine {
                 gap_s: ns_to_s(r.knot_max_gap_ns),
             };
             notes.push(format!("no robustness: {why}"));
-            return None;
+            let largest = self.reference_track.max_interval_ns;
+            if largest == 0 {
+                return Err(RobustnessNotComputed::new(
+                    format!("{why}; no reference sample arrived after the first"),
+                    None,
+                ));
+            }
+            let gap = crate::eval::tidy_ceil_s(ns_to_s(largest)).max(ns_to_s(r.knot_max_gap_ns));
+            return Err(RobustnessNotComputed::new(
+                format!("{why}, and the reference's samples were up to {} s apart", ns_to_s(largest)),
+                Some(format!(
+                    "--knot-spacing {} --knot-max-gap {gap} bridge its largest sample interval (with at least 4 knots in its duration)",
+                    ns_to_s(r.knot_spacing_ns)
+                )),
+            ));
         };
         let (e, g) = (m.acc.matched_samples, m.acc.reference_samples);
         let (r_p, r_r) = match &m.thresholds {
@@ -2175,7 +2244,7 @@ impl StreamEngine {
             f_r: m.curve_angular.f_scores(e, g).collect(),
             tau,
         };
-        Some(RobustnessSection {
+        Ok(RobustnessSection {
             r_p,
             r_r,
             method: if self.opts.thresholds.is_some() { "discrete" } else { "closed_form" },
@@ -2193,6 +2262,7 @@ impl StreamEngine {
             linear_error_m_per_s: m.linear.stats(),
             angular_error_rad_per_s: m.angular.stats(),
             curve,
+            frame_warning: None,
         })
     }
 }

@@ -2,7 +2,7 @@
 //! (`R_r`) velocity errors against `x = exp(−κτ)`, several runs in one figure, each run's area
 //! under the curve in the legend.
 
-use super::style::{self, FONT};
+use super::style;
 use super::{DrawResult, Figure};
 use anyhow::Context as _;
 use plotters::coord::Shift;
@@ -39,6 +39,10 @@ impl CurveRun {
     /// From a JSON report (`posegauge.report/1`): `robustness.{kappa, r_p, r_r, curve.{x, f_p, f_r}}`.
     pub(crate) fn of_json(label: &str, v: &serde_json::Value) -> anyhow::Result<Self> {
         let r = &v["robustness"];
+        if r["computed"] == serde_json::Value::Bool(false) {
+            let why = r["reason"].as_str().unwrap_or("no reason given");
+            anyhow::bail!("{label}: robustness was not computed ({why}): the report has no robustness curve");
+        }
         anyhow::ensure!(
             r.is_object(),
             "{label}: the report has no robustness section (the files had no stamps, or this is not a posegauge report)"
@@ -80,24 +84,29 @@ pub(crate) struct RobustnessFigure {
 }
 
 const LEGEND_WIDTH: u32 = 330;
+/// Height of a panel's plotting area, px (at every scale).
+const PANEL: u32 = 480;
+/// Height of the text around a panel (caption, ticks, axis description), px at scale 1.
+const PANEL_TEXT: u32 = 200;
 
 impl Figure for RobustnessFigure {
     fn size(&self) -> (u32, u32) {
         // Each legend entry takes two lines; the figure grows when there are many runs.
-        let legend = 80 + 46 * self.runs.len() as u32;
-        (1500, legend.max(640))
+        let legend = style::px(90) + style::px(56) * self.runs.len() as u32;
+        (1500, legend.max(PANEL + style::px(PANEL_TEXT)))
     }
 
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>, vector: bool) -> DrawResult<DB> {
-        let area = root.titled(
-            "Robustness: F-score of the spline velocity errors against exp(−κτ); area under the curve (AUC) in the legend",
-            (FONT, 21).into_font().style(FontStyle::Bold).color(&BLACK),
-        )?;
+        let title = "Robustness: F-score of the spline velocity errors against exp(−κτ); area under the curve (AUC) in the legend";
+        let area = root.titled(title, style::title_font_for(title, root.dim_in_pixel().0))?;
         let (w, _) = area.dim_in_pixel();
-        let (panels, legend) = area.split_horizontally(w - LEGEND_WIDTH);
+        // As wide as the longest label needs, within a third of the figure.
+        let longest = self.runs.iter().map(|r| style::tick_text_width(&r.label)).max().unwrap_or(0);
+        let legend_w = (style::px(LEGEND_WIDTH)).max(longest + style::px(60)).min(w / 3);
+        let (panels, legend) = area.split_horizontally(w - legend_w);
         let (_, panel_h) = panels.dim_in_pixel();
         // Square-ish panels at the top; a tall figure (many runs) leaves room below them.
-        let panels = panels.split_vertically(panel_h.min(600)).0;
+        let panels = panels.split_vertically(panel_h.min(PANEL + style::px(PANEL_TEXT))).0;
         let cells = panels.split_evenly((1, 2));
         let kappa = self.runs[0].kappa;
         let same_kappa = self.runs.iter().all(|r| r.kappa == kappa);
@@ -108,42 +117,49 @@ impl Figure for RobustnessFigure {
         for (cell, (name, unit, f)) in cells.iter().zip(sides) {
             let x_desc = if same_kappa {
                 format!(
-                    "exp(−{}·τ), τ the error threshold in {unit} (top)",
+                    "exp(−{}·τ), error threshold τ ({unit}) on top",
                     style::sig(kappa).trim_end_matches('0').trim_end_matches('.')
                 )
             } else {
                 format!("exp(−κ·τ), τ the error threshold in {unit}")
             };
+            let desc_font = style::label_font_for(&x_desc, cell.dim_in_pixel().0.saturating_sub(style::px(116)));
             let mut chart = ChartBuilder::on(cell)
                 .caption(name, style::label_font())
-                .margin(12)
-                .margin_right(24)
-                .x_label_area_size(52)
-                .y_label_area_size(64)
+                .margin(style::px(12))
+                .margin_right(style::px(24))
+                .x_label_area_size(style::px(64))
+                .y_label_area_size(style::px(80))
                 .build_cartesian_2d(0.0..1.0, 0.0..1.1)?;
             chart
                 .configure_mesh()
                 .x_desc(x_desc)
                 .y_desc("F-score")
-                .x_labels(6)
+                .x_labels(((6.0 / style::scale()).round() as usize).clamp(3, 6))
                 .y_labels(6)
                 .x_label_formatter(&|v| style::tick(*v, 1.0))
                 .y_label_formatter(&|v| if *v <= 1.0 + 1e-9 { style::tick(*v, 1.0) } else { String::new() })
                 .label_style(style::tick_font())
-                .axis_desc_style(style::label_font())
+                .axis_desc_style(desc_font)
                 .light_line_style(RGBColor(240, 240, 240))
                 .bold_line_style(RGBColor(215, 215, 215))
                 .draw()?;
             if same_kappa {
                 // τ along the top: where common thresholds fall on the exp(−κτ) axis.
+                let (plot_w, _) = chart.plotting_area().dim_in_pixel();
+                let mut last: Option<f64> = None;
                 for tau in [0.01, 0.02, 0.05, 0.1, 0.2, 0.3] {
                     let x = (-kappa * tau).exp();
-                    if !(0.03..=0.97).contains(&x) {
+                    let text = format!("τ {}", style::tick(tau, 1.0));
+                    // Left out where it would overlap the one before (large fonts, close thresholds).
+                    let room = last.map_or(f64::INFINITY, |l: f64| (l - x).abs() * plot_w as f64);
+                    if !(0.03..=0.97).contains(&x) || room < 1.1 * style::tick_text_width(&text) as f64 {
                         continue;
                     }
+                    last = Some(x);
                     style::polyline(chart.plotting_area(), &[(x, 0.0), (x, 1.0)], RGBColor(200, 200, 200), 1, vector)?;
                     chart.draw_series(std::iter::once(Text::new(
-                        format!("τ {}", style::tick(tau, 1.0)),
+                        text,
                         (x, 1.07),
                         style::tick_font().pos(Pos::new(HPos::Center, VPos::Center)),
                     )))?;
@@ -159,15 +175,18 @@ impl Figure for RobustnessFigure {
 }
 
 fn draw_legend<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, runs: &[CurveRun]) -> DrawResult<DB> {
-    let bold = (FONT, 17).into_font().style(FontStyle::Bold).color(&BLACK);
-    area.draw(&Text::new("run: AUC", (10, 30), bold))?;
+    let px = style::pxi;
+    area.draw(&Text::new("run: AUC", (px(10), px(30)), style::heading_font()))?;
     for (k, run) in runs.iter().enumerate() {
-        let y = 70 + 46 * k as i32;
+        let y = px(70) + px(56) * k as i32;
         let color = style::run_color(k);
-        area.draw(&PathElement::new(vec![(10, y + 9), (40, y + 9)], color.stroke_width(4)))?;
-        area.draw(&Text::new(run.label.clone(), (48, y), style::tick_font()))?;
+        area.draw(&PathElement::new(
+            vec![(px(10), y + px(11)), (px(40), y + px(11))],
+            color.stroke_width(style::lw(4)),
+        ))?;
+        area.draw(&Text::new(run.label.clone(), (px(48), y), style::tick_font()))?;
         let auc = format!("R_p {}   R_r {}", style::sig(run.r_p), style::sig(run.r_r));
-        area.draw(&Text::new(auc, (48, y + 20), style::tick_font()))?;
+        area.draw(&Text::new(auc, (px(48), y + px(25)), style::tick_font()))?;
     }
     Ok(())
 }

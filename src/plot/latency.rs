@@ -1,12 +1,14 @@
-//! HdrHistogram percentile plots of `.hgrm` files: latency (µs, log scale) against `1/(1−p)` on a
-//! log axis labelled with the percentile itself (50 %, 90 %, 99 %, 99.9 %, …), every series in
-//! one figure, as HdrHistogram's own plotter draws them.
+//! HdrHistogram percentile plots of `.hgrm` files: value (µs, log scale) against `1/(1−p)` on a
+//! log axis labelled with the percentile itself (50 %, 90 %, 99 %, 99.9 %, …), as HdrHistogram's
+//! own plotter draws them. Latencies (`transport`, `compute`, `end_to_end`, `estimator`) and
+//! inter-arrival periods (`inter_arrival*`: the time between two samples, not a delay) are two
+//! different quantities: each gets its own figure and axis, `latency` and `inter_arrival`.
 //!
 //! The files are the percentile distributions `posegauge listen/publish --hgrm DIR` write
 //! (`shared::timing::write_percentile_distribution`): `#` comment lines, a header line, then
 //! `Value Percentile TotalCount 1/(1-Percentile)` rows with values in microseconds.
 
-use super::style::{self, FONT};
+use super::style;
 use super::{DrawResult, Figure};
 use anyhow::Context as _;
 use plotters::coord::Shift;
@@ -63,14 +65,23 @@ fn read_hgrm(path: &Path) -> anyhow::Result<Distribution> {
     Ok(Distribution { name, points, count, max_us, median_us })
 }
 
-/// Every series of the latency figure.
+/// The series of one percentile figure: latencies or inter-arrival periods.
 pub(crate) struct LatencyFigure {
+    title: &'static str,
+    y_desc: &'static str,
     series: Vec<Distribution>,
 }
 
+/// Whether a series (named after its `.hgrm` file) is an inter-arrival period, not a latency.
+fn is_inter_arrival(name: &str) -> bool {
+    name.starts_with("inter_arrival")
+}
+
 impl LatencyFigure {
-    /// Reads every file; at least one must hold samples.
-    pub(crate) fn read(files: &[PathBuf]) -> anyhow::Result<Self> {
+    /// Reads every file; at least one must hold samples. Returns `latency` (the latency series)
+    /// and `inter_arrival` (the `inter_arrival*` series), each only when one of its series has
+    /// samples.
+    pub(crate) fn read(files: &[PathBuf]) -> anyhow::Result<Vec<(&'static str, Self)>> {
         anyhow::ensure!(!files.is_empty(), "no .hgrm file to plot");
         let series = files.iter().map(|f| read_hgrm(f)).collect::<anyhow::Result<Vec<_>>>()?;
         anyhow::ensure!(
@@ -78,7 +89,22 @@ impl LatencyFigure {
             "no latency sample in {}",
             files.iter().map(|f| f.display().to_string()).collect::<Vec<_>>().join(", ")
         );
-        Ok(Self { series })
+        let (periods, latencies): (Vec<Distribution>, Vec<Distribution>) =
+            series.into_iter().partition(|s| is_inter_arrival(&s.name));
+        let figures = [
+            ("latency", "Latency percentiles (HdrHistogram)", "latency (µs)", latencies),
+            (
+                "inter_arrival",
+                "Inter-arrival periods between samples, percentiles (HdrHistogram)",
+                "inter-arrival period (µs)",
+                periods,
+            ),
+        ];
+        Ok(figures
+            .into_iter()
+            .filter(|f| f.3.iter().any(|s| !s.points.is_empty()))
+            .map(|(stem, title, y_desc, series)| (stem, Self { title, y_desc, series }))
+            .collect())
     }
 }
 
@@ -94,17 +120,17 @@ fn latency_label(us: f64) -> String {
     if us >= 1.0 { format!("{us:.0}") } else { style::tick(us, us * 10.0) }
 }
 
-const LEGEND_WIDTH: u32 = 360;
+const LEGEND_WIDTH: u32 = 430;
 
 impl Figure for LatencyFigure {
     fn size(&self) -> (u32, u32) {
-        (1450, (110 + 46 * self.series.len() as u32).max(760))
+        (1450, (style::px(110) + style::px(56) * self.series.len() as u32).max(760))
     }
 
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>, vector: bool) -> DrawResult<DB> {
-        let area = root.titled("Latency percentiles (HdrHistogram)", style::title_font())?;
+        let area = root.titled(self.title, style::title_font_for(self.title, root.dim_in_pixel().0))?;
         let (w, h) = area.dim_in_pixel();
-        let (plot, legend) = area.split_horizontally(w - LEGEND_WIDTH);
+        let (plot, legend) = area.split_horizontally(w - style::px(LEGEND_WIDTH).min(w / 2));
         let plot = plot.split_vertically(h.min(700)).0;
         let all = || self.series.iter().flat_map(|s| s.points.iter());
         let x_max = all().map(|p| p.0).fold(10.0, f64::max) * 1.5;
@@ -118,15 +144,15 @@ impl Figure for LatencyFigure {
             k *= 10.0;
         }
         let mut chart = ChartBuilder::on(&plot)
-            .margin(14)
-            .margin_right(30)
-            .x_label_area_size(54)
-            .y_label_area_size(80)
+            .margin(style::px(14))
+            .margin_right(style::px(30))
+            .x_label_area_size(style::px(64))
+            .y_label_area_size(style::px(100))
             .build_cartesian_2d((1.0..x_max).log_scale().with_key_points(keys), (y_min..y_max).log_scale())?;
         chart
             .configure_mesh()
             .x_desc("percentile (log scale of 1/(1 − p))")
-            .y_desc("latency (µs)")
+            .y_desc(self.y_desc)
             .x_label_formatter(&|v| percentile_label(*v))
             .y_label_formatter(&|v| latency_label(*v))
             .label_style(style::tick_font())
@@ -141,19 +167,20 @@ impl Figure for LatencyFigure {
                 style::polyline(chart.plotting_area(), &points, style::run_color(k), 3, vector)?;
             }
         }
-        let bold = (FONT, 17).into_font().style(FontStyle::Bold).color(&BLACK);
-        legend.draw(&Text::new("series: samples, median, max", (10, 30), bold))?;
+        let px = style::pxi;
+        legend.draw(&Text::new("series: samples, median, max", (px(10), px(30)), style::heading_font()))?;
         for (k, s) in self.series.iter().enumerate() {
-            let y = 70 + 46 * k as i32;
-            legend.draw(&PathElement::new(vec![(10, y + 9), (40, y + 9)], style::run_color(k).stroke_width(4)))?;
-            legend.draw(&Text::new(s.name.clone(), (48, y), style::tick_font()))?;
+            let y = px(70) + px(56) * k as i32;
+            let line = vec![(px(10), y + px(11)), (px(40), y + px(11))];
+            legend.draw(&PathElement::new(line, style::run_color(k).stroke_width(style::lw(4))))?;
+            legend.draw(&Text::new(s.name.clone(), (px(48), y), style::tick_font()))?;
             let about = match s.median_us {
                 Some(m) if s.count > 0 => {
                     format!("n {}, p50 {} µs, max {} µs", s.count, style::sig(m), style::sig(s.max_us))
                 }
                 _ => "no samples".to_string(),
             };
-            legend.draw(&Text::new(about, (48, y + 20), style::tick_font()))?;
+            legend.draw(&Text::new(about, (px(48), y + px(25)), style::tick_font()))?;
         }
         Ok(())
     }

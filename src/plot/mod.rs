@@ -4,12 +4,22 @@
 //! Sans embedded in the binary (crate `ttf-noto-sans`), so no system font is ever looked up and
 //! a bare robot or CI machine draws the same figures as a desktop.
 //!
-//! * [`run_figures`]: per run `<label>_trajectory_top`, `<label>_trajectory_side` (only for runs
-//!   with a vertical extent, see [`trajectory::needs_side_view`]), `<label>_ape`, `<label>_rpe`,
-//!   `<label>_velocity_error`, `<label>_motion` (these two need stamps); for all runs together
-//!   `robustness` (of the runs with stamps) and, with two runs or more, `motion_band`.
-//! * [`latency_figures`]: `latency`, every `.hgrm` percentile distribution in one figure.
-//! * [`curve_figures`]: `robustness` from saved JSON reports.
+//! * [`run_figures`]: per run `RUN_trajectory_top`, `RUN_trajectory_side` (only for runs
+//!   with a vertical extent, see [`trajectory::needs_side_view`]), `RUN_ape`, `RUN_rpe`,
+//!   `RUN_velocity_error`, `RUN_motion` (these two need stamps); for all runs of a sequence
+//!   together `SEQ_robustness` (of the runs with stamps) and, with two runs or more,
+//!   `SEQ_motion_band` and `SEQ_overlay_top` (every aligned estimate over the reference).
+//! * [`latency_figures`]: `latency` (the latency series of the `.hgrm` files) and
+//!   `inter_arrival` (the `inter_arrival*` series: periods between samples, not latencies).
+//! * [`curve_figures`]: `SEQ_robustness` from saved JSON reports (`posegauge.report/1` or every
+//!   run of a `posegauge.runs/1` document), one figure per sequence.
+//!
+//! File names ([`run_stem`], [`group_stem`]): RUN is `METHOD_LABEL_SEQUENCE` with a part left out
+//! when another one already holds it (`fr2_desk_ORB_evo`: the method is the label), SEQ is
+//! `METHOD_SEQUENCE` when every run of the figure has one method, else `SEQUENCE`; both made
+//! file-safe (ASCII letters, digits, `.`, `-`, `_`) and distinct (`_2`, `_3`, …).
+//! `PlotOptions::scale` (`--plot-scale`) scales fonts, line widths and the space around text;
+//! fonts also grow with the figure's width.
 //!
 //! Long series are decimated before drawing (at most [`MAX_POINTS`] points per polyline, keeping
 //! each bucket's extremes, [`decimate`]), so a 20 000-pose ground truth draws as fast as a short one.
@@ -54,6 +64,15 @@ impl ImageFormat {
     }
 }
 
+/// How figures are written: image formats and the scale of fonts and lines (`--plot-scale`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct PlotOptions {
+    /// Every figure is written once per format.
+    pub formats: Vec<ImageFormat>,
+    /// Fonts, line widths and the space around text (1: the default; 2: twice as large).
+    pub scale: f64,
+}
+
 /// One evaluated run: its label (file names and legends), report and per-sample series.
 #[derive(Debug, Clone, Copy)]
 pub struct RunData<'a> {
@@ -65,35 +84,90 @@ pub struct RunData<'a> {
     pub series: &'a PlotSeries,
 }
 
-/// Per-run figures (for each run) and the combined ones: the robustness curves of all runs
-/// (`robustness`) and, with several runs, the motion mean ± std band (`motion_band`). Returns the
-/// files written, in `formats` order per figure.
-pub fn run_figures(dir: &Path, runs: &[RunData<'_>], formats: &[ImageFormat]) -> anyhow::Result<Vec<PathBuf>> {
+/// Per-run figures (for each run) and the combined ones of each sequence: the robustness
+/// curves of its runs (`SEQ_robustness`) and, with several runs, the motion mean ± std band
+/// (`SEQ_motion_band`) and the overlay of every aligned estimate on the reference
+/// (`SEQ_overlay_top`). Returns the files written, in `formats` order per figure.
+pub fn run_figures(dir: &Path, runs: &[RunData<'_>], opts: &PlotOptions) -> anyhow::Result<Vec<PathBuf>> {
     anyhow::ensure!(!runs.is_empty(), "no run to plot");
     for run in runs {
         plottable(run).map_err(input_error)?;
     }
     let mut out = Vec::new();
-    let stems = file_stems(runs.iter().map(|r| r.label));
+    let names: Vec<String> =
+        runs.iter().map(|r| run_stem(r.label, &r.report.run.method, &r.report.run.sequence)).collect();
+    let stems = file_stems(names.iter().map(String::as_str));
     for (run, stem) in runs.iter().zip(&stems) {
         for (suffix, view) in trajectory::views(run) {
-            out.extend(write_figure(dir, &format!("{stem}_{suffix}"), &view, formats)?);
+            out.extend(write_figure(dir, &format!("{stem}_{suffix}"), &view, opts)?);
         }
         for (suffix, fig) in timeseries::run_figures(run) {
-            out.extend(write_figure(dir, &format!("{stem}_{suffix}"), &fig, formats)?);
+            out.extend(write_figure(dir, &format!("{stem}_{suffix}"), &fig, opts)?);
         }
     }
-    let curves: Vec<curves::CurveRun> =
-        runs.iter().filter_map(|r| curves::CurveRun::of_report(r.label, r.report)).collect();
-    if !curves.is_empty() {
-        out.extend(write_figure(dir, "robustness", &curves::RobustnessFigure { runs: curves }, formats)?);
-    }
-    if runs.len() >= 2 {
-        if let Some(fig) = timeseries::motion_band(runs) {
-            out.extend(write_figure(dir, "motion_band", &fig, formats)?);
+    let groups = by_sequence(runs.iter().map(|r| (r.report.run.method.as_str(), r.report.run.sequence.as_str())));
+    let group_stems = file_stems(groups.iter().map(|g| g.0.as_str()));
+    for ((_, members), stem) in groups.iter().zip(&group_stems) {
+        let group: Vec<RunData<'_>> = members.iter().map(|&k| runs[k]).collect();
+        let curves: Vec<curves::CurveRun> =
+            group.iter().filter_map(|r| curves::CurveRun::of_report(r.label, r.report)).collect();
+        if !curves.is_empty() {
+            let fig = curves::RobustnessFigure { runs: curves };
+            out.extend(write_figure(dir, &format!("{stem}_robustness"), &fig, opts)?);
+        }
+        if group.len() >= 2 {
+            if let Some(fig) = timeseries::motion_band(&group) {
+                out.extend(write_figure(dir, &format!("{stem}_motion_band"), &fig, opts)?);
+            }
+            let fig = trajectory::OverlayView::new(&group);
+            out.extend(write_figure(dir, &format!("{stem}_overlay_top"), &fig, opts)?);
         }
     }
     Ok(out)
+}
+
+/// The file-name stem of one run's figures: `METHOD_LABEL_SEQUENCE`, leaving out the method
+/// when the label holds it (a file's stem is its default method) and the sequence when the label
+/// or method holds it or it is empty. Not yet file-safe ([`file_stems`] makes it so).
+pub fn run_stem(label: &str, method: &str, sequence: &str) -> String {
+    let mut parts: Vec<&str> = Vec::new();
+    if !method.is_empty() && !label.contains(method) {
+        parts.push(method);
+    }
+    parts.push(label);
+    if !sequence.is_empty() && !label.contains(sequence) && !method.contains(sequence) {
+        parts.push(sequence);
+    }
+    parts.join("_")
+}
+
+/// The file-name stem of a figure of several runs of one sequence: `METHOD_SEQUENCE` when they
+/// share one method (that is not the sequence itself, as live runs named after their topic),
+/// else `SEQUENCE`; `runs` when the sequence has no name.
+pub fn group_stem<'a>(methods: impl IntoIterator<Item = &'a str>, sequence: &str) -> String {
+    let methods: Vec<&str> = methods.into_iter().collect();
+    let common = methods.first().filter(|m| !m.is_empty() && methods.iter().all(|n| n == *m));
+    let sequence = if sequence.is_empty() { "runs" } else { sequence };
+    match common {
+        Some(m) if *m != sequence => format!("{m}_{sequence}"),
+        _ => sequence.to_string(),
+    }
+}
+
+/// Runs grouped by sequence, in order of first appearance: the group's stem ([`group_stem`])
+/// and the indices of its runs.
+fn by_sequence<'a>(runs: impl Iterator<Item = (&'a str, &'a str)>) -> Vec<(String, Vec<usize>)> {
+    let mut groups: Vec<(&str, Vec<&str>, Vec<usize>)> = Vec::new();
+    for (k, (method, sequence)) in runs.enumerate() {
+        match groups.iter_mut().find(|g| g.0 == sequence) {
+            Some(g) => {
+                g.1.push(method);
+                g.2.push(k);
+            }
+            None => groups.push((sequence, vec![method], vec![k])),
+        }
+    }
+    groups.into_iter().map(|(sequence, methods, members)| (group_stem(methods, sequence), members)).collect()
 }
 
 /// Every value of a run's figures is at most [`LARGEST_PLOTTED`] in magnitude.
@@ -117,22 +191,29 @@ fn plottable(run: &RunData<'_>) -> anyhow::Result<()> {
     }
 }
 
-/// The HdrHistogram percentile plot of `.hgrm` files (as `posegauge listen/publish --hgrm DIR`
-/// writes them): every series in one figure, `latency`, against a log `1/(1−p)` axis labelled
-/// 50 %, 90 %, 99 %, 99.9 %, …, latency in µs. A file that cannot be read or parsed is an error
-/// naming it.
-pub fn latency_figures(dir: &Path, hgrm_files: &[PathBuf], formats: &[ImageFormat]) -> anyhow::Result<Vec<PathBuf>> {
-    let fig = latency::LatencyFigure::read(hgrm_files).map_err(input_error)?;
-    write_figure(dir, "latency", &fig, formats)
+/// The HdrHistogram percentile plots of `.hgrm` files (as `posegauge listen/publish --hgrm DIR`
+/// writes them) against a log `1/(1−p)` axis labelled 50 %, 90 %, 99 %, 99.9 %, …: the latency
+/// series (`transport`, `compute`, `end_to_end`, `estimator`, …) in `latency`, latency in µs,
+/// and the `inter_arrival*` series in `inter_arrival`, the period between samples in µs (a
+/// figure without a series with samples is left out). A file that cannot be read or parsed is
+/// an error naming it.
+pub fn latency_figures(dir: &Path, hgrm_files: &[PathBuf], opts: &PlotOptions) -> anyhow::Result<Vec<PathBuf>> {
+    let figs = latency::LatencyFigure::read(hgrm_files).map_err(input_error)?;
+    let mut out = Vec::new();
+    for (stem, fig) in figs {
+        out.extend(write_figure(dir, stem, &fig, opts)?);
+    }
+    Ok(out)
 }
 
 /// The robustness curves of saved JSON reports (`robustness.curve`: `tau`, `x`, `f_p`, `f_r`;
-/// with `r_p`, `r_r` and `kappa`): one curve per report with its label, `robustness`. A report
-/// without a robustness curve is an error naming its label.
+/// with `r_p`, `r_r` and `kappa`): one curve per report with its label, one figure per
+/// `run.sequence`, `SEQ_robustness` ([`group_stem`]). A report without a robustness curve is an
+/// error naming its label.
 pub fn curve_figures(
     dir: &Path,
     reports: &[(String, serde_json::Value)],
-    formats: &[ImageFormat],
+    opts: &PlotOptions,
 ) -> anyhow::Result<Vec<PathBuf>> {
     anyhow::ensure!(!reports.is_empty(), "no report to plot");
     let runs = reports
@@ -140,7 +221,44 @@ pub fn curve_figures(
         .map(|(label, v)| curves::CurveRun::of_json(label, v))
         .collect::<anyhow::Result<Vec<_>>>()
         .map_err(input_error)?;
-    write_figure(dir, "robustness", &curves::RobustnessFigure { runs }, formats)
+    let name = |v: &serde_json::Value, key: &str| v["run"][key].as_str().unwrap_or("").to_string();
+    let names: Vec<(String, String)> = reports.iter().map(|(_, v)| (name(v, "method"), name(v, "sequence"))).collect();
+    let groups = by_sequence(names.iter().map(|(m, s)| (m.as_str(), s.as_str())));
+    let stems = file_stems(groups.iter().map(|g| g.0.as_str()).collect::<Vec<_>>());
+    let mut runs: Vec<Option<curves::CurveRun>> = runs.into_iter().map(Some).collect();
+    let mut out = Vec::new();
+    for ((_, members), stem) in groups.iter().zip(&stems) {
+        let group: Vec<curves::CurveRun> = members.iter().filter_map(|&k| runs[k].take()).collect();
+        let fig = curves::RobustnessFigure { runs: group };
+        out.extend(write_figure(dir, &format!("{stem}_robustness"), &fig, opts)?);
+    }
+    Ok(out)
+}
+
+/// The runs of a `posegauge.runs/1` document (`eval --est FOLDER --json`) as single reports,
+/// each labelled `METHOD/SEQUENCE` (then by its estimate's file stem, then `#k`, where labels
+/// repeat); any other JSON is one report, labelled `label`.
+pub fn reports_of_document(label: &str, doc: serde_json::Value) -> Vec<(String, serde_json::Value)> {
+    let is_runs = doc.get("schema").and_then(serde_json::Value::as_str) == Some(crate::runs::RUNS_SCHEMA);
+    let Some(runs) = doc.get("runs").and_then(serde_json::Value::as_array).filter(|_| is_runs) else {
+        return vec![(label.to_string(), doc)];
+    };
+    let text = |v: &serde_json::Value, key: &str| v["run"][key].as_str().unwrap_or("").to_string();
+    let base: Vec<String> = runs.iter().map(|r| format!("{}/{}", text(r, "method"), text(r, "sequence"))).collect();
+    let repeats = |labels: &[String], k: usize| labels.iter().filter(|l| **l == labels[k]).count() > 1;
+    let with_stem: Vec<String> = (0..runs.len())
+        .map(|k| {
+            let stem = Path::new(&text(&runs[k], "estimate")).file_stem().map(|s| s.to_string_lossy().into_owned());
+            match stem {
+                Some(stem) if repeats(&base, k) && !stem.is_empty() => format!("{}: {stem}", base[k]),
+                _ => base[k].clone(),
+            }
+        })
+        .collect();
+    let labels: Vec<String> = (0..runs.len())
+        .map(|k| if repeats(&with_stem, k) { format!("{} #{k}", with_stem[k]) } else { with_stem[k].clone() })
+        .collect();
+    labels.into_iter().zip(runs.iter().cloned()).collect()
 }
 
 /// The input of a figure is unusable (an unreadable or malformed `.hgrm` file, a report without
@@ -173,9 +291,12 @@ pub(crate) trait Figure {
 pub(crate) type DrawResult<DB> = Result<(), DrawingAreaErrorKind<<DB as DrawingBackend>::ErrorType>>;
 
 /// Writes `fig` as `DIR/<stem>.<ext>` in every format.
-fn write_figure(dir: &Path, stem: &str, fig: &impl Figure, formats: &[ImageFormat]) -> anyhow::Result<Vec<PathBuf>> {
+fn write_figure(dir: &Path, stem: &str, fig: &impl Figure, opts: &PlotOptions) -> anyhow::Result<Vec<PathBuf>> {
     std::fs::create_dir_all(dir).with_context(|| format!("creating the plot folder {}", dir.display()))?;
-    write_paths(&dir.join(stem), fig, formats)
+    // Fonts and lines grow with the figure's width (its width never depends on the scale).
+    let (width, _) = style::with_scale(opts.scale, || fig.size());
+    let k = opts.scale * width as f64 / style::BASE_WIDTH;
+    style::with_scale(k, || write_paths(&dir.join(stem), fig, &opts.formats))
 }
 
 fn write_paths(path_stem: &Path, fig: &impl Figure, formats: &[ImageFormat]) -> anyhow::Result<Vec<PathBuf>> {
@@ -240,5 +361,17 @@ mod tests {
     fn labels_become_distinct_file_safe_stems() {
         let stems = file_stems(["a b/c", "a b/c", "", "..", "run", "ok-1.2_x"]);
         assert_eq!(stems, ["a_b_c", "a_b_c_2", "run", "run_2", "run_3", "ok-1.2_x"]);
+    }
+
+    #[test]
+    fn run_and_sequence_are_in_every_stem_once() {
+        assert_eq!(run_stem("fr2_desk_ORB", "fr2_desk_ORB", "evo"), "fr2_desk_ORB_evo");
+        assert_eq!(run_stem("estimate0", "vislam_rp", "MH_04"), "vislam_rp_estimate0_MH_04");
+        assert_eq!(run_stem("MH_04/estimate0", "vislam_rp", "MH_04"), "vislam_rp_MH_04/estimate0");
+        assert_eq!(run_stem("topic", "topic", "topic"), "topic");
+        assert_eq!(group_stem(["a", "b"], "MH_04"), "MH_04");
+        assert_eq!(group_stem(["rp", "rp"], "MH_04"), "rp_MH_04");
+        assert_eq!(group_stem(["t"], "t"), "t");
+        assert_eq!(group_stem(["x"], ""), "x_runs");
     }
 }

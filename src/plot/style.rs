@@ -19,19 +19,81 @@ pub(crate) fn register_fonts() {
     });
 }
 
-/// Figure title.
-pub(crate) fn title_font() -> TextStyle<'static> {
-    (FONT, 24).into_font().style(FontStyle::Bold).color(&BLACK)
+/// The width at which a figure's fonts and lines have their base sizes ([`scale`] 1).
+pub(crate) const BASE_WIDTH: f64 = 1250.0;
+
+thread_local! {
+    /// Scale of fonts, line widths and the space around text of the figure being drawn.
+    static SCALE: std::cell::Cell<f64> = const { std::cell::Cell::new(1.0) };
 }
 
-/// Panel title or axis description.
+/// Runs `f` with fonts, lines and text space scaled by `k` (restored afterwards): a figure is
+/// sized and drawn on one thread, inside one call.
+pub(crate) fn with_scale<R>(k: f64, f: impl FnOnce() -> R) -> R {
+    let k = if k.is_finite() && k > 0.0 { k } else { 1.0 };
+    let before = SCALE.with(|s| s.replace(k));
+    let out = f();
+    SCALE.with(|s| s.set(before));
+    out
+}
+
+/// The current scale: `--plot-scale` times the figure's width over [`BASE_WIDTH`].
+pub(crate) fn scale() -> f64 {
+    SCALE.with(std::cell::Cell::get)
+}
+
+/// `v` pixels at the current scale (text space, margins, legend spacing).
+pub(crate) fn px(v: u32) -> u32 {
+    (v as f64 * scale()).round().max(1.0) as u32
+}
+
+/// `v` pixels at the current scale, signed (positions).
+pub(crate) fn pxi(v: i32) -> i32 {
+    (v as f64 * scale()).round() as i32
+}
+
+/// A line `w` pixels wide at the current scale (at least 1).
+pub(crate) fn lw(w: u32) -> u32 {
+    (w as f64 * scale()).round().max(1.0) as u32
+}
+
+fn font_px(base: f64) -> f64 {
+    (base * scale()).max(6.0)
+}
+
+/// The title font for `text` on a figure `width` pixels wide: bold, 28 px at 1250 px (scale
+/// 1), smaller where the text would not fit.
+pub(crate) fn title_font_for(text: &str, width: u32) -> TextStyle<'static> {
+    let fit = 0.96 * width as f64 / (0.56 * text.chars().count().max(1) as f64);
+    (FONT, font_px(28.0).min(fit).max(6.0)).into_font().style(FontStyle::Bold).color(&BLACK)
+}
+
+/// The axis-description font for `text` in `width` pixels: [`label_font`], smaller where the
+/// text would not fit.
+pub(crate) fn label_font_for(text: &str, width: u32) -> TextStyle<'static> {
+    let fit = 0.92 * width as f64 / (0.55 * text.chars().count().max(1) as f64);
+    (FONT, font_px(24.0).min(fit).max(font_px(17.0))).into_font().color(&BLACK)
+}
+
+/// A bold heading (legend titles, long figure titles).
+pub(crate) fn heading_font() -> TextStyle<'static> {
+    (FONT, font_px(22.0)).into_font().style(FontStyle::Bold).color(&BLACK)
+}
+
+/// Panel title or axis description: 24 px at 1250 px.
 pub(crate) fn label_font() -> TextStyle<'static> {
-    (FONT, 19).into_font().color(&BLACK)
+    (FONT, font_px(24.0)).into_font().color(&BLACK)
 }
 
-/// Tick labels and legends.
+/// Tick labels and legends: 21 px at 1250 px (about 10 pt on a 1250 px figure printed 17 cm wide is 6 pt;
+/// at this size the figure stays legible at a column width).
 pub(crate) fn tick_font() -> TextStyle<'static> {
-    (FONT, 16).into_font().color(&RGBColor(40, 40, 40))
+    (FONT, font_px(21.0)).into_font().color(&RGBColor(40, 40, 40))
+}
+
+/// Width a text takes in the tick font, estimated without a backend (for sizes and wrapping).
+pub(crate) fn tick_text_width(text: &str) -> u32 {
+    (text.chars().count() as f64 * font_px(21.0) * 0.56).ceil() as u32
 }
 
 /// The reference trajectory and reference series.
@@ -135,23 +197,57 @@ pub(crate) struct LegendEntry {
     pub(crate) mark: Mark,
 }
 
-/// Draws `entries` in one row, left to right, vertically centred in `area` (a strip above a
-/// panel, so the legend never hides data).
-pub(crate) fn legend_row<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, entries: &[LegendEntry]) -> DrawResult<DB> {
-    let (_, h) = area.dim_in_pixel();
-    let y = h as i32 / 2;
-    let font = tick_font();
-    let mut x = 80;
+/// Height of one legend row.
+pub(crate) fn legend_row_height() -> u32 {
+    px(34)
+}
+
+/// Rows the legend `entries` need in `width` pixels (at least 1), as [`legend_rows`] wraps them.
+pub(crate) fn legend_rows_needed(entries: &[LegendEntry], width: u32) -> u32 {
+    let mut rows = 1;
+    let mut x = pxi(80);
     for e in entries {
-        match e.mark {
-            Mark::Line => area.draw(&PathElement::new(vec![(x, y), (x + 26, y)], e.color.stroke_width(3)))?,
-            Mark::Box => area.draw(&Rectangle::new([(x, y - 7), (x + 26, y + 7)], e.color.mix(0.35).filled()))?,
-            Mark::Dot => area.draw(&Circle::new((x + 13, y), 6, e.color.filled()))?,
+        let w = pxi(32) + tick_text_width(&e.label) as i32 + pxi(28);
+        if x + w > width as i32 && x > pxi(80) {
+            rows += 1;
+            x = pxi(80);
         }
-        let text_x = x + 32;
-        area.draw(&Text::new(e.label.clone(), (text_x, y - 9), font.clone()))?;
-        let (w, _) = area.estimate_text_size(&e.label, &font)?;
-        x = text_x + w as i32 + 28;
+        x += w;
+    }
+    rows
+}
+
+/// Draws `entries` left to right in rows of [`legend_row_height`], wrapping at the area's
+/// width, vertically centred in `area` (a strip above a panel, so the legend never hides data).
+pub(crate) fn legend_rows<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    entries: &[LegendEntry],
+) -> DrawResult<DB> {
+    let (w, h) = area.dim_in_pixel();
+    let row_h = legend_row_height() as i32;
+    let rows = legend_rows_needed(entries, w) as i32;
+    let top = (h as i32 - rows * row_h).max(0) / 2;
+    let font = tick_font();
+    let (mark_w, half) = (pxi(26), pxi(7));
+    let mut x = pxi(80);
+    let mut y = top + row_h / 2;
+    for e in entries {
+        let (tw, th) = area.estimate_text_size(&e.label, &font)?;
+        let width = pxi(32) + tw as i32 + pxi(28);
+        if x + width > w as i32 && x > pxi(80) {
+            x = pxi(80);
+            y += row_h;
+        }
+        match e.mark {
+            Mark::Line => area.draw(&PathElement::new(vec![(x, y), (x + mark_w, y)], e.color.stroke_width(lw(3))))?,
+            Mark::Box => {
+                area.draw(&Rectangle::new([(x, y - half), (x + mark_w, y + half)], e.color.mix(0.35).filled()))?
+            }
+            Mark::Dot => area.draw(&Circle::new((x + mark_w / 2, y), px(6), e.color.filled()))?,
+        }
+        let text_x = x + pxi(32);
+        area.draw(&Text::new(e.label.clone(), (text_x, y - th as i32 / 2), font.clone()))?;
+        x += width;
     }
     Ok(())
 }
@@ -167,6 +263,7 @@ pub(crate) fn polyline<DB: DrawingBackend, CT: CoordTranslate<From = (f64, f64)>
     width: u32,
     vector: bool,
 ) -> DrawResult<DB> {
+    let width = lw(width);
     if points.len() == 1 {
         return area.draw(&Circle::new(points[0], (width / 2).max(2), color.filled()));
     }
@@ -182,7 +279,7 @@ pub(crate) fn polyline<DB: DrawingBackend, CT: CoordTranslate<From = (f64, f64)>
         })
         .collect();
     let flat = area.strip_coord_spec();
-    let w = width.min(8) as i32;
+    let w = width.min(16) as i32;
     let first = -(w - 1) / 2;
     for dx in first..first + w {
         for dy in first..first + w {

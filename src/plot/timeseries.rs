@@ -103,24 +103,43 @@ pub(crate) struct PanelFigure {
 }
 
 const WIDTH: u32 = 1200;
-const PANEL_HEIGHT: u32 = 330;
-const TITLE_HEIGHT: u32 = 44;
+/// Height of a panel's plotting area, px (at every scale).
+const PANEL_PLOT: u32 = 264;
+/// Height of the text under a panel's plot (tick labels, axis description), px at scale 1.
+const PANEL_TEXT: u32 = 70;
+const TITLE_HEIGHT: u32 = 50;
 
 impl Figure for PanelFigure {
     fn size(&self) -> (u32, u32) {
-        (WIDTH, TITLE_HEIGHT + PANEL_HEIGHT * self.panels.len() as u32 + 20)
+        // Panels keep their plotting height; the text around them grows with the scale.
+        let legend_rows: u32 = self.panels.iter().map(|p| style::legend_rows_needed(&p.legend(), WIDTH)).sum();
+        let text = style::px(TITLE_HEIGHT) + style::px(PANEL_TEXT) * self.panels.len() as u32;
+        let legends = style::legend_row_height() * legend_rows;
+        (WIDTH, text + legends + PANEL_PLOT * self.panels.len() as u32 + 20)
     }
 
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>, vector: bool) -> DrawResult<DB> {
-        let area = root.titled(&self.title, style::title_font())?;
+        let area = root.titled(&self.title, style::title_font_for(&self.title, root.dim_in_pixel().0))?;
         let x = extent(self.panels.iter().filter_map(Panel::x_extent).flat_map(|(a, b)| [a, b])).unwrap_or((0.0, 1.0));
         // Time runs from the start (0) unless data comes before it.
         let x = (x.0.min(0.0), x.1);
         let x = if x.1 > x.0 { x } else { (x.0, x.0 + 1.0) };
-        let rows = area.split_evenly((self.panels.len(), 1));
-        for (k, (panel, cell)) in self.panels.iter().zip(&rows).enumerate() {
+        let (w, _) = area.dim_in_pixel();
+        let heights: Vec<u32> = self
+            .panels
+            .iter()
+            .map(|p| {
+                style::legend_row_height() * style::legend_rows_needed(&p.legend(), w)
+                    + style::px(PANEL_TEXT)
+                    + PANEL_PLOT
+            })
+            .collect();
+        let mut rest = area;
+        for (k, panel) in self.panels.iter().enumerate() {
             let last = k + 1 == self.panels.len();
-            draw_panel(cell, panel, x, if last { Some(&self.x_desc) } else { None }, vector)?;
+            let (cell, below) = if last { (rest.clone(), rest.clone()) } else { rest.split_vertically(heights[k]) };
+            draw_panel(&cell, panel, x, if last { Some(&self.x_desc) } else { None }, vector)?;
+            rest = below;
         }
         Ok(())
     }
@@ -133,15 +152,18 @@ fn draw_panel<DB: DrawingBackend>(
     x_desc: Option<&str>,
     vector: bool,
 ) -> DrawResult<DB> {
-    let (legend_area, plot_area) = cell.split_vertically(30);
-    style::legend_row(&legend_area, &panel.legend())?;
+    let (w, _) = cell.dim_in_pixel();
+    let legend = panel.legend();
+    let (legend_area, plot_area) =
+        cell.split_vertically(style::legend_row_height() * style::legend_rows_needed(&legend, w));
+    style::legend_rows(&legend_area, &legend)?;
     let (y0, y1) = panel.y_extent();
     let mut chart = ChartBuilder::on(&plot_area)
-        .margin_left(12)
-        .margin_right(30)
-        .margin_bottom(6)
-        .x_label_area_size(if x_desc.is_some() { 52 } else { 30 })
-        .y_label_area_size(80)
+        .margin_left(style::px(12))
+        .margin_right(style::px(30))
+        .margin_bottom(style::px(6))
+        .x_label_area_size(style::px(if x_desc.is_some() { 64 } else { 36 }))
+        .y_label_area_size(style::px(100))
         .build_cartesian_2d(x0..x1, y0..y1)?;
     let (xspan, yspan) = (x1 - x0, y1 - y0);
     chart

@@ -73,12 +73,12 @@ pub(crate) struct TrajectoryView {
 /// Colour bins of the APE colouring: consecutive segments of one bin are one polyline.
 const COLOR_BINS: usize = 64;
 const WIDTH: u32 = 1250;
-const COLORBAR_WIDTH: u32 = 150;
+// Space around the plot at scale 1 (`style::px` scales it with the fonts).
+const COLORBAR_WIDTH: u32 = 170;
 const MARGIN: u32 = 15;
-const Y_LABELS: u32 = 85;
-const X_LABELS: u32 = 55;
-const LEGEND: u32 = 30;
-const TITLE: u32 = 44;
+const Y_LABELS: u32 = 105;
+const X_LABELS: u32 = 66;
+const TITLE: u32 = 50;
 
 /// The views of one run: `trajectory_top` always, `trajectory_side` when [`needs_side_view`].
 pub(crate) fn views(run: &RunData<'_>) -> Vec<(&'static str, TrajectoryView)> {
@@ -181,7 +181,19 @@ impl TrajectoryView {
     }
 
     fn plot_width(&self) -> u32 {
-        WIDTH - COLORBAR_WIDTH - 2 * MARGIN - Y_LABELS
+        WIDTH.saturating_sub(style::px(COLORBAR_WIDTH) + 2 * style::px(MARGIN) + style::px(Y_LABELS)).max(100)
+    }
+
+    fn legend(&self) -> Vec<LegendEntry> {
+        let mid = style::colormap(0.5);
+        let mut entries = vec![
+            LegendEntry { label: "reference".into(), color: style::REFERENCE_LIGHT, mark: Mark::Line },
+            LegendEntry { label: "estimate, coloured by APE translation".into(), color: mid, mark: Mark::Line },
+        ];
+        if self.start.is_some() {
+            entries.push(LegendEntry { label: "start".into(), color: BLACK, mark: Mark::Dot });
+        }
+        entries
     }
 }
 
@@ -191,54 +203,17 @@ fn bin_color(b: usize) -> RGBColor {
 
 impl Figure for TrajectoryView {
     fn size(&self) -> (u32, u32) {
-        let (u0, u1, v0, v1) = self.bounds;
-        let (du, dv) = ((u1 - u0).max(1e-9), (v1 - v0).max(1e-9));
-        let pw = self.plot_width() as f64;
-        let ph = (pw * dv / du).clamp(320.0, 820.0).round() as u32;
-        (WIDTH, TITLE + LEGEND + ph + 2 * MARGIN + X_LABELS)
+        equal_aspect_size(self.bounds, self.plot_width(), &self.legend())
     }
 
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>, vector: bool) -> DrawResult<DB> {
-        let area = root.titled(&self.title, style::title_font())?;
-        let (legend, area) = area.split_vertically(LEGEND);
+        let area = root.titled(&self.title, style::title_font_for(&self.title, root.dim_in_pixel().0))?;
+        let entries = self.legend();
         let (w, _) = area.dim_in_pixel();
-        let (main, bar) = area.split_horizontally(w - COLORBAR_WIDTH);
-        let mid = style::colormap(0.5);
-        let mut entries = vec![
-            LegendEntry { label: "reference".into(), color: style::REFERENCE_LIGHT, mark: Mark::Line },
-            LegendEntry { label: "estimate, coloured by APE translation".into(), color: mid, mark: Mark::Line },
-        ];
-        if self.start.is_some() {
-            entries.push(LegendEntry { label: "start".into(), color: BLACK, mark: Mark::Dot });
-        }
-        style::legend_row(&legend, &entries)?;
-
-        // Measure the plotting area first, then give both axes the same metres per pixel.
-        fn layout<'a, 'b, DB: DrawingBackend>(area: &'a DrawingArea<DB, Shift>) -> ChartBuilder<'a, 'b, DB> {
-            let mut b = ChartBuilder::on(area);
-            b.margin(MARGIN).x_label_area_size(X_LABELS).y_label_area_size(Y_LABELS);
-            b
-        }
-        let (pw, ph) = layout(&main).build_cartesian_2d(0.0..1.0, 0.0..1.0)?.plotting_area().dim_in_pixel();
-        let (u0, u1, v0, v1) = self.bounds;
-        let (cu, cv) = (0.5 * (u0 + u1), 0.5 * (v0 + v1));
-        let m_per_px = ((u1 - u0) / pw.max(1) as f64).max((v1 - v0) / ph.max(1) as f64).max(1e-9) * 1.06;
-        let (hu, hv) = (0.5 * m_per_px * pw as f64, 0.5 * m_per_px * ph as f64);
-        let mut chart = layout(&main).build_cartesian_2d((cu - hu)..(cu + hu), (cv - hv)..(cv + hv))?;
-        let (su, sv) = (2.0 * hu, 2.0 * hv);
-        chart
-            .configure_mesh()
-            .x_desc(format!("{} (m)", AXIS[self.axes.0]))
-            .y_desc(format!("{} (m)", AXIS[self.axes.1]))
-            .x_labels(10)
-            .y_labels(10)
-            .x_label_formatter(&|v| style::tick(*v, su))
-            .y_label_formatter(&|v| style::tick(*v, sv))
-            .label_style(style::tick_font())
-            .axis_desc_style(style::label_font())
-            .light_line_style(RGBColor(240, 240, 240))
-            .bold_line_style(RGBColor(215, 215, 215))
-            .draw()?;
+        let (legend, area) = area.split_vertically(style::legend_row_height() * style::legend_rows_needed(&entries, w));
+        let (main, bar) = area.split_horizontally(w - style::px(COLORBAR_WIDTH).min(w / 3));
+        style::legend_rows(&legend, &entries)?;
+        let mut chart = equal_aspect_chart(&main, self.bounds, self.axes)?;
         // The reference wide and light under the estimate, so it shows on both sides of it.
         for line in &self.reference {
             style::polyline(chart.plotting_area(), line, style::REFERENCE_LIGHT, 5, vector)?;
@@ -247,7 +222,7 @@ impl Figure for TrajectoryView {
             style::polyline(chart.plotting_area(), line, *color, 2, vector)?;
         }
         if let Some(p) = self.start {
-            chart.draw_series(std::iter::once(Circle::new(p, 6, BLACK.filled())))?;
+            chart.draw_series(std::iter::once(Circle::new(p, style::px(6), BLACK.filled())))?;
         }
         draw_colorbar(&bar, self.ape_range)
     }
@@ -256,8 +231,8 @@ impl Figure for TrajectoryView {
 /// The colour bar beside the plot, spanning the plotting area's height, with its ticks.
 fn draw_colorbar<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, (lo, hi): (f64, f64)) -> DrawResult<DB> {
     let (_, h) = area.dim_in_pixel();
-    let (top, bottom) = (MARGIN as i32, h as i32 - (MARGIN + X_LABELS) as i32);
-    let (left, right) = (14, 40);
+    let (top, bottom) = (style::px(MARGIN) as i32, h as i32 - (style::px(MARGIN) + style::px(X_LABELS)) as i32);
+    let (left, right) = (style::pxi(14), style::pxi(40));
     let span = hi - lo;
     let y_of = |v: f64| bottom - ((v - lo) / span * (bottom - top) as f64).round() as i32;
     let steps = (bottom - top).max(1);
@@ -269,11 +244,156 @@ fn draw_colorbar<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, (lo, hi): (f
     let font = style::tick_font().pos(Pos::new(HPos::Left, VPos::Center));
     for v in nice_ticks(lo, hi, 7) {
         let y = y_of(v);
-        area.draw(&PathElement::new(vec![(right, y), (right + 5, y)], RGBColor(80, 80, 80).stroke_width(1)))?;
-        area.draw(&Text::new(style::tick(v, span), (right + 8, y), font.clone()))?;
+        let mark = vec![(right, y), (right + style::pxi(5), y)];
+        area.draw(&PathElement::new(mark, RGBColor(80, 80, 80).stroke_width(style::lw(1))))?;
+        area.draw(&Text::new(style::tick(v, span), (right + style::pxi(8), y), font.clone()))?;
     }
     let desc = style::label_font().transform(FontTransform::Rotate270).pos(Pos::new(HPos::Center, VPos::Center));
-    area.draw(&Text::new("APE translation (m)", (124, (top + bottom) / 2), desc))
+    let (w, _) = area.dim_in_pixel();
+    area.draw(&Text::new("APE translation (m)", (w as i32 - style::pxi(22), (top + bottom) / 2), desc))
+}
+
+/// The size of a figure whose plot, `plot_width` pixels wide, shows `bounds` at equal aspect
+/// (its height kept within 320…820 px), under a title and the legend of `entries`.
+fn equal_aspect_size(bounds: (f64, f64, f64, f64), plot_width: u32, entries: &[LegendEntry]) -> (u32, u32) {
+    let (u0, u1, v0, v1) = bounds;
+    let (du, dv) = ((u1 - u0).max(1e-9), (v1 - v0).max(1e-9));
+    let ph = (plot_width as f64 * dv / du).clamp(320.0, 820.0).round() as u32;
+    let legend = style::legend_row_height() * style::legend_rows_needed(entries, WIDTH);
+    (WIDTH, style::px(TITLE) + legend + ph + 2 * style::px(MARGIN) + style::px(X_LABELS))
+}
+
+/// A chart with metres on both axes.
+type MetreChart<'a, DB> =
+    ChartContext<'a, DB, Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>>;
+
+/// Polylines of one trajectory in the figure's plane: one per stretch between sample gaps.
+type Polylines = Vec<Vec<(f64, f64)>>;
+
+/// A chart on `main` whose two axes have the same metres per pixel, showing `bounds`, with its
+/// mesh, ticks and axis descriptions drawn.
+fn equal_aspect_chart<'a, DB: DrawingBackend>(
+    main: &'a DrawingArea<DB, Shift>,
+    bounds: (f64, f64, f64, f64),
+    axes: (usize, usize),
+) -> Result<MetreChart<'a, DB>, DrawingAreaErrorKind<DB::ErrorType>> {
+    // Measure the plotting area first, then give both axes the same metres per pixel.
+    fn layout<'a, 'b, DB: DrawingBackend>(area: &'a DrawingArea<DB, Shift>) -> ChartBuilder<'a, 'b, DB> {
+        let mut b = ChartBuilder::on(area);
+        b.margin(style::px(MARGIN)).x_label_area_size(style::px(X_LABELS)).y_label_area_size(style::px(Y_LABELS));
+        b
+    }
+    let (pw, ph) = layout(main).build_cartesian_2d(0.0..1.0, 0.0..1.0)?.plotting_area().dim_in_pixel();
+    let (u0, u1, v0, v1) = bounds;
+    let (cu, cv) = (0.5 * (u0 + u1), 0.5 * (v0 + v1));
+    let m_per_px = ((u1 - u0) / pw.max(1) as f64).max((v1 - v0) / ph.max(1) as f64).max(1e-9) * 1.06;
+    let (hu, hv) = (0.5 * m_per_px * pw as f64, 0.5 * m_per_px * ph as f64);
+    let mut chart = layout(main).build_cartesian_2d((cu - hu)..(cu + hu), (cv - hv)..(cv + hv))?;
+    let (su, sv) = (2.0 * hu, 2.0 * hv);
+    chart
+        .configure_mesh()
+        .x_desc(format!("{} (m)", AXIS[axes.0]))
+        .y_desc(format!("{} (m)", AXIS[axes.1]))
+        .x_labels(10)
+        .y_labels(10)
+        .x_label_formatter(&|v| style::tick(*v, su))
+        .y_label_formatter(&|v| style::tick(*v, sv))
+        .label_style(style::tick_font())
+        .axis_desc_style(style::label_font())
+        .light_line_style(RGBColor(240, 240, 240))
+        .bold_line_style(RGBColor(215, 215, 215))
+        .draw()?;
+    Ok(chart)
+}
+
+/// Every run's aligned estimate (as its report aligned it for APE) over the reference, top view,
+/// one colour per run with a legend: `SEQ_overlay_top`. The plane is the first run's reference's
+/// (runs of one sequence share it).
+pub(crate) struct OverlayView {
+    title: String,
+    axes: (usize, usize),
+    reference: Polylines,
+    /// Per run: label and polylines.
+    estimates: Vec<(String, Polylines)>,
+    bounds: (f64, f64, f64, f64),
+}
+
+impl OverlayView {
+    pub(crate) fn new(runs: &[RunData<'_>]) -> Self {
+        let s = runs[0].series;
+        let (a, b, _) = plane_axes(extents(&s.reference));
+        let polylines = |at: &[i64], pos: &dyn Fn(usize) -> (f64, f64)| -> Polylines {
+            let kept = decimate(at.len(), &[&|i| pos(i).0, &|i| pos(i).1], MAX_POINTS);
+            split_at_gaps(at, &kept, gap_limit(at))
+                .into_iter()
+                .map(|run| run.into_iter().map(pos).filter(|p| p.0.is_finite() && p.1.is_finite()).collect::<Vec<_>>())
+                .filter(|l| !l.is_empty())
+                .collect()
+        };
+        let ref_at: Vec<i64> = s.reference.iter().map(|p| p.at).collect();
+        let reference = polylines(&ref_at, &|i| (s.reference[i].position_m[a], s.reference[i].position_m[b]));
+        let estimates: Vec<(String, Polylines)> = runs
+            .iter()
+            .map(|r| {
+                let ape = &r.series.ape;
+                let at: Vec<i64> = ape.iter().map(|p| p.at).collect();
+                let lines = polylines(&at, &|i| (ape[i].position_m[a], ape[i].position_m[b]));
+                let align = r.report.alignment.method.name();
+                (format!("{} ({align})", r.label), lines)
+            })
+            .collect();
+        let all = reference.iter().flatten().chain(estimates.iter().flat_map(|e| e.1.iter().flatten()));
+        let (mut u0, mut u1, mut v0, mut v1) = (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
+        for &(x, y) in all {
+            (u0, u1, v0, v1) = (u0.min(x), u1.max(x), v0.min(y), v1.max(y));
+        }
+        if !(u1 >= u0 && v1 >= v0) {
+            (u0, u1, v0, v1) = (0.0, 1.0, 0.0, 1.0);
+        }
+        let sequence = &runs[0].report.run.sequence;
+        let title = format!(
+            "{}: {} estimates over the reference, top view ({}–{}), each aligned as in its report",
+            if sequence.is_empty() { "runs" } else { sequence },
+            runs.len(),
+            AXIS[a],
+            AXIS[b]
+        );
+        Self { title, axes: (a, b), reference, estimates, bounds: (u0, u1, v0, v1) }
+    }
+
+    fn legend(&self) -> Vec<LegendEntry> {
+        let mut entries =
+            vec![LegendEntry { label: "reference".into(), color: style::REFERENCE_LIGHT, mark: Mark::Line }];
+        for (k, (label, _)) in self.estimates.iter().enumerate() {
+            entries.push(LegendEntry { label: label.clone(), color: style::run_color(k), mark: Mark::Line });
+        }
+        entries
+    }
+}
+
+impl Figure for OverlayView {
+    fn size(&self) -> (u32, u32) {
+        let pw = WIDTH.saturating_sub(2 * style::px(MARGIN) + style::px(Y_LABELS)).max(100);
+        equal_aspect_size(self.bounds, pw, &self.legend())
+    }
+
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>, vector: bool) -> DrawResult<DB> {
+        let area = root.titled(&self.title, style::title_font_for(&self.title, root.dim_in_pixel().0))?;
+        let entries = self.legend();
+        let (w, _) = area.dim_in_pixel();
+        let (legend, main) = area.split_vertically(style::legend_row_height() * style::legend_rows_needed(&entries, w));
+        style::legend_rows(&legend, &entries)?;
+        let chart = equal_aspect_chart(&main, self.bounds, self.axes)?;
+        for line in &self.reference {
+            style::polyline(chart.plotting_area(), line, style::REFERENCE_LIGHT, 5, vector)?;
+        }
+        for (k, (_, lines)) in self.estimates.iter().enumerate() {
+            for line in lines {
+                style::polyline(chart.plotting_area(), line, style::run_color(k), 2, vector)?;
+            }
+        }
+        Ok(())
+    }
 }
 
 /// About `n` round values (1, 2 or 5 × 10^k apart) in `[lo, hi]`, so from about `n/1.6` to `1.6·n`.

@@ -1,0 +1,33 @@
+//! Standard output as Unix tools treat it: a reader that went away (`posegauge eval … | head`)
+//! ends the program quietly with status 0, with no panic and no error line.
+
+use std::io::Write as _;
+
+/// Writes `text` to stdout; a closed pipe ends the program (status 0) without a word.
+pub fn print(text: &str) -> std::io::Result<()> {
+    let mut out = std::io::stdout().lock();
+    match out.write_all(text.as_bytes()).and_then(|()| out.flush()) {
+        Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => quiet_exit(),
+        other => other,
+    }
+}
+
+/// Whether `error` (or anything in its chain) is a write to a closed pipe.
+pub fn is_broken_pipe(error: &anyhow::Error) -> bool {
+    error
+        .chain()
+        .any(|e| e.downcast_ref::<std::io::Error>().is_some_and(|e| e.kind() == std::io::ErrorKind::BrokenPipe))
+}
+
+/// Ends the program as a Unix tool does when its reader has gone: nothing more to say.
+pub fn quiet_exit() -> ! {
+    std::process::exit(0)
+}
+
+/// `println!` through [`print`]: `outln!(…)?` returns the write's error instead of panicking.
+macro_rules! outln {
+    ($($arg:tt)*) => {
+        $crate::out::print(&format!("{}\n", format_args!($($arg)*)))
+    };
+}
+pub(crate) use outln;
