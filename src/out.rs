@@ -24,7 +24,7 @@ pub fn quiet_exit() -> ! {
     std::process::exit(0)
 }
 
-/// `println!` through [`print`]: `outln!(…)?` returns the write's error instead of panicking.
+/// `println!` through [`print()`]: `outln!(…)?` returns the write's error instead of panicking.
 macro_rules! outln {
     ($($arg:tt)*) => {
         $crate::out::print(&format!("{}\n", format_args!($($arg)*)))
