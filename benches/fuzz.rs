@@ -16,11 +16,18 @@
 //!   one validator, so that sequence and stamp state are exercised);
 //! * `engine`: [`StreamEngine`] under random options, fed with the samples two validators let
 //!   through (random trajectories with gaps, duplicate stamps, jumps, resets, ends and snapshots
-//!   in random order), ended with `finish` and the report serialized.
+//!   in random order), ended with `finish` and the report serialized;
+//! * `batch`: the whole batch [`evaluate`] (and, for some cases, [`evaluate_with_series`]) on random
+//!   trajectories as the readers return them (lengths 0, 1, 2 and up to 2400, duplicate stamps,
+//!   gaps, jumps, stamps at the ends of `MAX_STAMP_NS`, no stamps, coordinates from 1e-9 m to
+//!   1e300 m) under random options (every alignment, association and delta unit, all pairs, KITTI
+//!   and rpg drift, thresholds, knots, robustness alignment, `n_to_align`, `t_offset`); options
+//!   that `EvalOptions::validate` refuses are counted and skipped.
 //!
 //! Besides panics it counts *findings*: outputs that break a documented invariant (a pose that is
 //! not finite or not a rotation, stamps out of order after a successful read, validator counts that
-//! do not add up or go backwards, `R_p` outside [0, 1], a report that does not serialize).
+//! do not add up or go backwards, `R_p` outside [0, 1], a report that does not serialize, a
+//! non-finite number in a batch report, `evaluate_with_series` disagreeing with `evaluate`).
 //!
 //! Every case or session has its own seed from a SplitMix64 generator (Steele, Lea, Flood,
 //! OOPSLA 2014) seeded from `POSEGAUGE_FUZZ_SEED`, so a run is reproducible and each failure
@@ -31,7 +38,9 @@
 //! * `POSEGAUGE_FUZZ_CASES`: cases per target (default 1 000 000; `files` and `bags` run a
 //!   fiftieth of it);
 //! * `POSEGAUGE_FUZZ_SEED`: master seed (default `0x9E3779B97F4A7C15`);
-//! * `POSEGAUGE_FUZZ_TARGETS`: comma-separated subset of `lines,files,bags,validator,engine`.
+//! * `POSEGAUGE_FUZZ_GIANT_SPANS=1`: `batch` trajectories may span the whole stamp range
+//!   (−2^62 to 2^62 ns; off by default, see [`BATCH_GIANT`]);
+//! * `POSEGAUGE_FUZZ_TARGETS`: comma-separated subset of `lines,files,bags,validator,engine,batch`.
 //!
 //! `cargo bench --bench fuzz` runs it optimized; `cargo test --bench fuzz` runs the same cases
 //! with debug assertions and overflow checks on (slower; integer overflow then panics instead of
@@ -40,7 +49,8 @@
 use posegauge_evaluator::align::AlignMethod;
 use posegauge_evaluator::associate::{AssociationMethod, AssociationOptions};
 use posegauge_evaluator::eval::{EvalOptions, RobustnessAlign};
-use posegauge_evaluator::relative::{DeltaUnit, PairOptions};
+use posegauge_evaluator::eval::{evaluate, evaluate_with_series};
+use posegauge_evaluator::relative::{Delta, DeltaUnit, PairOptions};
 use posegauge_evaluator::robustness::{AngularFrame, RobustnessOptions, Thresholds};
 use posegauge_evaluator::stream::{StreamEngine, StreamKind};
 use posegauge_evaluator::validate::{MAX_POSITION_M, MAX_STAMP_NS, StreamValidator, Verdict};
@@ -780,7 +790,10 @@ fn random_options(r: &mut Rng) -> EvalOptions {
                 AlignMethod::Posyaw,
             ]),
             n_to_align: if r.chance(0.1) { Some(1 + r.index(20)) } else { None },
-            rpe: PairOptions { delta, unit, all_pairs: unit != DeltaUnit::Degrees && r.chance(0.1) },
+            rpe: PairOptions {
+                delta: Delta::requested(delta, unit),
+                all_pairs: unit != DeltaUnit::Degrees && r.chance(0.1),
+            },
             pairs_from_reference: r.chance(0.2),
             robustness: RobustnessOptions {
                 knot_spacing_ns: *r.pick(&[100_000_000, 100_000_000, 10_000_000, 1_000_000_000]),
@@ -818,7 +831,7 @@ fn random_options(r: &mut Rng) -> EvalOptions {
             AlignMethod::Posyaw,
         ]),
         n_to_align: if r.chance(0.2) { Some(r.index(20)) } else { None },
-        rpe: PairOptions { delta, unit, all_pairs: r.chance(0.2) },
+        rpe: PairOptions { delta: Delta::requested(delta, unit), all_pairs: r.chance(0.2) },
         pairs_from_reference: r.chance(0.3),
         robustness: RobustnessOptions {
             // Work per sample grows with gap / spacing (0.45 µs a knot): spacings below 1 ms
@@ -994,6 +1007,332 @@ fn target_engine(seed: u64, log: bool) -> (u64, Vec<Finding>) {
 }
 
 // ---------------------------------------------------------------------------------------------
+// `batch`: the whole batch evaluation on random trajectories and options.
+
+/// Stamps of `n` poses: a start (zero, epoch-like, negative, or at either end of the bound), then
+/// steps that are regular, duplicated, tiny, gapped or jumping; non-decreasing and within
+/// [`MAX_STAMP_NS`], as every reader returns them.
+fn batch_stamps(r: &mut Rng, n: usize) -> Vec<i64> {
+    let dt = *r.pick(&[10_000_000i64, 50_000_000, 100_000_000, 1, 1_000, 1_000_000_000]);
+    let span = dt.saturating_mul(n as i64 + 1);
+    let start = match r.below(8) {
+        0 => 0,
+        1 => -(r.below(1 << 40) as i64),
+        2 => MAX_STAMP_NS - span.min(MAX_STAMP_NS) + r.below(2) as i64 * dt.min(span),
+        3 => -MAX_STAMP_NS,
+        4 => MAX_STAMP_NS,
+        _ => 1_403_715_524_000_000_000 + r.below(1 << 30) as i64,
+    };
+    let mut stamps = Vec::with_capacity(n);
+    let mut t = start.clamp(-MAX_STAMP_NS, MAX_STAMP_NS);
+    for _ in 0..n {
+        stamps.push(t);
+        let step = match r.below(100) {
+            0..=4 => 0,
+            5 => dt.saturating_mul(1 + r.below(200) as i64),
+            // A jump of up to 2^36 ns (69 s); with `POSEGAUGE_FUZZ_GIANT_SPANS=1`, up to 2^62 ns.
+            6 if BATCH_GIANT.load(Ordering::Relaxed) => (r.next() >> (2 + r.below(60))) as i64,
+            6 => (r.next() >> (28 + r.below(34))) as i64,
+            7 => 1,
+            _ => dt + (r.below(dt as u64 / 10 + 1) as i64),
+        };
+        t = t.saturating_add(step).min(MAX_STAMP_NS);
+    }
+    stamps
+}
+
+/// The pose at `translation` with the rotation of the unit quaternion `q_xyzw` (the root package
+/// has no direct `nalgebra` dependency: the vector is the pose's own).
+fn pose_at(translation: [f64; 3], q_xyzw: [f64; 4]) -> Pose {
+    let mut pose = Pose::from_translation_quaternion(Default::default(), q_xyzw);
+    for (k, v) in translation.into_iter().enumerate() {
+        pose.translation[k] = v;
+    }
+    pose
+}
+
+/// A random unit quaternion `(x, y, z, w)`.
+fn unit_quaternion(r: &mut Rng) -> [f64; 4] {
+    loop {
+        let q = [r.unit() * 2.0 - 1.0, r.unit() * 2.0 - 1.0, r.unit() * 2.0 - 1.0, r.unit() * 2.0 - 1.0];
+        let n = q.iter().map(|c| c * c).sum::<f64>().sqrt();
+        if n > 1e-3 && n <= 1.0 {
+            return q.map(|c| c / n);
+        }
+    }
+}
+
+/// Poses of one trajectory: a circle, a line, a random walk or one point, at a scale from 1e-9 m
+/// to 1e300 m, with occasional jumps and random rotations.
+fn batch_poses(r: &mut Rng, n: usize) -> Vec<Pose> {
+    let scale = *r.pick(&[1.0, 1.0, 1.0, 1e-9, 1e-3, 1e3, 1e6, MAX_POSITION_M, 1e150, 1e300]);
+    let offset = *r.pick(&[0.0, 0.0, 1e7, -MAX_POSITION_M * 0.5, 1e200]);
+    let shape = r.below(4);
+    let rotation = r.below(3);
+    let mut walk = [0.0f64; 3];
+    let mut yaw = 0.0f64;
+    (0..n)
+        .map(|i| {
+            let s = i as f64 * 0.05;
+            let p = match shape {
+                0 => [s.cos(), s.sin(), 0.1 * s],
+                1 => [s, 0.0, 0.0],
+                2 => {
+                    for w in &mut walk {
+                        *w += r.unit() - 0.5;
+                    }
+                    walk
+                }
+                _ => [0.0, 0.0, 0.0],
+            };
+            let mut t = p.map(|c| c * scale + offset);
+            if r.chance(0.01) {
+                t[r.index(3)] += *r.pick(&[1e3, -1e6, 1e100]);
+            }
+            let q = match rotation {
+                0 => [0.0, 0.0, 0.0, 1.0],
+                1 => {
+                    yaw += 0.05 + if r.chance(0.02) { 3.0 } else { 0.0 };
+                    [0.0, 0.0, (yaw / 2.0).sin(), (yaw / 2.0).cos()]
+                }
+                _ => unit_quaternion(r),
+            };
+            pose_at(t, q)
+        })
+        .collect()
+}
+
+/// A trajectory as a reader returns it: `n` poses, lines 1..=n, stamps or none.
+fn batch_trajectory(stamps: Option<Vec<i64>>, poses: Vec<Pose>) -> Trajectory {
+    let lines = (1..=poses.len() as u64).collect();
+    Trajectory { stamps_ns: stamps, poses, lines, input: Default::default() }
+}
+
+/// The reference and the estimate: the estimate is the reference moved (a rigid or similarity
+/// transform), noised and re-stamped with jitter, or an independent trajectory, or the reference
+/// resampled; lengths include 0, 1 and 2.
+fn batch_trajectories(r: &mut Rng) -> (Trajectory, Trajectory) {
+    let length = |r: &mut Rng| match r.below(10) {
+        0 => r.index(3),
+        1..=5 => 3 + r.index(40),
+        6..=8 => 40 + r.index(400),
+        _ => 400 + r.index(2000),
+    };
+    let n = length(r);
+    let stamps = batch_stamps(r, n);
+    let poses = batch_poses(r, n);
+    let (est_stamps, est_poses) = match r.below(4) {
+        0 => {
+            let m = length(r);
+            (batch_stamps(r, m), batch_poses(r, m))
+        }
+        _ => {
+            let scale = *r.pick(&[1.0, 1.0, 0.5, 2.0, 1e-6, 1e6]);
+            let q = unit_quaternion(r);
+            let g = pose_at([r.unit(), r.unit(), r.unit()], q);
+            let noise = *r.pick(&[0.0, 0.01, 0.1, 1.0]);
+            let jitter = *r.pick(&[0i64, 0, 1, 3_000_000, 50_000_000]);
+            let keep = *r.pick(&[1.0, 1.0, 0.5, 0.1]);
+            let mut s = Vec::new();
+            let mut p = Vec::new();
+            for (i, (&t, pose)) in stamps.iter().zip(&poses).enumerate() {
+                if i > 0 && !r.chance(keep) {
+                    continue;
+                }
+                let j = if jitter > 0 { r.below(jitter as u64) as i64 - jitter / 2 } else { 0 };
+                s.push(t.saturating_add(j).clamp(-MAX_STAMP_NS, MAX_STAMP_NS));
+                let mut translation = g.rotation * pose.translation * scale + g.translation;
+                for c in translation.iter_mut() {
+                    *c += (r.unit() - 0.5) * noise;
+                }
+                p.push(Pose::new(g.rotation * pose.rotation, translation));
+            }
+            // Jitter may have reordered neighbours: a reader would have sorted (`--sort`).
+            let mut order: Vec<usize> = (0..s.len()).collect();
+            order.sort_by_key(|&i| s[i]);
+            (order.iter().map(|&i| s[i]).collect(), order.iter().map(|&i| p[i]).collect())
+        }
+    };
+    let reference = batch_trajectory(r.chance(0.92).then_some(stamps), poses);
+    let estimate = batch_trajectory(r.chance(0.92).then_some(est_stamps), est_poses);
+    (reference, estimate)
+}
+
+/// Options of `posegauge eval`, drawn over every choice: align, association, every delta unit
+/// (with all pairs), KITTI and rpg drift, thresholds, knots, robustness alignment, `n_to_align`
+/// and `t_offset`, valid or not (invalid ones are counted and skipped after
+/// [`EvalOptions::validate`]).
+fn batch_options(r: &mut Rng) -> EvalOptions {
+    // One case in five draws each option from values that include invalid ones; the rest from
+    // valid values only, so that most cases are evaluated.
+    let odd = r.chance(0.2);
+    macro_rules! pick {
+        ($valid:expr, $odd:expr) => {
+            if odd && r.chance(0.3) { *r.pick(&$odd) } else { *r.pick(&$valid) }
+        };
+    }
+    let unit = *r.pick(&[
+        DeltaUnit::Frames,
+        DeltaUnit::Frames,
+        DeltaUnit::Meters,
+        DeltaUnit::Seconds,
+        DeltaUnit::Degrees,
+        DeltaUnit::Radians,
+    ]);
+    let delta = match unit {
+        DeltaUnit::Frames => pick!([1.0, 1.0, 2.0, 10.0, 100.0], [0.0, 1.5]),
+        DeltaUnit::Degrees => pick!([1.0, 10.0, 90.0, 180.0, 0.001], [200.0, -1.0]),
+        DeltaUnit::Radians => pick!([0.1, 1.0, std::f64::consts::PI, 1e-9], [4.0, f64::NAN]),
+        _ => pick!([0.01, 0.5, 1.0, 10.0, 1e-9, 1e9], [0.0, -1.0, f64::NAN, 1e10]),
+    };
+    EvalOptions {
+        association: AssociationOptions {
+            method: *r.pick(&[
+                AssociationMethod::Nearest,
+                AssociationMethod::Nearest,
+                AssociationMethod::Interpolate,
+                AssociationMethod::Index,
+            ]),
+            max_dt_ns: pick!([10_000_000, 10_000_000, 0, 1, 100_000_000, 1_000_000_000, MAX_STAMP_NS, i64::MAX], [-1]),
+            max_gap_ns: pick!([100_000_000, 1_000_000_000, 1, 0, MAX_STAMP_NS, i64::MAX], [-1]),
+            t_offset_ns: pick!(
+                [0, 0, 0, 0, 0, 0, 0, 5_000_000, -5_000_000, MAX_STAMP_NS, -MAX_STAMP_NS, MAX_STAMP_NS / 2],
+                [MAX_STAMP_NS + 1, i64::MAX / 2 * 2, i64::MIN]
+            ),
+        },
+        align: *r.pick(&[
+            AlignMethod::None,
+            AlignMethod::Origin,
+            AlignMethod::Se3,
+            AlignMethod::Sim3,
+            AlignMethod::Scale,
+            AlignMethod::Posyaw,
+        ]),
+        n_to_align: if r.chance(0.15) { Some(pick!([1, 2, 3, 10, 1_000_000], [0])) } else { None },
+        rpe: PairOptions { delta: Delta::requested(delta, unit), all_pairs: r.chance(0.2) },
+        pairs_from_reference: r.chance(0.3),
+        robustness: RobustnessOptions {
+            knot_spacing_ns: pick!([100_000_000, 100_000_000, 10_000_000, 1_000_000, 1_000_000_000], [999_999, 0, -5]),
+            knot_max_gap_ns: pick!([300_000_000, 0, 1, 1_000_000_000, 10_000_000_000], [-1]),
+            spline: *r.pick(&[SplineKind::Se3, SplineKind::Split]),
+            angular_frame: *r.pick(&[AngularFrame::World, AngularFrame::Body]),
+            kappa: pick!([10.0, 10.0, 1.0, 1e-9, 1e6], [0.0, f64::NAN, f64::INFINITY]),
+        },
+        robustness_align: *r.pick(&[RobustnessAlign::None, RobustnessAlign::Origin, RobustnessAlign::Se3]),
+        thresholds: if r.chance(0.2) {
+            Some(Thresholds {
+                start: pick!([0.0, 0.5, -1.0], [f64::NAN]),
+                end: pick!([0.0, 1.0, 10.0], [f64::INFINITY, -10.0]),
+                step: pick!([0.01, 0.1, 1.0], [0.0, 1e-9]),
+            })
+        } else {
+            None
+        },
+        kitti: r.chance(0.15),
+        rpg: r.chance(0.15),
+        require_pairs: r.chance(0.3),
+    }
+}
+
+/// Numbers in the `Debug` text of a report that are not finite, with the field they are in.
+fn non_finite_fields(debug: &str) -> Vec<String> {
+    let mut out = Vec::new();
+    for token in ["NaN", "inf"] {
+        for (at, _) in debug.match_indices(token) {
+            let before = &debug[..at];
+            let after = &debug[at + token.len()..];
+            let value_start = before.ends_with(": ")
+                || before.ends_with("(")
+                || before.ends_with(", ")
+                || before.ends_with('-')
+                || before.ends_with('[');
+            let value_end = after.is_empty() || after.starts_with([',', ')', ']', ' ', '}']);
+            if value_start && value_end {
+                let field =
+                    before.rsplit_once(": ").map_or("?", |(b, _)| b.rsplit([' ', '{', '(']).next().unwrap_or("?"));
+                out.push(format!("{field}: {token}"));
+            }
+        }
+    }
+    out
+}
+
+/// One batch evaluation, `evaluate` and `evaluate_with_series`, under random options.
+fn target_batch(seed: u64, log: bool) -> (u64, Vec<Finding>) {
+    let mut r = Rng::new(seed);
+    let (reference, estimate) = batch_trajectories(&mut r);
+    let opts = batch_options(&mut r);
+    if log {
+        eprintln!("options {opts:#?}");
+        eprintln!(
+            "reference {} poses, stamps {:?}",
+            reference.len(),
+            reference.stamps_ns.as_ref().map(|s| (s.first(), s.last()))
+        );
+        eprintln!(
+            "estimate {} poses, stamps {:?}",
+            estimate.len(),
+            estimate.stamps_ns.as_ref().map(|s| (s.first(), s.last()))
+        );
+    }
+    if let Err(e) = opts.validate() {
+        BATCH_INVALID.fetch_add(1, Ordering::Relaxed);
+        if log {
+            eprintln!("options refused: {e}");
+        }
+        return (1, Vec::new());
+    }
+    let mut findings = Vec::new();
+    let report = evaluate(&reference, &estimate, &opts);
+    let with_series = if r.chance(0.3) { Some(evaluate_with_series(&reference, &estimate, &opts)) } else { None };
+    let report = match report {
+        Ok(report) => report,
+        Err(e) => {
+            BATCH_ERRORS.fetch_add(1, Ordering::Relaxed);
+            let kind: String = kind_of(&e.to_string()).chars().take(60).collect();
+            *BATCH_ERROR_KINDS.lock().unwrap_or_else(|e| e.into_inner()).entry(kind).or_default() += 1;
+            if log {
+                eprintln!("evaluate: {e}");
+            }
+            if let Some(Ok(_)) = with_series {
+                findings.push(format!("evaluate failed ({e}) but evaluate_with_series did not"));
+            }
+            return (1, findings);
+        }
+    };
+    let json = match serde_json::to_string(&report) {
+        Ok(json) => json,
+        Err(e) => {
+            findings.push(format!("the report does not serialize: {e}"));
+            String::new()
+        }
+    };
+    match &with_series {
+        Some(Ok((twin, _))) if serde_json::to_string(twin).ok().as_deref() != Some(json.as_str()) => {
+            findings.push("evaluate_with_series gives another report than evaluate".into());
+        }
+        Some(Err(e)) => findings.push(format!("evaluate succeeded but evaluate_with_series failed: {e}")),
+        Some(Ok(_)) | None => {}
+    }
+    if let Some(rob) = &report.robustness {
+        for (name, v) in [("r_p", rob.r_p), ("r_r", rob.r_r)] {
+            if !(0.0..=1.0 + 1e-12).contains(&v) {
+                findings.push(format!("report robustness.{name} = {v}"));
+            }
+        }
+    }
+    let largest = reference.positions().chain(estimate.positions()).map(|p| p.amax()).fold(0.0, f64::max);
+    let magnitude = if largest > MAX_POSITION_M { "beyond" } else { "within" };
+    for field in non_finite_fields(&format!("{report:?}")) {
+        findings.push(format!("non-finite value in the report ({magnitude} MAX_POSITION_M): {field}"));
+    }
+    if log {
+        eprintln!("report {json}");
+    }
+    (1, findings)
+}
+
+// ---------------------------------------------------------------------------------------------
 // Driver: a worker thread runs the cases, the main thread watches it. A case that runs longer
 // than the budget is reported as a hang (with its reproducer); the stuck worker is abandoned and a
 // new one continues with the next case (at most `MAX_HANGS` abandoned workers, then the run stops).
@@ -1020,6 +1359,7 @@ fn run_case(target: &str, seed: u64, log: bool, dir: &Path) -> (u64, Vec<Finding
         "bags" => target_bags(seed, log, dir),
         "validator" => target_validator(seed, log),
         "engine" => target_engine(seed, log),
+        "batch" => target_batch(seed, log),
         _ => panic!("unknown target {target}"),
     }
 }
@@ -1040,7 +1380,9 @@ fn kind_of(message: &str) -> String {
 }
 
 fn replay(target: &str, seed: u64) -> String {
-    format!("POSEGAUGE_FUZZ_REPRO={target}:{seed:016x} cargo bench --bench fuzz")
+    let giant =
+        if target == "batch" && BATCH_GIANT.load(Ordering::Relaxed) { "POSEGAUGE_FUZZ_GIANT_SPANS=1 " } else { "" };
+    format!("{giant}POSEGAUGE_FUZZ_REPRO={target}:{seed:016x} cargo bench --bench fuzz")
 }
 
 /// What the watchdog sees of the worker.
@@ -1105,6 +1447,16 @@ fn worker(target: String, generation: u64, sessions: u64, cases: u64, p: Arc<Pro
 static MASTER: AtomicU64 = AtomicU64::new(0);
 /// Engine sessions whose options `StreamEngine::new` refused.
 static REFUSED: AtomicU64 = AtomicU64::new(0);
+/// `POSEGAUGE_FUZZ_GIANT_SPANS=1`: batch trajectories may jump by up to 2^62 ns, spanning the
+/// whole stamp range (off by default: the robustness knot grid walks such spans knot by knot).
+static BATCH_GIANT: AtomicBool = AtomicBool::new(false);
+/// Batch cases whose options `EvalOptions::validate` refused.
+static BATCH_INVALID: AtomicU64 = AtomicU64::new(0);
+/// Batch cases whose evaluation returned an error (no pairs, no stamps, …).
+static BATCH_ERRORS: AtomicU64 = AtomicU64::new(0);
+/// Batch evaluation errors by kind (their text without numbers, cut), for the summary.
+static BATCH_ERROR_KINDS: Mutex<std::collections::BTreeMap<String, u64>> =
+    Mutex::new(std::collections::BTreeMap::new());
 /// Bag cases whose read returned a trajectory (the rest were refused with an error).
 static BAGS_READ: AtomicU64 = AtomicU64::new(0);
 
@@ -1180,6 +1532,7 @@ fn main() {
     let temp = TempDir(std::env::temp_dir().join(format!("posegauge-fuzz-{}", std::process::id())));
     let dir = temp.0.clone();
     std::fs::create_dir_all(&dir).expect("fuzz folder");
+    BATCH_GIANT.store(env_u64("POSEGAUGE_FUZZ_GIANT_SPANS", 0) != 0, Ordering::SeqCst);
     if let Ok(repro) = std::env::var("POSEGAUGE_FUZZ_REPRO") {
         let (target, seed) = repro.split_once(':').expect("POSEGAUGE_FUZZ_REPRO=<target>:<seed>");
         let seed = u64::from_str_radix(seed.trim_start_matches("0x"), 16).expect("hexadecimal seed");
@@ -1192,7 +1545,7 @@ fn main() {
     MASTER.store(master, Ordering::SeqCst);
     let budget_ms = env_u64("POSEGAUGE_FUZZ_CASE_BUDGET_S", 20) * 1000;
     let targets =
-        std::env::var("POSEGAUGE_FUZZ_TARGETS").unwrap_or_else(|_| "lines,files,bags,validator,engine".into());
+        std::env::var("POSEGAUGE_FUZZ_TARGETS").unwrap_or_else(|_| "lines,files,bags,validator,engine,batch".into());
     std::panic::set_hook(Box::new(|info| {
         let message = info.to_string();
         LAST_PANIC.with(|l| *l.borrow_mut() = Some(message));
@@ -1217,6 +1570,19 @@ fn main() {
                 "  (engine: {} of the sessions had options StreamEngine::new refused)",
                 REFUSED.load(Ordering::Relaxed)
             );
+        }
+        if target == "batch" {
+            println!(
+                "  (batch: {} of the cases had options EvalOptions::validate refused, {} evaluations returned an error)",
+                BATCH_INVALID.load(Ordering::Relaxed),
+                BATCH_ERRORS.load(Ordering::Relaxed)
+            );
+            let kinds = BATCH_ERROR_KINDS.lock().unwrap_or_else(|e| e.into_inner());
+            let mut kinds: Vec<_> = kinds.iter().collect();
+            kinds.sort_by(|a, b| b.1.cmp(a.1));
+            for (kind, n) in kinds.iter().take(8) {
+                println!("    {n:>7} × {kind}…");
+            }
         }
         println!(
             "  {target:<9} {:>9} executions in {:>7} cases/sessions: {} panics, {} hangs, {} findings, {:.2} s",

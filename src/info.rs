@@ -18,7 +18,8 @@ use posegauge_shared::time::NANOS_PER_SEC;
 use posegauge_shared::trajectory::QUATERNION_NORM_WARN;
 use serde::Serialize;
 
-use crate::{Failure, InputArgs, bad_input, other};
+use crate::cli::args::InputArgs;
+use crate::cli::failure::{Failure, bad_input, other};
 
 /// Schema name of `info --json`.
 pub const SCHEMA: &str = "posegauge.info/1";

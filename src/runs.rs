@@ -5,7 +5,7 @@
 
 use posegauge_evaluator::report::Report;
 use posegauge_shared::formats::natural_cmp;
-use serde::Serialize;
+use serde::{Deserialize, Deserializer, Serialize};
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
@@ -133,7 +133,7 @@ pub fn labels(estimates: &[PathBuf]) -> Vec<String> {
 
 /// Mean, standard deviation (population, `ddof = 0` as numpy's and evo's `std`), min and max of
 /// one metric over the runs that have it.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct OverRuns {
     /// Runs that have the metric.
     pub count: usize,
@@ -154,7 +154,7 @@ impl OverRuns {
             return None;
         }
         let n = values.len() as f64;
-        let mean = crate::table::mean(values);
+        let mean = mean(values);
         let var = values.iter().map(|v| (v - mean) * (v - mean)).sum::<f64>() / n;
         // Deviations near f64::MAX overflow their squares: scaled first then.
         let var = if var.is_finite() { var } else { values.iter().map(|v| ((v - mean) / n.sqrt()).powi(2)).sum() };
@@ -166,6 +166,13 @@ impl OverRuns {
             max: values.iter().copied().fold(f64::NEG_INFINITY, f64::max),
         })
     }
+}
+
+/// The mean, also for values near `f64::MAX` (whose sum overflows).
+pub(crate) fn mean(values: &[f64]) -> f64 {
+    let n = values.len() as f64;
+    let m = values.iter().sum::<f64>() / n;
+    if m.is_finite() { m } else { values.iter().map(|v| v / n).sum() }
 }
 
 /// The scalar metrics a leaderboard or an aggregate uses, by name.
@@ -192,7 +199,7 @@ pub fn headline(report: &Report, name: &str) -> Option<f64> {
 }
 
 /// A run that produced no report.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct FailedRun {
     /// The estimate as given.
     pub estimate: String,
@@ -205,7 +212,7 @@ pub struct FailedRun {
 }
 
 /// The aggregate over runs.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Aggregate {
     /// Runs attempted.
     pub runs: usize,
@@ -216,12 +223,29 @@ pub struct Aggregate {
     /// The sequence every run shares, or `null` when they differ.
     pub sequence: Option<String>,
     /// Each headline metric over the runs that have it (`null` when none has it), by name.
-    #[serde(serialize_with = "as_map")]
+    #[serde(serialize_with = "as_map", deserialize_with = "from_map")]
     pub metrics: Vec<(&'static str, Option<OverRuns>)>,
 }
 
 fn as_map<S: serde::Serializer>(metrics: &[(&'static str, Option<OverRuns>)], s: S) -> Result<S::Ok, S::Error> {
     s.collect_map(metrics.iter().map(|(name, value)| (name, value)))
+}
+
+/// The inverse of [`as_map`]: every key one of [`HEADLINE`]'s names, in its order.
+fn from_map<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<(&'static str, Option<OverRuns>)>, D::Error> {
+    use serde::de::Error as _;
+    let map = serde_json::Map::deserialize(d)?;
+    let mut out = Vec::with_capacity(map.len());
+    for (key, value) in map {
+        let name = HEADLINE
+            .iter()
+            .map(|(name, _)| *name)
+            .find(|name| *name == key)
+            .ok_or_else(|| D::Error::custom(format_args!("aggregate.metrics has an unknown metric {key:?}")))?;
+        out.push((name, Option::<OverRuns>::deserialize(value).map_err(D::Error::custom)?));
+    }
+    out.sort_by_key(|(name, _)| HEADLINE.iter().position(|(n, _)| n == name));
+    Ok(out)
 }
 
 impl Aggregate {
@@ -296,6 +320,33 @@ pub struct RunsDocument<'a> {
     pub runs: &'a [Report],
     /// The runs that failed.
     pub failed: &'a [FailedRun],
+}
+
+/// A many-runs document as read back (`posegauge table`, `posegauge plot`): the owned form of
+/// [`RunsDocument`], reading exactly what it writes.
+#[derive(Debug, Clone, Deserialize)]
+pub struct SavedRuns {
+    /// Always [`RUNS_SCHEMA`] (checked; a reader needs nothing else from it).
+    #[serde(rename = "schema", deserialize_with = "runs_schema")]
+    _schema: posegauge_evaluator::report::Name,
+    /// One report per run that produced one.
+    pub runs: Vec<Report>,
+    /// The runs that failed (checked to be well formed; the figures have no use for them).
+    #[serde(rename = "failed")]
+    _failed: Vec<FailedRun>,
+    /// Over all runs (checked likewise; recomputed from `runs` where needed).
+    #[serde(rename = "aggregate")]
+    _aggregate: Aggregate,
+}
+
+fn runs_schema<'de, D: Deserializer<'de>>(d: D) -> Result<&'static str, D::Error> {
+    use serde::de::Error as _;
+    let text = String::deserialize(d)?;
+    if text == RUNS_SCHEMA {
+        Ok(RUNS_SCHEMA)
+    } else {
+        Err(D::Error::custom(format_args!("schema is {text:?}, not {RUNS_SCHEMA:?}")))
+    }
 }
 
 #[cfg(test)]

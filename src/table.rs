@@ -6,7 +6,7 @@
 //! sequence is missing, a run failed or a run lacks the metric (a report without stamps has no
 //! `R_p`); incomplete rows rank after every complete one, as in the paper.
 
-use crate::runs::RUNS_SCHEMA;
+use crate::runs::{RUNS_SCHEMA, mean};
 use posegauge_evaluator::report::SCHEMA;
 use serde_json::Value;
 use std::collections::HashMap;
@@ -531,13 +531,6 @@ pub fn table(paths: &[&Path], opts: TableOptions, warnings: &mut Vec<String>) ->
         TableFormat::Csv => csv(&runs.sequences, &rows, spread),
         TableFormat::Latex => latex(&runs.sequences, &rows, metric, digits, spread),
     })
-}
-
-/// The mean, also for values near `f64::MAX` (whose sum overflows).
-pub(crate) fn mean(values: &[f64]) -> f64 {
-    let n = values.len() as f64;
-    let m = values.iter().sum::<f64>() / n;
-    if m.is_finite() { m } else { values.iter().map(|v| v / n).sum() }
 }
 
 /// `digits` decimals, in exponent notation from 10⁶ on (a fixed-point 1e300 has 300 digits).

@@ -346,15 +346,20 @@ fn unmatched_poses_with_a_small_max_dt_are_not_called_reference_gaps() {
 }
 
 #[test]
-fn the_text_uses_plain_words_and_interpolation_prints_the_max_gap_it_uses() {
+fn the_text_uses_plain_words_and_interpolation_says_what_it_did() {
     let Some(data) = common::shared_data() else { return };
     let (gt, est) = (evo(&data, "fr2_desk_groundtruth.txt"), evo(&data, "fr2_desk_ORB.txt"));
     let text = eval(&gt, &est, &["--associate", "interpolate"]).ok().stdout;
-    for internal in ["Se3 spline", "World angular", "Nearest:", "Interpolate:", "max-dt"] {
+    for internal in ["Se3 spline", "World angular", "Nearest:", "Interpolate:"] {
         assert!(!text.contains(internal), "{internal:?} in\n{text}");
     }
-    assert!(text.contains("association  interpolated reference: "), "{text}");
-    assert!(text.contains(" in reference gaps wider than max-gap 0.1 s"), "{text}");
+    // evo 1.38's --sync_method interpolation: nearest pairs within max-dt, then the longer
+    // trajectory interpolated; the unmatched reasons are nearest's.
+    assert!(
+        text.contains("association  nearest stamp, the longer trajectory interpolated at the matched stamps: "),
+        "{text}"
+    );
+    assert!(text.contains(" with no reference pose within max-dt 0.01 s"), "{text}");
     assert!(text.contains("SE(3) spline, world-frame angular velocity"), "{text}");
     assert!(text.contains("|G| 771 reference velocity samples, |E| 765 matched by the estimate"), "{text}");
     let text = eval(&gt, &est, &[]).ok().stdout;

@@ -571,7 +571,8 @@ fn labels_with_dots_keep_their_own_files_and_values_beyond_plotting_are_bad_inpu
         }
     }
 
-    // KITTI rows 1e308 m apart: every axis range would overflow to infinity.
+    // KITTI rows 1e308 m apart: every axis range would overflow to infinity. The readers refuse
+    // them now (the wire's position bound, 1e8 m, holds for files too), still as bad input.
     let rows: String =
         (0..20).map(|i| format!("1 0 0 {}e308 0 1 0 0 0 0 1 0\n", if i % 2 == 0 { 1 } else { -1 })).collect();
     let huge = scratch.file("huge.txt", &rows);
@@ -592,7 +593,7 @@ fn labels_with_dots_keep_their_own_files_and_values_beyond_plotting_are_bad_inpu
         let _ = std::io::Read::read_to_string(&mut e, &mut stderr);
     }
     assert_eq!(status.and_then(|s| s.code()), Some(2), "{stderr}");
-    assert!(stderr.contains("too large to plot"), "{stderr}");
+    assert!(stderr.contains("position component 1e308 m is beyond the largest accepted magnitude 1e8 m"), "{stderr}");
 }
 
 /// `font-size` of every SVG text and `stroke-width` of every polyline, in pixels.

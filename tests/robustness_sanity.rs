@@ -454,8 +454,9 @@ fn discrete_thresholds_approach_the_closed_form_within_1e_3() {
     assert_eq!(closed.method, "closed_form");
     assert_close("closed-form R_p", closed.r_p, closed_form_expected, 1e-9);
 
-    let th = Thresholds { start: 0.0, end: 10.0, step: 1e-4 };
-    assert_eq!(th.values().count(), 100_001);
+    // The finest sweep the one options limit allows (THRESHOLD_CAPACITY, 65 536 thresholds).
+    let th = Thresholds { start: 0.0, end: 10.0, step: 2e-4 };
+    assert_eq!(th.values().count(), 50_001);
     opts.thresholds = Some(th);
     let discrete = robustness(&reference, &estimate, &opts);
     assert_eq!(discrete.method, "discrete");

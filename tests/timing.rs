@@ -416,8 +416,8 @@ fn recording_a_hundred_thousand_samples_allocates_nothing_even_with_an_interval_
         });
         assert_eq!(allocations, 0, "allocations while recording {SAMPLES} samples (hlog {hlog:?})");
         let section = timing.section();
-        assert_eq!(section.transport.count, SAMPLES as u64);
-        assert!(section.inter_arrival.synthetic.is_some_and(|n| n > 0), "the stalls were corrected");
+        assert_eq!(section.transport.summary.count, SAMPLES as u64);
+        assert!(section.inter_arrival.summary.synthetic.is_some_and(|n| n > 0), "the stalls were corrected");
         timing.finish(SAMPLES * 100_000, None).expect("finish");
         log.finish(&mut pacing, SAMPLES * 100_000).expect("finish");
         if let Some(path) = hlog {

@@ -15,7 +15,7 @@ use posegauge_shared::Pose;
 use serde::Serialize;
 
 /// Alignment of the estimate to the reference (`--align`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum AlignMethod {
     /// Identity.
@@ -48,17 +48,17 @@ impl AlignMethod {
 
 /// A similarity transform `y = scale · R x + t` applied to estimate poses (`G · P`, the scale
 /// applied to the estimate's translation first, as evo's `scale()` then `transform()`).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, serde::Deserialize)]
 pub struct Alignment {
     /// Method that produced it.
     pub method: AlignMethod,
     /// Scale factor (1 unless sim3 or scale).
     pub scale: f64,
     /// Rotation, row-major.
-    #[serde(serialize_with = "serialize_matrix")]
+    #[serde(serialize_with = "serialize_matrix", deserialize_with = "deserialize_matrix")]
     pub rotation: Matrix3<f64>,
     /// Translation.
-    #[serde(serialize_with = "serialize_vector")]
+    #[serde(serialize_with = "serialize_vector", deserialize_with = "deserialize_vector")]
     pub translation: Vector3<f64>,
     /// Pairs the alignment was fitted on.
     pub fitted_pairs: u64,
@@ -72,6 +72,18 @@ fn serialize_matrix<S: serde::Serializer>(m: &Matrix3<f64>, s: S) -> Result<S::O
 
 fn serialize_vector<S: serde::Serializer>(v: &Vector3<f64>, s: S) -> Result<S::Ok, S::Error> {
     [v.x, v.y, v.z].serialize(s)
+}
+
+/// The inverse of [`serialize_matrix`]: three rows of three.
+fn deserialize_matrix<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Matrix3<f64>, D::Error> {
+    let rows = <[[f64; 3]; 3] as serde::Deserialize>::deserialize(d)?;
+    Ok(Matrix3::from_fn(|i, j| rows[i][j]))
+}
+
+/// The inverse of [`serialize_vector`].
+fn deserialize_vector<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Vector3<f64>, D::Error> {
+    let [x, y, z] = <[f64; 3] as serde::Deserialize>::deserialize(d)?;
+    Ok(Vector3::new(x, y, z))
 }
 
 impl Alignment {

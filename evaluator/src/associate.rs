@@ -2,28 +2,32 @@
 //!
 //! * [`AssociationMethod::Nearest`] reproduces evo's `nearest_time` (`evo.core.sync`): after adding
 //!   the offset to the estimate stamps, evo walks the SHORTER trajectory and, for each of its poses,
-//!   takes the pose of the longer one whose stamp is nearest (the earlier one on a tie, the last of equal earlier stamps), keeping the
-//!   pair when `|Δt| ≤ max_dt`. A pose of the longer trajectory may be used several times. Stamps are
-//!   integer nanoseconds here, so `|Δt| ≤ max_dt` is decided exactly, where evo compares `f64`
-//!   seconds (the two can differ only when `|Δt|` is within 1e-7 s of `max_dt`).
-//! * [`AssociationMethod::Interpolate`] interpolates the reference at each estimate stamp (position
-//!   linear, rotation slerp on the shortest arc) between the two bracketing reference poses when
-//!   they are at most `max_gap` apart.
+//!   takes the pose of the longer one whose stamp is nearest (the earlier one on a tie, the last of
+//!   equal earlier stamps), keeping the pair when `|Δt| ≤ max_dt`. A pose of the longer trajectory
+//!   may be used several times. Those decisions are taken in evo's own `f64` arithmetic on seconds
+//!   ([`ns_to_s`]), so posegauge gives evo's pairs bit for bit, ties included.
+//! * [`AssociationMethod::Interpolate`] reproduces evo 1.38's `--sync_method interpolation`: the
+//!   pairs are exactly those of `Nearest` (same walk, same `max_dt`, same offset); then the LONGER
+//!   trajectory (more poses; the reference when both have as many) is interpolated at the matched
+//!   stamps of the shorter one, converted to the longer one's own clock by the offset, with
+//!   [`interpolate_evo_s`] (evo's `PoseTrajectory3D.interpolate`: `searchsorted` left, index
+//!   clamped to `[1, n−1]`, `frac` clamped to `[0, 1]`, position lerp, `quaternion_slerp`).
+//!   `max_gap` plays no part in it (it only names the reason of an unmatched pose).
 //! * KITTI files without stamps pair by line index.
 
-use nalgebra::Isometry3;
-use posegauge_shared::se3::{interpolate, isometry_from_pose, pose_from_isometry};
+use nalgebra::Vector3;
 use posegauge_shared::time::ns_to_s;
 use posegauge_shared::{Pose, Trajectory};
 use serde::Serialize;
 
 /// How estimate poses find their reference pose.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum AssociationMethod {
     /// Nearest stamp within `max_dt` (evo `nearest_time`).
     Nearest,
-    /// Reference interpolated at the estimate stamp.
+    /// Pairs of `Nearest`, the longer trajectory interpolated at the shorter one's stamps (evo
+    /// `--sync_method interpolation`).
     Interpolate,
     /// By line index (KITTI files without stamps).
     Index,
@@ -36,7 +40,8 @@ pub struct AssociationOptions {
     pub method: AssociationMethod,
     /// Largest accepted `|Δt|` for `Nearest`, nanoseconds.
     pub max_dt_ns: i64,
-    /// Largest bracket width for `Interpolate`, nanoseconds.
+    /// A bracket of the reference wider than this is a gap: it only names the reason of an
+    /// unmatched estimate pose ([`Unmatched::reference_gap`]); no method rejects a pair by it.
     pub max_gap_ns: i64,
     /// Added to every estimate stamp before matching, nanoseconds.
     pub t_offset_ns: i64,
@@ -51,17 +56,23 @@ impl Default for AssociationOptions {
 /// One matched pair: which estimate pose is compared with which reference pose.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct MatchedPair {
-    /// Stamp of the pair (the estimate stamp plus offset; the walked trajectory's stamp for evo's
-    /// reversed walk), nanoseconds; `None` for index association.
+    /// Stamp of the pair on the reference clock, nanoseconds: the estimate stamp plus offset (for
+    /// evo's reversed walk, the matched estimate's stamp plus offset with `Nearest` and the walked
+    /// reference stamp with `Interpolate`, where the estimate is interpolated there); `None` for
+    /// index association.
     pub stamp_ns: Option<i64>,
-    /// Index of the estimate pose in its file.
+    /// Index of the estimate pose in its file (with `Interpolate`, when the estimate is the
+    /// interpolated trajectory, the one `Nearest` pairs: its pose is in
+    /// [`Association::estimate_poses`]).
     pub est_index: usize,
-    /// Index of the reference pose (the earlier bracket pose when interpolated).
+    /// Index of the reference pose in its file (with `Interpolate`, when the reference is the
+    /// interpolated trajectory, the one `Nearest` pairs: its pose is in
+    /// [`Association::reference_poses`]).
     pub ref_index: usize,
 }
 
 /// Why estimate poses found no reference pose, by reason.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, serde::Deserialize)]
 pub struct Unmatched {
     /// Before the reference span (by more than max-dt for nearest).
     pub before_reference: u64,
@@ -94,8 +105,12 @@ impl Unmatched {
 pub struct Association {
     /// Matched pairs, in the order evo would list them.
     pub pairs: Vec<MatchedPair>,
-    /// The reference pose of each pair (interpolated for `Interpolate`), parallel to `pairs`.
+    /// The reference pose of each pair (interpolated for `Interpolate` when the reference is the
+    /// longer trajectory), parallel to `pairs`.
     pub reference_poses: Vec<Pose>,
+    /// The estimate pose of each pair (interpolated for `Interpolate` when the estimate is the
+    /// longer trajectory; otherwise `est.poses[pair.est_index]`), parallel to `pairs`.
+    pub estimate_poses: Vec<Pose>,
     /// Unmatched estimate poses by reason.
     pub unmatched: Unmatched,
     /// True when evo's rule made posegauge walk the reference (the estimate had more poses).
@@ -109,6 +124,7 @@ impl Association {
         Self {
             pairs: Vec::new(),
             reference_poses: Vec::new(),
+            estimate_poses: Vec::new(),
             unmatched: Unmatched::default(),
             walked_reference: false,
             method,
@@ -142,10 +158,7 @@ pub fn associate(
 ) -> Result<Association, AssociateError> {
     match (&reference.stamps_ns, &est.stamps_ns) {
         (None, None) => associate_by_index(reference, est),
-        (Some(rs), Some(es)) => Ok(match opts.method {
-            AssociationMethod::Interpolate => associate_interpolated(reference, rs, est, es, opts),
-            AssociationMethod::Nearest | AssociationMethod::Index => associate_nearest(reference, rs, est, es, opts),
-        }),
+        (Some(rs), Some(es)) => Ok(associate_nearest(reference, rs, est, es, opts)),
         _ => Err(AssociateError::MixedStamps),
     }
 }
@@ -158,6 +171,7 @@ fn associate_by_index(reference: &Trajectory, est: &Trajectory) -> Result<Associ
     Ok(Association {
         pairs,
         reference_poses: reference.poses.clone(),
+        estimate_poses: est.poses.clone(),
         unmatched: Unmatched::default(),
         walked_reference: false,
         method: AssociationMethod::Index,
@@ -238,12 +252,15 @@ fn classify_unmatched(unmatched: &mut Unmatched, ref_stamps: &[i64], t: i64, opt
     classify_unmatched_stamp(unmatched, span, t, opts.max_dt_ns, bracket, opts.max_gap_ns);
 }
 
-/// evo's nearest-time association. Its decisions (which stamp is nearer, and whether `|Δt| ≤
-/// max_dt`) are taken in evo's own `f64` arithmetic on seconds ([`ns_to_s`]), because real
-/// data contain exact ties that evo's rounding resolves (fr2_desk_ORB pose 1797 sits exactly
-/// 1.65 ms from two ground-truth poses; evo pairs it with the later one), and posegauge promises
-/// evo's pairs. The offset goes on the longer trajectory's stamps, `+offset` for the estimate and
-/// `−offset` for the reference, exactly as evo applies it.
+/// evo's nearest-time association, and its interpolation variant. Its decisions (which stamp is
+/// nearer, and whether `|Δt| ≤ max_dt`) are taken in evo's own `f64` arithmetic on seconds
+/// ([`ns_to_s`]), because real data contain exact ties that evo's rounding resolves
+/// (fr2_desk_ORB pose 1797 sits exactly 1.65 ms from two ground-truth poses; evo pairs it with
+/// the later one), and posegauge promises evo's pairs. The offset goes on the longer trajectory's
+/// stamps, `+offset` for the estimate and `−offset` for the reference, exactly as evo applies it;
+/// with `Interpolate` the longer trajectory is then resampled at the shorter one's matched stamps
+/// `±offset` (evo's `associate_trajectories`: the query stamp is `f64` seconds of the shorter
+/// trajectory plus the offset in `f64`, searched in the longer one's unshifted stamps).
 fn associate_nearest(
     reference: &Trajectory,
     ref_stamps: &[i64],
@@ -251,7 +268,9 @@ fn associate_nearest(
     est_stamps: &[i64],
     opts: &AssociationOptions,
 ) -> Association {
-    let mut out = Association::empty(AssociationMethod::Nearest);
+    let interpolate = opts.method == AssociationMethod::Interpolate;
+    let mut out =
+        Association::empty(if interpolate { AssociationMethod::Interpolate } else { AssociationMethod::Nearest });
     let max_diff = ns_to_s(opts.max_dt_ns);
     let offset = ns_to_s(opts.t_offset_ns);
     let seconds = |stamps: &[i64], off: f64| -> Vec<f64> { stamps.iter().map(|&t| ns_to_s(t) + off).collect() };
@@ -259,13 +278,20 @@ fn associate_nearest(
     if est.len() <= reference.len() {
         // evo walks the estimate and searches the reference (shifted by −offset).
         let ref_s = seconds(ref_stamps, -offset);
+        let ref_own = if interpolate { seconds(ref_stamps, 0.0) } else { Vec::new() };
         out.pairs.reserve(est.len());
         out.reference_poses.reserve(est.len());
+        out.estimate_poses.reserve(est.len());
         for (i, &t) in est_stamps.iter().enumerate() {
             match nearest_index(&ref_s, ns_to_s(t), max_diff) {
                 Some(j) => {
                     out.pairs.push(MatchedPair { stamp_ns: Some(shifted(t)), est_index: i, ref_index: j });
-                    out.reference_poses.push(reference.poses[j]);
+                    out.estimate_poses.push(est.poses[i]);
+                    out.reference_poses.push(if interpolate {
+                        interpolate_evo_at(&ref_own, &reference.poses, ns_to_s(t) + offset)
+                    } else {
+                        reference.poses[j]
+                    });
                 }
                 None => classify_unmatched(&mut out.unmatched, ref_stamps, shifted(t), opts),
             }
@@ -274,12 +300,19 @@ fn associate_nearest(
         // evo walks the reference and searches the estimate (shifted by +offset).
         out.walked_reference = true;
         let est_s = seconds(est_stamps, offset);
+        let est_own = if interpolate { seconds(est_stamps, 0.0) } else { Vec::new() };
         let mut used = vec![false; est.len()];
         for (j, &t) in ref_stamps.iter().enumerate() {
             if let Some(i) = nearest_index(&est_s, ns_to_s(t), max_diff) {
                 used[i] = true;
-                out.pairs.push(MatchedPair { stamp_ns: Some(shifted(est_stamps[i])), est_index: i, ref_index: j });
                 out.reference_poses.push(reference.poses[j]);
+                if interpolate {
+                    out.pairs.push(MatchedPair { stamp_ns: Some(t), est_index: i, ref_index: j });
+                    out.estimate_poses.push(interpolate_evo_at(&est_own, &est.poses, ns_to_s(t) - offset));
+                } else {
+                    out.pairs.push(MatchedPair { stamp_ns: Some(shifted(est_stamps[i])), est_index: i, ref_index: j });
+                    out.estimate_poses.push(est.poses[i]);
+                }
             }
         }
         let ref_s = seconds(ref_stamps, 0.0);
@@ -296,73 +329,93 @@ fn associate_nearest(
     out
 }
 
-fn associate_interpolated(
-    reference: &Trajectory,
-    ref_stamps: &[i64],
-    est: &Trajectory,
-    est_stamps: &[i64],
-    opts: &AssociationOptions,
-) -> Association {
-    let mut out = Association::empty(AssociationMethod::Interpolate);
-    out.pairs.reserve(est.len());
-    out.reference_poses.reserve(est.len());
-    for (i, &t) in est_stamps.iter().enumerate() {
-        let t = t.saturating_add(opts.t_offset_ns);
-        match interpolate_at(ref_stamps, &reference.poses, t, opts.max_gap_ns) {
-            Ok((j, pose)) => {
-                out.pairs.push(MatchedPair { stamp_ns: Some(t), est_index: i, ref_index: j });
-                out.reference_poses.push(pose);
-            }
-            Err(Bracket::Before) => out.unmatched.before_reference += 1,
-            Err(Bracket::After) => out.unmatched.after_reference += 1,
-            Err(Bracket::Gap) => out.unmatched.reference_gap += 1,
-        }
+/// evo 1.38's `PoseTrajectory3D.interpolate` at one stamp `t` (seconds, on the trajectory's own
+/// clock) of the trajectory with sorted `stamps` (seconds) and `poses`: `idx = searchsorted(stamps,
+/// t, side="left")` clamped to `[1, n−1]`, then [`interpolate_evo_s`] between poses `idx − 1` and
+/// `idx` (so `frac` clamps a stamp outside the span to the first or last pose). A single pose is
+/// returned as it is (evo refuses to interpolate it; the nearest association never needs it with
+/// two or more poses on the shorter side).
+fn interpolate_evo_at(stamps: &[f64], poses: &[Pose], t: f64) -> Pose {
+    let n = poses.len();
+    if n < 2 {
+        return poses[0];
     }
-    out
+    let idx = stamps.partition_point(|&s| s < t).clamp(1, n - 1);
+    interpolate_evo_s(stamps[idx - 1], &poses[idx - 1], stamps[idx], &poses[idx], t)
 }
 
-/// Why a stamp has no interpolated pose.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Bracket {
-    /// Before the first sample.
-    Before,
-    /// After the last sample.
-    After,
-    /// The bracketing samples are more than `max_gap` apart.
-    Gap,
+/// `4·ε` of `f64`: `_EPS` of evo's `transformations.py`.
+const EVO_EPS: f64 = f64::EPSILON * 4.0;
+
+/// evo's `transformations.unit_vector` of a quaternion: divided by `sqrt(q·q)`.
+#[inline]
+fn unit4(q: [f64; 4]) -> [f64; 4] {
+    let n = dot4(&q, &q).sqrt();
+    [q[0] / n, q[1] / n, q[2] / n, q[3] / n]
 }
 
-/// The pose at `t` from sorted samples: the first sample with exactly that stamp, or position lerp
-/// and rotation slerp between the bracketing samples when they are at most `max_gap_ns` apart
-/// (inclusive); of several samples with one stamp, the first is used. Returns the index of the
-/// earlier bracket sample with the pose.
-pub fn interpolate_at(stamps: &[i64], poses: &[Pose], t: i64, max_gap_ns: i64) -> Result<(usize, Pose), Bracket> {
-    let k = stamps.partition_point(|&s| s < t);
-    if k < stamps.len() && stamps[k] == t {
-        return Ok((k, poses[k]));
-    }
-    if k == 0 {
-        return Err(Bracket::Before);
-    }
-    if k == stamps.len() {
-        return Err(Bracket::After);
-    }
-    let (t0, t1) = (stamps[k - 1], stamps[k]);
-    if t1 - t0 > max_gap_ns {
-        return Err(Bracket::Gap);
-    }
-    // Of several samples with the lower bracket's stamp, the first is used.
-    let lower = stamps[..k].partition_point(|&s| s < t0);
-    Ok((lower, interpolate_pose(&poses[lower], t0, &poses[k], t1, t)))
+#[inline]
+fn dot4(a: &[f64; 4], b: &[f64; 4]) -> f64 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2] + a[3] * b[3]
 }
 
-/// The pose at `t` between `p0` (stamp `t0`) and `p1` (stamp `t1 > t0`): position lerp and
-/// rotation slerp at `s = (t − t0)/(t1 − t0)` (what [`interpolate_at`] does inside a bracket).
-pub fn interpolate_pose(p0: &Pose, t0: i64, p1: &Pose, t1: i64, t: i64) -> Pose {
-    let s = (t - t0) as f64 / (t1 - t0) as f64;
-    let a: Isometry3<f64> = isometry_from_pose(p0);
-    let b: Isometry3<f64> = isometry_from_pose(p1);
-    pose_from_isometry(&interpolate(&a, &b, s))
+/// The rotation of `p` as a quaternion `(w, x, y, z)` (scipy's rule, [`Pose::unit_quaternion`]).
+#[inline]
+fn quat_wxyz(p: &Pose) -> [f64; 4] {
+    let q = p.unit_quaternion();
+    [q.w, q.i, q.j, q.k]
+}
+
+/// evo's `transformations.quaternion_slerp(q0, q1, frac)` (`spin = 0`, shortest path), on
+/// quaternions `(w, x, y, z)`: both normalized; `q0` at `frac = 0`, `q1` at `frac = 1`; `q0` when
+/// `||q0·q1| − 1| < 4ε` or the angle is below `4ε`; `q1` negated when `q0·q1 < 0`; otherwise
+/// `q0 sin((1−f)θ)/sin θ + q1 sin(fθ)/sin θ` with `θ = acos|q0·q1|` (in evo's order of operations).
+pub fn quaternion_slerp_evo(q0: [f64; 4], q1: [f64; 4], frac: f64) -> [f64; 4] {
+    let q0 = unit4(q0);
+    let mut q1 = unit4(q1);
+    if frac == 0.0 {
+        return q0;
+    } else if frac == 1.0 {
+        return q1;
+    }
+    let mut d = dot4(&q0, &q1);
+    if (d.abs() - 1.0).abs() < EVO_EPS {
+        return q0;
+    }
+    if d < 0.0 {
+        d = -d;
+        q1 = [-q1[0], -q1[1], -q1[2], -q1[3]];
+    }
+    let angle = d.acos();
+    if angle.abs() < EVO_EPS {
+        return q0;
+    }
+    let isin = 1.0 / angle.sin();
+    let a = ((1.0 - frac) * angle).sin() * isin;
+    let b = (frac * angle).sin() * isin;
+    [q0[0] * a + q1[0] * b, q0[1] * a + q1[1] * b, q0[2] * a + q1[2] * b, q0[3] * a + q1[3] * b]
+}
+
+/// The pose at `t` between `p0` (stamp `t0`) and `p1` (stamp `t1`), all stamps in `f64` seconds as
+/// evo holds them, with evo 1.38's arithmetic (`PoseTrajectory3D.interpolate`, `extrapolate=False`):
+/// `frac = (t − t0)/(t1 − t0)` clamped to `[0, 1]` (0 when `t1 ≤ t0`), position `p0 + frac·(p1 −
+/// p0)`, rotation [`quaternion_slerp_evo`], turned into a matrix as evo's `quaternion_matrix`
+/// ([`Pose::from_translation_quaternion`]). Pure and allocation-free.
+pub fn interpolate_evo_s(t0: f64, p0: &Pose, t1: f64, p1: &Pose, t: f64) -> Pose {
+    let dt = t1 - t0;
+    let frac = if dt > 0.0 { ((t - t0) / dt).clamp(0.0, 1.0) } else { 0.0 };
+    let (a, b) = (&p0.translation, &p1.translation);
+    let position = Vector3::new(a.x + frac * (b.x - a.x), a.y + frac * (b.y - a.y), a.z + frac * (b.z - a.z));
+    let [w, x, y, z] = quaternion_slerp_evo(quat_wxyz(p0), quat_wxyz(p1), frac);
+    Pose::from_translation_quaternion(position, [x, y, z, w])
+}
+
+/// [`interpolate_evo_s`] on integer-nanosecond stamps, each turned into evo's `f64` seconds by
+/// [`ns_to_s`]: what the stream calls for `--associate interpolate`. For the exact batch value with
+/// a time offset, pass the query as evo forms it, `ns_to_s(t) + ns_to_s(offset)` (or `−`), to
+/// [`interpolate_evo_s`]: `ns_to_s(t + offset)` can differ from it in the last bit.
+pub fn interpolate_evo(t0_ns: i64, p0: &Pose, t1_ns: i64, p1: &Pose, t_ns: i64) -> Pose {
+    interpolate_evo_s(ns_to_s(t0_ns), p0, ns_to_s(t1_ns), p1, ns_to_s(t_ns))
 }
 
 #[cfg(test)]
@@ -432,23 +485,76 @@ mod tests {
     }
 
     #[test]
-    fn interpolated_association_respects_the_gap_limit() {
-        let reference = traj(&[0, 10, 20, 100]);
+    fn interpolated_association_keeps_the_nearest_pairs_and_resamples_the_longer_trajectory() {
+        // The estimate is the shorter one: the reference is interpolated at the estimate stamps
+        // (plus the offset), the pairs are those of nearest, and no gap limit applies.
+        let reference = traj(&[0, 10, 20, 100, 110, 120]);
         let est = traj(&[-1, 5, 10, 50, 101]);
-        let opts = AssociationOptions { method: AssociationMethod::Interpolate, max_gap_ns: 50, ..Default::default() };
+        let nearest = AssociationOptions { max_dt_ns: 10, max_gap_ns: 50, ..Default::default() };
+        let interp = AssociationOptions { method: AssociationMethod::Interpolate, ..nearest };
+        let (a, b) = (associate(&reference, &est, &nearest).unwrap(), associate(&reference, &est, &interp).unwrap());
+        assert_eq!(a.pairs, b.pairs);
+        assert_eq!(a.unmatched, b.unmatched);
+        assert_eq!(b.method, AssociationMethod::Interpolate);
+        let xs: Vec<f64> = b.reference_poses.iter().map(|p| p.translation.x).collect();
+        // −1 is before the span: evo clamps frac to 0 and takes the first pose.
+        assert_eq!(xs.len(), 4);
+        assert_eq!(xs[0], 0.0);
+        assert!((xs[1] - 5.0).abs() <= 1e-12, "{xs:?}");
+        assert_eq!(xs[2], 10.0);
+        assert!((xs[3] - 101.0).abs() <= 1e-12, "{xs:?}");
+        assert_eq!(b.estimate_poses, a.estimate_poses);
+
+        // With an offset the reference is interpolated at estimate stamp + offset.
+        let off = AssociationOptions { t_offset_ns: 3, ..interp };
+        let c = associate(&reference, &traj(&[2, 7]), &off).unwrap();
+        assert_eq!(c.pairs.iter().map(|p| p.stamp_ns).collect::<Vec<_>>(), vec![Some(5), Some(10)]);
+        assert!((c.reference_poses[0].translation.x - 5.0).abs() <= 1e-12);
+
+        // The estimate is the longer one: the estimate is interpolated at the walked reference
+        // stamps minus the offset, and the pair's stamp is the reference stamp.
+        let reference = traj(&[100, 200]);
+        let est = traj(&[95, 99, 150, 204]);
+        let opts = AssociationOptions {
+            method: AssociationMethod::Interpolate,
+            max_dt_ns: 10,
+            t_offset_ns: 2,
+            ..Default::default()
+        };
         let a = associate(&reference, &est, &opts).unwrap();
-        assert_eq!(a.pairs.len(), 2);
-        assert!((a.reference_poses[0].translation.x - 5.0).abs() < 1e-12);
-        assert_eq!(a.reference_poses[1].translation.x, 10.0);
+        assert!(a.walked_reference);
         assert_eq!(
-            a.unmatched,
-            Unmatched {
-                before_reference: 1,
-                after_reference: 1,
-                reference_gap: 1,
-                no_reference_within_max_dt: 0,
-                not_nearest: 0
-            }
+            a.pairs.iter().map(|p| (p.est_index, p.ref_index, p.stamp_ns)).collect::<Vec<_>>(),
+            vec![(1, 0, Some(100)), (3, 1, Some(200))]
         );
+        let xs: Vec<f64> = a.estimate_poses.iter().map(|p| p.translation.x).collect();
+        assert!((xs[0] - 98.0).abs() <= 1e-12 && (xs[1] - 198.0).abs() <= 1e-12, "{xs:?}");
+        assert_eq!(a.reference_poses.iter().map(|p| p.translation.x).collect::<Vec<_>>(), vec![100.0, 200.0]);
+    }
+
+    fn rz(deg: f64, x: f64) -> Pose {
+        let q = nalgebra::UnitQuaternion::from_axis_angle(&nalgebra::Vector3::z_axis(), deg.to_radians());
+        Pose::from_unit_quaternion(nalgebra::Vector3::new(x, 0.0, 0.0), &q)
+    }
+
+    #[test]
+    fn evo_interpolation_lerps_slerps_and_clamps() {
+        let (p0, p1) = (rz(10.0, 1.0), rz(100.0, 3.0));
+        let m = interpolate_evo(1_000_000_000, &p0, 2_000_000_000, &p1, 1_250_000_000);
+        assert!((m.translation.x - 1.5).abs() <= 1e-15);
+        assert!((m.rotation_angle_rad().to_degrees() - 32.5).abs() <= 1e-12, "{}", m.rotation_angle_rad().to_degrees());
+        // frac clamps to [0, 1]; coinciding stamps give the first pose.
+        assert_eq!(interpolate_evo(1, &p0, 2, &p1, 0).translation.x, 1.0);
+        assert_eq!(interpolate_evo(1, &p0, 2, &p1, 5).translation.x, 3.0);
+        assert_eq!(interpolate_evo(1, &p0, 1, &p1, 1).translation.x, 1.0);
+        // The shortest arc: 170° → −170° passes through 180°, not 0°.
+        let m = interpolate_evo(0, &rz(170.0, 0.0), 2, &rz(-170.0, 0.0), 1);
+        assert!((m.rotation_angle_rad().to_degrees() - 180.0).abs() <= 1e-9);
+        // Nearly equal rotations: evo returns q0 unchanged below its 4ε threshold.
+        let q = quaternion_slerp_evo([1.0, 0.0, 0.0, 0.0], [1.0, 1e-9, 0.0, 0.0], 0.5);
+        assert_eq!(q, [1.0, 0.0, 0.0, 0.0]);
+        let q = quaternion_slerp_evo([2.0, 0.0, 0.0, 0.0], [0.0, 0.0, 0.0, -3.0], 0.5);
+        let h = std::f64::consts::FRAC_1_SQRT_2;
+        assert!((q[0] - h).abs() <= 1e-15 && (q[3] + h).abs() <= 1e-15, "{q:?}");
     }
 }

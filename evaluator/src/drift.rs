@@ -23,7 +23,7 @@ pub const KITTI_STEP_FRAMES: usize = 10;
 pub const RPG_FRACTIONS: [f64; 5] = [0.1, 0.2, 0.3, 0.4, 0.5];
 
 /// KITTI drift for one segment length.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, serde::Deserialize)]
 pub struct KittiLength {
     /// Segment length, metres.
     pub length_m: f64,
@@ -38,7 +38,7 @@ pub struct KittiLength {
 }
 
 /// KITTI drift over every length that has a segment.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, serde::Deserialize)]
 pub struct KittiDrift {
     /// Per length.
     pub lengths: Vec<KittiLength>,
@@ -113,7 +113,7 @@ fn kitti_rotation_error(e: &Pose) -> f64 {
 }
 
 /// rpg relative error for one sub-trajectory length.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, serde::Deserialize)]
 pub struct RpgLength {
     /// Sub-trajectory length, metres.
     pub length_m: f64,

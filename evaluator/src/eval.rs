@@ -2,17 +2,21 @@
 //! robustness and motion statistics of one estimate against one reference, into a [`Report`];
 //! [`evaluate_with_series`] also keeps the per-sample values behind it for the figures.
 
-use crate::align::{AlignError, AlignMethod, Alignment, UmeyamaSums, origin_alignment};
-use crate::associate::{AssociateError, Association, AssociationMethod, AssociationOptions, Unmatched, associate};
+use crate::align::{AlignMethod, Alignment, UmeyamaSums, origin_alignment};
+use crate::associate::{Association, associate};
 use crate::drift::{KittiDrift, RpgLength, kitti_drift, rpg_relative_errors};
-use crate::relative::{DeltaUnit, PairError, PairOptions, ape_errors, pairs_from_delta, rpe_errors};
+pub use crate::options::{CURVE_STEP, CURVE_STEPS, EvalOptions, OptionsError, RobustnessAlign};
+use crate::relative::{DeltaUnit, ape_errors, pairs_from_delta, rpe_errors};
 use crate::report::*;
-use crate::robustness::{
-    KnotState, RobustnessAccumulator, RobustnessOptions, Thresholds, discrete_auc, f_score, knot_states,
-};
+use crate::robustness::{KnotState, RobustnessOptions, Thresholds, discrete_auc, f_score, knot_states};
 use crate::series::{
     Abscissa, ApeSample, MotionSample, PlotSeries, PositionSample, RelativeSeries, RpeSample, SplineSeries,
     VelocityErrorSample,
+};
+use crate::stages::{
+    self,
+    knots::{KnotScore, KnotSink, VelocityErrors, curve_tau},
+    motion::MotionAccumulator,
 };
 use crate::stats::ErrorStats;
 use posegauge_shared::pose::rotation_angle_rad;
@@ -20,118 +24,7 @@ use posegauge_shared::se3::isometry_from_pose;
 use posegauge_shared::time::ns_to_s;
 use posegauge_shared::{Hint, Pose, Trajectory};
 
-/// Alignment applied before the robustness metric (`--robustness-align`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
-#[serde(rename_all = "snake_case")]
-pub enum RobustnessAlign {
-    /// The estimate is already in the reference frame (SubT-MRS convention).
-    None,
-    /// `G = Q₀P₀⁻¹` from the first associated pair.
-    Origin,
-    /// The Umeyama SE(3) alignment of the association (batch only).
-    Se3,
-}
-
-/// Every option of `posegauge eval`.
-#[derive(Debug, Clone)]
-pub struct EvalOptions {
-    /// Time association.
-    pub association: AssociationOptions,
-    /// Alignment for APE/RPE.
-    pub align: AlignMethod,
-    /// Fit the alignment on the first N matched pairs only.
-    pub n_to_align: Option<usize>,
-    /// RPE pairs.
-    pub rpe: PairOptions,
-    /// Choose RPE pairs on the reference instead of the estimate.
-    pub pairs_from_reference: bool,
-    /// Robustness options.
-    pub robustness: RobustnessOptions,
-    /// Robustness alignment.
-    pub robustness_align: RobustnessAlign,
-    /// The authors' discrete threshold sum instead of the closed form.
-    pub thresholds: Option<Thresholds>,
-    /// Compute KITTI segment drift (100…800 m).
-    pub kitti: bool,
-    /// Compute rpg sub-trajectory relative errors (10…50 % of the path).
-    pub rpg: bool,
-    /// An RPE delta, or KITTI/rpg lengths, giving no pair at all is an error
-    /// ([`EvalError::NoPairs`], naming the largest delta that works) instead of a report without
-    /// those statistics (`posegauge eval` sets it).
-    pub require_pairs: bool,
-}
-
-impl Default for EvalOptions {
-    /// evo's defaults (`--associate nearest --max-dt 0.01 --align se3 --delta 1 --delta-unit
-    /// frames`) and METRICS.md's robustness defaults; no drift metrics.
-    fn default() -> Self {
-        Self {
-            association: AssociationOptions::default(),
-            align: AlignMethod::Se3,
-            n_to_align: None,
-            rpe: PairOptions { delta: 1.0, unit: DeltaUnit::Frames, all_pairs: false },
-            pairs_from_reference: false,
-            robustness: RobustnessOptions::default(),
-            robustness_align: RobustnessAlign::None,
-            thresholds: None,
-            kitti: false,
-            rpg: false,
-            require_pairs: false,
-        }
-    }
-}
-
-/// Why an evaluation cannot produce a report.
-#[derive(Debug, thiserror::Error)]
-pub enum EvalError {
-    /// Association impossible.
-    #[error(transparent)]
-    Associate(#[from] AssociateError),
-    /// No pose matched.
-    #[error("no estimate pose matched the reference: {0}")]
-    NoMatches(String),
-    /// Alignment impossible.
-    #[error(transparent)]
-    Align(#[from] AlignError),
-    /// RPE pairs impossible.
-    #[error(transparent)]
-    Pairs(#[from] PairError),
-    /// The RPE delta, or the KITTI/rpg segment lengths, give no pair at all.
-    #[error("{0}")]
-    NoPairs(String),
-    /// The robustness metric has no reference velocity.
-    #[error(
-        "the reference has no valid velocity sample: it needs 4 consecutive valid knots (knot spacing {spacing_s} s, max gap {gap_s} s)"
-    )]
-    NoReferenceVelocity {
-        /// Knot spacing, s.
-        spacing_s: f64,
-        /// Max gap, s.
-        gap_s: f64,
-    },
-}
-
-/// Grid of the F-score curve in the report: τ = 0, 0.01, …, 1.0 (m/s or rad/s).
-pub const CURVE_STEPS: usize = 100;
-/// Step of the F-score curve grid.
-pub const CURVE_STEP: f64 = 0.01;
-
-fn explain_unmatched(u: &Unmatched, opts: &AssociationOptions) -> String {
-    let (b, a, g) = (u.before_reference, u.after_reference, u.reference_gap);
-    let gap = ns_to_s(opts.max_gap_ns);
-    let offset = ns_to_s(opts.t_offset_ns);
-    match opts.method {
-        AssociationMethod::Interpolate => format!(
-            "{b} before the reference, {a} after it, {g} in reference gaps wider than max-gap {gap} s (t-offset {offset} s)"
-        ),
-        _ => format!(
-            "{b} before the reference, {a} after it, {g} in reference gaps (reference poses more than max-gap {gap} s apart), {} with no reference pose within max-dt {} s, {} not nearest (t-offset {offset} s)",
-            u.no_reference_within_max_dt,
-            ns_to_s(opts.max_dt_ns),
-            u.not_nearest
-        ),
-    }
-}
+pub use crate::error::EvalError;
 
 /// Evaluates `est` against `reference`.
 pub fn evaluate(reference: &Trajectory, est: &Trajectory, opts: &EvalOptions) -> Result<Report, EvalError> {
@@ -181,22 +74,23 @@ fn run(
     relative_series: Option<&mut RelativeSeries>,
     spline_series: Option<&mut SplineSeries>,
 ) -> Result<Report, EvalError> {
+    opts.validate()?;
     let association = associate(reference, est, &opts.association)?;
     if association.pairs.is_empty() {
-        return Err(EvalError::NoMatches(explain_unmatched(&association.unmatched, &opts.association)));
+        return Err(EvalError::NoMatches(stages::explain_unmatched(&association.unmatched, &opts.association, 0)));
     }
-    let alignment = fit_alignment(&association, est, opts)?;
+    let alignment = fit_alignment(&association, opts)?;
     let refs = &association.reference_poses;
     let robustness_alignment = match opts.robustness_align {
         RobustnessAlign::None => None,
-        RobustnessAlign::Origin => Some(origin_alignment(&est.poses[association.pairs[0].est_index], &refs[0])),
-        RobustnessAlign::Se3 => Some(se3_of(&association, est, opts)?),
+        RobustnessAlign::Origin => Some(origin_alignment(&association.estimate_poses[0], &refs[0])),
+        RobustnessAlign::Se3 => Some(se3_of(&association, opts)?),
     };
     // Robustness and motion are independent of APE/RPE: they run on a second thread.
     let (relative, spline) = std::thread::scope(|s| {
         let spline =
             s.spawn(|| robustness_and_motion(reference, est, robustness_alignment.as_ref(), opts, spline_series));
-        let relative = relative_metrics(&association, &alignment, est, opts, relative_series);
+        let relative = relative_metrics(&association, &alignment, opts, relative_series);
         (relative, spline.join())
     });
     let (ape, rpe, kitti, rpg) = relative?;
@@ -210,7 +104,7 @@ fn run(
     };
     let mut warnings = input_hints(reference, est);
     if opts.robustness_align == RobustnessAlign::None
-        && let Some(fw) = frame_check(&association, est, &alignment.alignment)
+        && let Some(fw) = frame_check(&association, &alignment.alignment)
     {
         warnings.push(Hint { code: "robustness_frames_apart", message: fw.message.clone() });
         if let Some(r) = robustness.as_mut() {
@@ -222,20 +116,14 @@ fn run(
     Ok(Report {
         schema: SCHEMA,
         run: RunSection::default(),
-        association: AssociationSection {
-            method: association.method,
-            max_dt_s: ns_to_s(opts.association.max_dt_ns),
-            max_gap_s: ns_to_s(opts.association.max_gap_ns),
-            t_offset_s: ns_to_s(opts.association.t_offset_ns),
-            t_start_s: None,
-            t_end_s: None,
-            reference_poses: reference.len() as u64,
-            estimate_poses: est.len() as u64,
-            matched: association.pairs.len() as u64,
-            unmatched: association.unmatched.total(),
-            unmatched_by_reason: association.unmatched,
-            walked: if association.walked_reference { "reference" } else { "estimate" },
-        },
+        association: stages::association_section(
+            &opts.association,
+            association.method,
+            (reference.len() as u64, est.len() as u64),
+            association.pairs.len() as u64,
+            (association.unmatched.total(), association.unmatched),
+            if association.walked_reference { "reference" } else { "estimate" },
+        ),
         alignment: alignment.alignment,
         ape,
         rpe,
@@ -256,13 +144,11 @@ type RelativeSections = (ApeSection, RpeSection, Option<KittiDrift>, Option<Vec<
 fn relative_metrics(
     association: &Association,
     alignment: &FittedAlignment,
-    est: &Trajectory,
     opts: &EvalOptions,
     series: Option<&mut RelativeSeries>,
 ) -> Result<RelativeSections, EvalError> {
     let refs = &association.reference_poses;
-    let aligned: Vec<Pose> =
-        association.pairs.iter().map(|p| alignment.alignment.apply(&est.poses[p.est_index])).collect();
+    let aligned: Vec<Pose> = association.estimate_poses.iter().map(|p| alignment.alignment.apply(p)).collect();
     let (mut ape_t, mut ape_r): (Vec<f64>, Vec<f64>) = refs.iter().zip(&aligned).map(|(q, p)| ape_errors(q, p)).unzip();
     // Copied before the statistics reorder them.
     let at = |k: usize| association.pairs[k].stamp_ns.unwrap_or(association.pairs[k].est_index as i64);
@@ -297,14 +183,7 @@ fn relative_metrics(
             .map(|(&(i, j), (&t, &r))| RpeSample { from: at(i), at: at(j), translation_m: t, rotation_deg: r })
             .collect();
     }
-    let rpe = RpeSection {
-        delta: opts.rpe.delta,
-        delta_unit: opts.rpe.unit,
-        all_pairs: opts.rpe.all_pairs,
-        pairs_from: if opts.pairs_from_reference { "reference" } else { "estimate" },
-        translation_m: ErrorStats::from_errors(&mut rpe_t),
-        rotation_deg: ErrorStats::from_errors(&mut rpe_r),
-    };
+    let rpe = stages::rpe_section(opts, ErrorStats::from_errors(&mut rpe_t), ErrorStats::from_errors(&mut rpe_r));
     let kitti = opts.kitti.then(|| kitti_drift(refs, &aligned));
     if let Some(k) = &kitti
         && k.segments == 0
@@ -357,8 +236,7 @@ fn robustness_and_motion(
     let robustness = robustness_section(&ref_knots, &est_knots, opts, series.as_deref_mut())
         .map_err(|_| no_reference_velocity(reference, rs, &opts.robustness));
     let dt = opts.robustness.knot_spacing_ns;
-    let motion =
-        MotionSection { reference: motion_of(reference, &ref_knots, dt), estimate: motion_of(est, &est_knots, dt) };
+    let motion = MotionSection { reference: motion_of(reference, &ref_knots), estimate: motion_of(est, &est_knots) };
     if let Some(s) = series {
         s.motion_reference = ref_knots.iter().map(|k| MotionSample::at_knot(k, dt)).collect();
         s.motion_estimate = est_knots.iter().map(|k| MotionSample::at_knot(k, dt)).collect();
@@ -371,25 +249,21 @@ struct FittedAlignment {
     closed_form_sse: Option<f64>,
 }
 
-fn umeyama_sums(association: &Association, est: &Trajectory, n: Option<usize>) -> UmeyamaSums {
+fn umeyama_sums(association: &Association, n: Option<usize>) -> UmeyamaSums {
     let mut sums = UmeyamaSums::default();
     let take = n.unwrap_or(usize::MAX);
-    for (p, q) in association.pairs.iter().zip(&association.reference_poses).take(take) {
-        sums.push(&est.poses[p.est_index].translation, &q.translation);
+    for (p, q) in association.estimate_poses.iter().zip(&association.reference_poses).take(take) {
+        sums.push(&p.translation, &q.translation);
     }
     sums
 }
 
-fn se3_of(association: &Association, est: &Trajectory, opts: &EvalOptions) -> Result<Alignment, EvalError> {
-    Ok(umeyama_sums(association, est, opts.n_to_align).solve(AlignMethod::Se3)?.alignment)
+fn se3_of(association: &Association, opts: &EvalOptions) -> Result<Alignment, EvalError> {
+    Ok(umeyama_sums(association, opts.n_to_align).solve(AlignMethod::Se3)?.alignment)
 }
 
-fn fit_alignment(
-    association: &Association,
-    est: &Trajectory,
-    opts: &EvalOptions,
-) -> Result<FittedAlignment, EvalError> {
-    let (first_est, first_ref) = (&est.poses[association.pairs[0].est_index], &association.reference_poses[0]);
+fn fit_alignment(association: &Association, opts: &EvalOptions) -> Result<FittedAlignment, EvalError> {
+    let (first_est, first_ref) = (&association.estimate_poses[0], &association.reference_poses[0]);
     Ok(match opts.align {
         AlignMethod::None => {
             FittedAlignment { alignment: Alignment::identity(AlignMethod::None), closed_form_sse: None }
@@ -398,7 +272,7 @@ fn fit_alignment(
             FittedAlignment { alignment: origin_alignment(first_est, first_ref), closed_form_sse: None }
         }
         method => {
-            let sums = umeyama_sums(association, est, opts.n_to_align);
+            let sums = umeyama_sums(association, opts.n_to_align);
             let sol = sums.solve(method)?;
             // The closed form describes the fitted pairs; it equals the APE SSE when all are fitted.
             let all_fitted = sums.count() == association.pairs.len() as u64;
@@ -407,140 +281,77 @@ fn fit_alignment(
     })
 }
 
+/// The batch's [`KnotSink`] and [`VelocityErrors`]: every error, sorted at the end, and the plot
+/// series when asked for.
+struct KnotValues<'a> {
+    spacing_ns: i64,
+    dv: Vec<f64>,
+    dw: Vec<f64>,
+    series: Option<&'a mut SplineSeries>,
+}
+
+impl KnotSink for KnotValues<'_> {
+    fn matched(&mut self, knot: i64, dv: f64, dw: f64) {
+        self.dv.push(dv);
+        self.dw.push(dw);
+        if let Some(s) = self.series.as_deref_mut() {
+            let t_ns = knot.saturating_mul(self.spacing_ns);
+            s.velocity_error.push(VelocityErrorSample { t_ns, linear_m_per_s: dv, angular_rad_per_s: dw });
+        }
+    }
+
+    fn dropout(&mut self, knot: i64) {
+        if let Some(s) = self.series.as_deref_mut() {
+            s.dropouts_ns.push(knot.saturating_mul(self.spacing_ns));
+        }
+    }
+}
+
+impl VelocityErrors for KnotValues<'_> {
+    fn curve_f(&self, linear: bool, _: u64, reference: u64) -> Vec<f64> {
+        let sorted = if linear { &self.dv } else { &self.dw };
+        curve_tau().map(|t| f_score(sorted, reference, t)).collect()
+    }
+
+    fn discrete(&self, linear: bool, kappa: f64, th: &Thresholds, _: u64, reference: u64) -> f64 {
+        discrete_auc(if linear { &self.dv } else { &self.dw }, reference, kappa, th)
+    }
+
+    fn stats(&self, linear: bool) -> Option<ErrorStats> {
+        ErrorStats::from_errors(&mut (if linear { &self.dv } else { &self.dw }).clone())
+    }
+}
+
 fn robustness_section(
     ref_knots: &[KnotState],
     est_knots: &[KnotState],
     opts: &EvalOptions,
-    mut series: Option<&mut SplineSeries>,
+    series: Option<&mut SplineSeries>,
 ) -> Result<RobustnessSection, EvalError> {
-    let kappa = opts.robustness.kappa;
-    let knot_ns = |k: &KnotState| k.knot.saturating_mul(opts.robustness.knot_spacing_ns);
-    let mut acc = RobustnessAccumulator::default();
-    let (mut dv, mut dw) = (Vec::new(), Vec::new());
-    let (mut i, mut j) = (0, 0);
-    while i < ref_knots.len() || j < est_knots.len() {
-        match (ref_knots.get(i), est_knots.get(j)) {
-            (Some(r), Some(e)) if r.knot == e.knot => {
-                let (a, b) = acc.push_both(r, e, kappa);
-                dv.push(a);
-                dw.push(b);
-                if let Some(s) = series.as_deref_mut() {
-                    s.velocity_error.push(VelocityErrorSample {
-                        t_ns: knot_ns(r),
-                        linear_m_per_s: a,
-                        angular_rad_per_s: b,
-                    });
-                }
-                i += 1;
-                j += 1;
-            }
-            (Some(r), Some(e)) if r.knot < e.knot => {
-                acc.push_reference_only();
-                if let Some(s) = series.as_deref_mut() {
-                    s.dropouts_ns.push(knot_ns(r));
-                }
-                i += 1;
-            }
-            (Some(r), None) => {
-                acc.push_reference_only();
-                if let Some(s) = series.as_deref_mut() {
-                    s.dropouts_ns.push(knot_ns(r));
-                }
-                i += 1;
-            }
-            _ => {
-                acc.push_estimate_only();
-                j += 1;
-            }
-        }
-    }
-    let Some((closed_p, closed_r)) = acc.value() else {
-        return Err(EvalError::NoReferenceVelocity {
-            spacing_s: ns_to_s(opts.robustness.knot_spacing_ns),
-            gap_s: ns_to_s(opts.robustness.knot_max_gap_ns),
-        });
-    };
-    dv.sort_unstable_by(f64::total_cmp);
-    dw.sort_unstable_by(f64::total_cmp);
-    let g = acc.reference_samples;
-    let (r_p, r_r) = match &opts.thresholds {
-        None => (closed_p, closed_r),
-        Some(th) => (discrete_auc(&dv, g, kappa, th), discrete_auc(&dw, g, kappa, th)),
-    };
-    let taus: Vec<f64> = (0..=CURVE_STEPS).map(|k| k as f64 * CURVE_STEP).collect();
-    let curve = Curve {
-        x: taus.iter().map(|t| (-kappa * t).exp()).collect(),
-        f_p: taus.iter().map(|&t| f_score(&dv, g, t)).collect(),
-        f_r: taus.iter().map(|&t| f_score(&dw, g, t)).collect(),
-        tau: taus,
-    };
-    Ok(RobustnessSection {
-        r_p,
-        r_r,
-        method: if opts.thresholds.is_some() { "discrete" } else { "closed_form" },
-        thresholds: opts.thresholds,
-        reference_samples: g,
-        estimate_samples: acc.matched_samples + acc.unverifiable_estimate_samples,
-        matched_samples: acc.matched_samples,
-        unverifiable_estimate_samples: acc.unverifiable_estimate_samples,
-        knot_spacing_s: ns_to_s(opts.robustness.knot_spacing_ns),
-        knot_max_gap_s: ns_to_s(opts.robustness.knot_max_gap_ns),
-        spline: opts.robustness.spline.into(),
-        angular_frame: opts.robustness.angular_frame,
-        align: opts.robustness_align,
-        kappa,
-        linear_error_m_per_s: ErrorStats::from_errors(&mut dv.clone()),
-        angular_error_rad_per_s: ErrorStats::from_errors(&mut dw.clone()),
-        curve,
-        frame_warning: None,
+    let mut score = KnotScore::new(opts.robustness.kappa);
+    let spacing_ns = opts.robustness.knot_spacing_ns;
+    let mut values = KnotValues { spacing_ns, dv: Vec::new(), dw: Vec::new(), series };
+    score.merge_all(ref_knots, est_knots, &mut values);
+    values.dv.sort_unstable_by(f64::total_cmp);
+    values.dw.sort_unstable_by(f64::total_cmp);
+    stages::knots::robustness_section(opts, &score, &values).ok_or(EvalError::NoReferenceVelocity {
+        spacing_s: ns_to_s(spacing_ns),
+        gap_s: ns_to_s(opts.robustness.knot_max_gap_ns),
     })
 }
 
-fn percentile(sorted: &[f64], p: f64) -> Option<f64> {
-    // Linear interpolation between closest ranks (numpy's default).
-    if sorted.is_empty() {
-        return None;
+/// [`MotionAccumulator`] over every value of `t`.
+fn motion_of(t: &Trajectory, knots: &[KnotState]) -> Motion {
+    let mut m = MotionAccumulator::new(Vec::new);
+    for (i, pose) in t.poses.iter().enumerate() {
+        m.sample(t.stamps_ns.as_ref().map_or(0, |s| s[i]), pose);
     }
-    let h = p / 100.0 * (sorted.len() - 1) as f64;
-    let lo = h.floor() as usize;
-    let hi = (lo + 1).min(sorted.len() - 1);
-    Some(sorted[lo] + (h - lo as f64) * (sorted[hi] - sorted[lo]))
+    knots.iter().for_each(|k| m.knot(k));
+    m.motion()
 }
 
-fn motion_of(t: &Trajectory, knots: &[KnotState], spacing_ns: i64) -> Motion {
-    let duration_s = t.stamps_ns.as_ref().and_then(|s| Some(ns_to_s(s.last()? - s.first()?))).unwrap_or(0.0);
-    let samples = || knots.iter().map(|k| MotionSample::at_knot(k, spacing_ns));
-    let mut speed: Vec<f64> = samples().map(|m| m.speed_m_per_s).collect();
-    let mut rate: Vec<f64> = samples().map(|m| m.angular_rate_deg_per_s).collect();
-    let mut accel: Vec<f64> = samples().map(|m| m.acceleration_m_per_s2).collect();
-    for v in [&mut speed, &mut rate, &mut accel] {
-        v.sort_unstable_by(f64::total_cmp);
-    }
-    Motion {
-        duration_s,
-        length_m: t.path_length_m(),
-        knots: knots.len() as u64,
-        max_speed_m_per_s: speed.last().copied(),
-        p95_speed_m_per_s: percentile(&speed, 95.0),
-        mean_speed_m_per_s: (!speed.is_empty()).then(|| speed.iter().sum::<f64>() / speed.len() as f64),
-        max_angular_rate_deg_per_s: rate.last().copied(),
-        p95_angular_rate_deg_per_s: percentile(&rate, 95.0),
-        max_acceleration_m_per_s2: accel.last().copied(),
-        p95_acceleration_m_per_s2: percentile(&accel, 95.0),
-    }
-}
-
-/// Frame warning bound, rotation: with `--robustness-align none` the robustness metric compares
-/// world-frame velocities, so a rotation `θ` between the two world frames alone gives a velocity
-/// error of `2·sin(θ/2)·|v|` (9 % of the speed at 5°). The report warns
-/// (`robustness.frame_warning`, `warnings[]` code `robustness_frames_apart`) when the alignment
-/// that takes the estimate into the reference frame (the report's se3/sim3 fit, or an se3
-/// Umeyama fit of all matched pairs for the other `--align` methods) rotates by more than this.
-/// How far it moves the estimate's centroid is reported too (`translation_m`) but is no part of
-/// the bound: a translation between the frames changes no velocity. Measured on the shared data:
-/// freiburg1_xyz rgbdslam 2.2° (R_p 0.604, 0.608 with se3: no warning), fr2_desk ORB 132.7°
-/// (0.166 against 0.811), rpg MH_04 estimate 0 130.5° (0.005 against 0.358), V102 26.4°.
-pub const FRAME_WARN_ROTATION_DEG: f64 = 5.0;
+pub use crate::stages::FRAME_WARN_ROTATION_DEG;
+use crate::stages::tidy_ceil_s;
 /// w-first quaternion check: the APE rotation median above which, with positions fitting
 /// (APE translation rmse within [`W_FIRST_MAX_TRANSLATION_FRACTION`] of the extent), the
 /// quaternion columns look swapped.
@@ -582,18 +393,17 @@ fn extent(poses: &[Pose]) -> f64 {
 
 /// The frame warning of the report, when the world frames look apart beyond the bound of
 /// [`FRAME_WARN_ROTATION_DEG`].
-fn frame_check(association: &Association, est: &Trajectory, fitted: &Alignment) -> Option<FrameWarning> {
+fn frame_check(association: &Association, fitted: &Alignment) -> Option<FrameWarning> {
     let own;
     let a = match fitted.method {
         AlignMethod::Se3 | AlignMethod::Sim3 if fitted.fitted_pairs > 0 => fitted,
         _ => {
-            own = umeyama_sums(association, est, None).solve(AlignMethod::Se3).ok()?.alignment;
+            own = umeyama_sums(association, None).solve(AlignMethod::Se3).ok()?.alignment;
             &own
         }
     };
     let n = association.pairs.len() as f64;
-    let centroid =
-        association.pairs.iter().map(|p| est.poses[p.est_index].translation).sum::<nalgebra::Vector3<f64>>() / n;
+    let centroid = association.estimate_poses.iter().map(|p| p.translation).sum::<nalgebra::Vector3<f64>>() / n;
     let moved = a.scale * (a.rotation * centroid) + a.translation - centroid;
     let rotation_deg = rotation_angle_rad(&a.rotation).to_degrees();
     let translation_m = moved.norm();
@@ -639,7 +449,7 @@ fn plausibility_checks(
 ) -> Vec<Hint> {
     let mut out = Vec::new();
     let refs = &association.reference_poses;
-    let matched_est: Vec<Pose> = association.pairs.iter().map(|p| est.poses[p.est_index]).collect();
+    let matched_est = &association.estimate_poses;
     let size = extent(refs);
     if let (Some(r), Some(t)) = (&ape.rotation_deg, &ape.translation_m)
         && let Some(median) = r.median
@@ -649,7 +459,7 @@ fn plausibility_checks(
         let median_with = |est_reread: bool| {
             median_of(
                 refs.iter()
-                    .zip(&matched_est)
+                    .zip(matched_est)
                     .map(|(q, p)| {
                         let (q, p) = if est_reread {
                             (*q, Pose::new(w_first_reread(&p.rotation), p.translation))
@@ -682,7 +492,7 @@ fn plausibility_checks(
         });
     }
     if !matches!(opts.align, AlignMethod::Sim3 | AlignMethod::Scale) {
-        let (le, lr) = (path_length(&matched_est), path_length(refs));
+        let (le, lr) = (path_length(matched_est), path_length(refs));
         if lr > 0.0 && le > 0.0 {
             let ratio = le / lr;
             if !(1.0 / UNIT_RATIO..=UNIT_RATIO).contains(&ratio) {
@@ -698,8 +508,8 @@ fn plausibility_checks(
     if let (Some(rs), Some(es)) = (&reference.stamps_ns, &est.stamps_ns) {
         let stamps = association.pairs.iter().filter_map(|p| p.stamp_ns);
         let (lo, hi) = stamps.fold((i64::MAX, i64::MIN), |(lo, hi), t| (lo.min(t), hi.max(t)));
-        let span = if hi >= lo { ns_to_s(hi - lo) } else { 0.0 };
-        let duration = |s: &[i64]| s.first().zip(s.last()).map_or(0.0, |(a, b)| ns_to_s(b - a));
+        let span = if hi >= lo { ns_to_s(hi.saturating_sub(lo)) } else { 0.0 };
+        let duration = |s: &[i64]| s.first().zip(s.last()).map_or(0.0, |(a, b)| ns_to_s(b.saturating_sub(*a)));
         for (name, d) in [("estimate", duration(es)), ("reference", duration(rs))] {
             if d > 0.0 && span < MIN_COVERAGE * d {
                 out.push(Hint {
@@ -724,7 +534,8 @@ fn no_rpe_pair(poses: &[Pose], stamps: Option<&[i64]>, opts: &EvalOptions) -> St
     let r = &opts.rpe;
     let on = if opts.pairs_from_reference { "matched reference" } else { "aligned estimate" };
     let n = poses.len();
-    let (what, largest) = match r.unit {
+    let unit = r.delta.unit();
+    let (what, largest) = match unit {
         DeltaUnit::Frames => (format!("{n} matched poses"), (n > 1).then(|| format!("{}", n - 1))),
         DeltaUnit::Meters => {
             let l = path_length(poses);
@@ -746,29 +557,29 @@ fn no_rpe_pair(poses: &[Pose], stamps: Option<&[i64]>, opts: &EvalOptions) -> St
                 poses.windows(2).map(|w| w[0].between(&w[1]).rotation_angle_rad()).sum::<f64>()
             };
             let total = total.min(std::f64::consts::PI);
-            let v = if r.unit == DeltaUnit::Degrees { total.to_degrees() } else { total };
+            let v = if unit == DeltaUnit::Degrees { total.to_degrees() } else { total };
             let kind = match (r.all_pairs, n <= ALL_PAIRS_SEARCH_MAX) {
                 (true, true) => "largest rotation between two poses",
                 (true, false) => "largest rotation from the first pose",
                 (false, _) => "accumulated rotation",
             };
             (
-                format!("an {kind} of {v:.6} {} over {n} poses", r.unit.name()),
+                format!("an {kind} of {v:.6} {} over {n} poses", unit.name()),
                 (v > 0.0).then(|| format!("{}", floor_sig(v))),
             )
         }
         DeltaUnit::Seconds => {
-            let d = stamps.and_then(|s| Some(ns_to_s(s.last()? - s.first()?))).unwrap_or(0.0);
+            let d = stamps.and_then(|s| Some(ns_to_s(s.last()?.saturating_sub(*s.first()?)))).unwrap_or(0.0);
             (format!("{d:.6} s over {n} poses"), (d > 0.0).then(|| format!("{}", floor_sig(d))))
         }
     };
     format!(
         "the RPE delta {} {} gives no pair: the {on} has {what}; {}",
-        r.delta,
-        r.unit.name(),
+        r.delta.value(),
+        unit.name(),
         largest.map_or("there is no delta that gives a pair".into(), |l| format!(
             "the largest delta that gives a pair is --delta {l} --delta-unit {}",
-            r.unit.name()
+            unit.name()
         ))
     )
 }
@@ -783,21 +594,12 @@ fn floor_sig(v: f64) -> f64 {
     if r > v { v } else { r }
 }
 
-/// Seconds rounded up to a tidy value (two significant digits).
-pub(crate) fn tidy_ceil_s(v: f64) -> f64 {
-    if v <= 0.0 {
-        return v;
-    }
-    let p = 10f64.powi(1 - v.log10().floor() as i32);
-    (v * p - 1e-9).ceil() / p
-}
-
 /// Why the reference gives no velocity, and knot options that give it some, checked on it.
 fn no_reference_velocity(reference: &Trajectory, stamps: &[i64], r: &RobustnessOptions) -> RobustnessNotComputed {
-    let intervals: Vec<i64> = stamps.windows(2).map(|w| w[1] - w[0]).filter(|&d| d > 0).collect();
+    let intervals: Vec<i64> = stamps.windows(2).map(|w| w[1].saturating_sub(w[0])).filter(|&d| d > 0).collect();
     let largest = intervals.iter().copied().max().unwrap_or(0);
     let median = median_of(intervals.iter().map(|&d| d as f64).collect());
-    let duration = stamps.first().zip(stamps.last()).map_or(0, |(a, b)| b - a);
+    let duration = stamps.first().zip(stamps.last()).map_or(0, |(a, b)| b.saturating_sub(*a));
     let base =
         EvalError::NoReferenceVelocity { spacing_s: ns_to_s(r.knot_spacing_ns), gap_s: ns_to_s(r.knot_max_gap_ns) };
     let reason = if intervals.is_empty() {
@@ -810,6 +612,7 @@ fn no_reference_velocity(reference: &Trajectory, stamps: &[i64], r: &RobustnessO
             ns_to_s(duration)
         )
     };
+    const MAX_CHECKED_KNOTS: i64 = 10_000_000;
     let works = |spacing_ns: i64, gap_ns: i64| {
         let o = RobustnessOptions { knot_spacing_ns: spacing_ns, knot_max_gap_ns: gap_ns, ..*r };
         !knot_states(stamps, reference.poses.iter().map(isometry_from_pose), &o).is_empty()
@@ -819,8 +622,13 @@ fn no_reference_velocity(reference: &Trajectory, stamps: &[i64], r: &RobustnessO
     if !intervals.is_empty() {
         let gap = to_ns(tidy_ceil_s(ns_to_s(largest))).max(r.knot_max_gap_ns);
         let mut spacing = to_ns(tidy_ceil_s(median * 1e-9)).max(r.knot_spacing_ns);
-        // Shorter spacings until four knots fit in the reference's duration.
+        // Shorter spacings until four knots fit in the reference's duration; a spacing that would
+        // put more than MAX_CHECKED_KNOTS knots on the reference is not tried (bad input must not
+        // cost billions of knots: a reference with a gap of years).
         for _ in 0..20 {
+            if duration / spacing.max(1) > MAX_CHECKED_KNOTS {
+                break;
+            }
             if works(spacing, gap) {
                 fix = Some(format!(
                     "--knot-spacing {} --knot-max-gap {} give this reference velocities (control poses bridge its largest sample interval)",

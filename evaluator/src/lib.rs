@@ -13,14 +13,18 @@
 pub mod align;
 pub mod associate;
 pub mod drift;
+pub mod error;
 pub mod eval;
 pub mod health;
 pub mod live;
+pub mod names;
+pub mod options;
 pub mod relative;
 pub mod report;
 mod ring;
 pub mod robustness;
 pub mod series;
+mod stages;
 pub mod stats;
 pub mod stream;
 pub mod timing;

@@ -12,8 +12,8 @@
 //! Waiting: [`WaitMode::Event`] sleeps on a WaitSet until the producer's event notification (no
 //! CPU while idle); [`WaitMode::Spin`] busy-polls the subscribers for the lowest latency.
 
-use crate::eval::EvalOptions;
 use crate::health::{HealthConfig, HealthMonitor};
+use crate::options::EvalOptions;
 use crate::report::{
     Coverage, EndReason, LatencySummary, Report, RunSection, StreamCoverage, TransportSection, WaitMode,
 };
@@ -360,10 +360,7 @@ fn open_inlet(node: &Node<ipc::Service>, topic: &str, stream: Stream) -> Result<
     let channel = pose_channel(node, topic, stream)?;
     let subscriber = channel.pubsub.subscriber_builder().create().map_err(|e| ipc("create subscriber", e))?;
     let listener = channel.event.listener_builder().create().map_err(|e| ipc("create listener", e))?;
-    let kind = match stream {
-        Stream::Reference => StreamKind::Reference,
-        Stream::Estimate => StreamKind::Estimate,
-    };
+    let kind = stream;
     Ok((
         Inlet {
             kind,
@@ -644,7 +641,7 @@ pub fn listen(opts: &ListenOptions) -> Result<ListenOutcome, ListenError> {
     // The files are written before the report; a failure is returned once the report is out.
     let timing_written = timing.finish(end_ns, opts.hgrm.as_deref());
     let timing_section = timing.section();
-    let t = &timing_section.transport;
+    let t = &timing_section.transport.summary;
     let transport_latency_ns =
         LatencySummary { p50: t.p50.unwrap_or(0), p99: t.p99.unwrap_or(0), max: t.max.unwrap_or(0), count: t.count };
     let transport = TransportSection {

@@ -9,234 +9,47 @@
 //!   posegauge's own unit (evo has none): from each start `i`, the first `j` with
 //!   `tⱼ − tᵢ ≥ delta`, kept when `tⱼ − tᵢ ≤ delta · (1 + 0.1)`.
 
+pub use crate::options::{DELTA_REL_TOL, Delta, DeltaUnit, PairError, PairOptions};
+use crate::stages::pairs::{PairRule, PairSelector};
 use posegauge_shared::Pose;
-use serde::Serialize;
 
-/// Unit of the RPE delta.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
-#[serde(rename_all = "snake_case")]
-pub enum DeltaUnit {
-    /// Poses apart.
-    Frames,
-    /// Metres of travelled path.
-    Meters,
-    /// Degrees of accumulated rotation.
-    Degrees,
-    /// Radians of accumulated rotation.
-    Radians,
-    /// Seconds apart.
-    Seconds,
-}
-
-/// How RPE pairs are chosen.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct PairOptions {
-    /// Delta, in `unit`.
-    pub delta: f64,
-    /// Unit of `delta`.
-    pub unit: DeltaUnit,
-    /// Every start index instead of consecutive, non-overlapping pairs.
-    pub all_pairs: bool,
-}
-
-/// evo's relative tolerance for metres, angles (all-pairs) and posegauge's for seconds.
-pub const DELTA_REL_TOL: f64 = 0.1;
-
-/// Why no RPE pairs could be formed.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-pub enum PairError {
-    /// The delta is not usable.
-    #[error("invalid RPE delta {delta} {unit}: {why}")]
-    InvalidDelta {
-        /// Delta given.
-        delta: f64,
-        /// Unit name.
-        unit: &'static str,
-        /// What is wrong.
-        why: &'static str,
-    },
-    /// Seconds need stamps.
-    #[error("--delta-unit seconds needs stamps, and these poses have none")]
-    NoStamps,
-}
-
-impl DeltaUnit {
-    /// Name as on the command line.
-    pub fn name(self) -> &'static str {
-        match self {
-            DeltaUnit::Frames => "frames",
-            DeltaUnit::Meters => "meters",
-            DeltaUnit::Degrees => "degrees",
-            DeltaUnit::Radians => "radians",
-            DeltaUnit::Seconds => "seconds",
-        }
-    }
-}
-
-/// Checks the delta of `opts` as [`pairs_from_delta`] does (positive and finite; whole frames;
-/// at most a half turn for angles), without choosing any pair.
-pub fn check_delta(opts: &PairOptions) -> Result<(), PairError> {
-    let unit = opts.unit.name();
-    let invalid = |why| PairError::InvalidDelta { delta: opts.delta, unit, why };
-    if !(opts.delta.is_finite() && opts.delta > 0.0) {
-        return Err(invalid("it must be a positive number"));
-    }
-    match opts.unit {
-        DeltaUnit::Frames if opts.delta.fract() != 0.0 || opts.delta > u32::MAX as f64 => {
-            Err(invalid("frames must be a whole number"))
-        }
-        DeltaUnit::Degrees if opts.delta > 180.0 => Err(invalid("a rotation angle is at most 180 degrees (π radians)")),
-        DeltaUnit::Radians if opts.delta > std::f64::consts::PI => {
-            Err(invalid("a rotation angle is at most 180 degrees (π radians)"))
-        }
-        _ => Ok(()),
-    }
-}
-
-/// The seconds-mode window of a delta in seconds: `(delta_ns, max_ns)`, a pair `(i, j)` being the
-/// first `j` with `tⱼ − tᵢ ≥ delta_ns`, kept when `tⱼ − tᵢ ≤ max_ns = delta_ns·(1 + 0.1)`.
-pub fn seconds_window_ns(delta_s: f64) -> (i64, i64) {
-    let delta_ns = (delta_s * 1e9).round() as i64;
-    (delta_ns, delta_ns + (delta_ns as f64 * DELTA_REL_TOL).round() as i64)
-}
-
-/// Index pairs `(i, j)` for RPE over `poses` (and their `stamps_ns` for seconds).
+/// Index pairs `(i, j)` for RPE over `poses` (and their `stamps_ns` for seconds): the shared
+/// `PairSelector` (`stages::pairs`) over every pose, but for all-pairs angles (batch only, every pose against
+/// every later one).
 pub fn pairs_from_delta(
     poses: &[Pose],
     stamps_ns: Option<&[i64]>,
     opts: &PairOptions,
 ) -> Result<Vec<(usize, usize)>, PairError> {
-    check_delta(opts)?;
-    let n = poses.len();
-    Ok(match opts.unit {
-        DeltaUnit::Frames => {
-            let d = opts.delta as usize;
-            if opts.all_pairs {
-                (0..n.saturating_sub(d)).map(|i| (i, i + d)).collect()
-            } else {
-                let ids: Vec<usize> = (0..n).step_by(d).collect();
-                ids.windows(2).map(|w| (w[0], w[1])).collect()
-            }
-        }
-        DeltaUnit::Meters => pairs_by_path(poses, opts.delta, opts.all_pairs),
-        DeltaUnit::Degrees | DeltaUnit::Radians => {
-            let delta = if opts.unit == DeltaUnit::Degrees { opts.delta.to_radians() } else { opts.delta };
-            pairs_by_angle(poses, delta, opts.all_pairs)
-        }
-        DeltaUnit::Seconds => {
-            let stamps = stamps_ns.ok_or(PairError::NoStamps)?;
-            pairs_by_time(stamps, seconds_window_ns(opts.delta), opts.all_pairs)
-        }
-    })
-}
-
-fn pairs_by_path(poses: &[Pose], delta: f64, all_pairs: bool) -> Vec<(usize, usize)> {
-    if poses.is_empty() {
-        return Vec::new();
-    }
-    if all_pairs {
-        let tol = delta * DELTA_REL_TOL;
-        // evo: accumulated distances (cumsum), and for each i the j > i minimizing
-        // |(dⱼ − dᵢ) − delta| (first minimum), kept when that residual is ≤ tol. The distances
-        // are non-decreasing, so the minimum sits next to the first j with dⱼ − dᵢ ≥ delta.
-        let mut acc = Vec::with_capacity(poses.len());
-        let mut total = 0.0;
-        acc.push(0.0);
-        for w in poses.windows(2) {
-            total += (w[0].translation - w[1].translation).norm();
-            acc.push(total);
-        }
-        let mut out = Vec::new();
-        for i in 0..acc.len().saturating_sub(1) {
-            let rest = &acc[i + 1..];
-            let resid = |k: usize| ((rest[k] - acc[i]) - delta).abs();
-            let hi = rest.partition_point(|&d| (d - acc[i]) < delta);
-            let mut best = None::<usize>;
-            if hi > 0 {
-                let v = rest[hi - 1];
-                best = Some(rest[..hi].partition_point(|&d| d < v));
-            }
-            if hi < rest.len() && best.is_none_or(|b| resid(hi) < resid(b)) {
-                best = Some(hi);
-            }
-            if let Some(k) = best
-                && resid(k) <= tol
-            {
-                out.push((i, i + 1 + k));
-            }
-        }
-        out
-    } else {
-        let mut ids = vec![0];
-        let mut path = 0.0;
-        let mut prev = poses[0].translation;
-        for (i, p) in poses.iter().enumerate().skip(1) {
-            path += (p.translation - prev).norm();
-            prev = p.translation;
-            if path >= delta {
-                ids.push(i);
-                path = 0.0;
-            }
-        }
-        ids.windows(2).map(|w| (w[0], w[1])).collect()
-    }
-}
-
-fn pairs_by_angle(poses: &[Pose], delta_rad: f64, all_pairs: bool) -> Vec<(usize, usize)> {
-    // evo 1.38 converts a degree delta to radians and compares radians.
-    let angle = |a: &Pose, b: &Pose| a.between(b).rotation_angle_rad();
-    if all_pairs {
-        let tol = delta_rad * DELTA_REL_TOL;
-        let mut out = Vec::new();
-        for i in 0..poses.len().saturating_sub(1) {
-            for j in i + 1..poses.len() {
-                if (delta_rad - tol..=delta_rad + tol).contains(&angle(&poses[i], &poses[j])) {
-                    out.push((i, j));
-                }
-            }
-        }
-        out
-    } else {
-        let mut out = Vec::new();
-        let mut acc = 0.0;
-        let mut start = 0;
-        for i in 0..poses.len().saturating_sub(1) {
-            acc += angle(&poses[i], &poses[i + 1]);
-            if acc >= delta_rad {
-                out.push((start, i + 1));
-                acc = 0.0;
-                start = i + 1;
-            }
-        }
-        out
-    }
-}
-
-fn pairs_by_time(stamps: &[i64], (delta_ns, max_ns): (i64, i64), all_pairs: bool) -> Vec<(usize, usize)> {
-    let next = |i: usize| {
-        let target = stamps[i].saturating_add(delta_ns);
-        let j = i + 1 + stamps[i + 1..].partition_point(|&t| t < target);
-        (j < stamps.len() && stamps[j] - stamps[i] <= max_ns).then_some(j)
+    opts.delta.check()?;
+    let stamps = match (opts.delta, stamps_ns) {
+        (Delta::Seconds { .. }, None) => return Err(PairError::NoStamps),
+        (_, stamps) => stamps,
+    };
+    let Some(rule) = PairRule::of(opts) else {
+        return Ok(pairs_by_angle(poses, opts.delta.radians().unwrap_or_default()));
     };
     let mut out = Vec::new();
-    if all_pairs {
-        for i in 0..stamps.len().saturating_sub(1) {
-            if let Some(j) = next(i) {
+    let mut selector = PairSelector::new(rule, Vec::new());
+    let mut emit = |&i: &usize, &j: &usize| out.push((i, j));
+    for (i, pose) in poses.iter().enumerate() {
+        selector.push(stamps.map_or(0, |s| s[i]), pose, i, &mut emit);
+    }
+    selector.end_segment(&mut emit);
+    Ok(out)
+}
+
+/// evo's all-pairs angle rule: every `(i, j > i)` whose relative rotation is within the
+/// tolerance of the delta (batch only: O(n²)).
+fn pairs_by_angle(poses: &[Pose], delta_rad: f64) -> Vec<(usize, usize)> {
+    let angle = |a: &Pose, b: &Pose| a.between(b).rotation_angle_rad();
+    let tol = delta_rad * DELTA_REL_TOL;
+    let mut out = Vec::new();
+    for i in 0..poses.len().saturating_sub(1) {
+        for j in i + 1..poses.len() {
+            if (delta_rad - tol..=delta_rad + tol).contains(&angle(&poses[i], &poses[j])) {
                 out.push((i, j));
             }
-        }
-    } else {
-        let mut i = 0;
-        while i + 1 < stamps.len() {
-            let target = stamps[i].saturating_add(delta_ns);
-            let j = i + 1 + stamps[i + 1..].partition_point(|&t| t < target);
-            if j >= stamps.len() {
-                break;
-            }
-            if stamps[j] - stamps[i] <= max_ns {
-                out.push((i, j));
-            }
-            i = j;
         }
     }
     out
@@ -269,18 +82,18 @@ mod tests {
     #[test]
     fn frame_pairs_follow_evo_consecutive_and_all_pairs_rules() {
         let p = line(7, 1.0);
-        let o = |d: f64, all| PairOptions { delta: d, unit: DeltaUnit::Frames, all_pairs: all };
+        let o = |d: f64, all| PairOptions { delta: Delta::Frames(d as u32), all_pairs: all };
         assert_eq!(pairs_from_delta(&p, None, &o(1.0, false)).unwrap().len(), 6);
         assert_eq!(pairs_from_delta(&p, None, &o(3.0, false)).unwrap(), vec![(0, 3), (3, 6)]);
         assert_eq!(pairs_from_delta(&p, None, &o(3.0, true)).unwrap(), vec![(0, 3), (1, 4), (2, 5), (3, 6)]);
-        assert!(pairs_from_delta(&p, None, &o(1.5, false)).is_err());
+        assert!(PairOptions::new(1.5, DeltaUnit::Frames, false).is_err());
         assert!(pairs_from_delta(&p, None, &o(0.0, false)).is_err());
     }
 
     #[test]
     fn meter_pairs_start_at_the_first_pose_as_evo_1_38_does() {
         let p = line(11, 1.0);
-        let o = PairOptions { delta: 2.0, unit: DeltaUnit::Meters, all_pairs: false };
+        let o = PairOptions { delta: Delta::Meters(2.0), all_pairs: false };
         assert_eq!(pairs_from_delta(&p, None, &o).unwrap(), vec![(0, 2), (2, 4), (4, 6), (6, 8), (8, 10)]);
         let all = PairOptions { all_pairs: true, ..o };
         assert_eq!(pairs_from_delta(&p, None, &all).unwrap().first(), Some(&(0, 2)));
@@ -297,10 +110,10 @@ mod tests {
                 )
             })
             .collect();
-        let o = PairOptions { delta: 0.3 - 1e-9, unit: DeltaUnit::Radians, all_pairs: false };
+        let o = PairOptions { delta: Delta::Radians(0.3 - 1e-9), all_pairs: false };
         assert_eq!(pairs_from_delta(&p, None, &o).unwrap(), vec![(0, 3), (3, 6), (6, 9)]);
         let stamps: Vec<i64> = (0..10).map(|i| i * 100_000_000).collect();
-        let s = PairOptions { delta: 0.3, unit: DeltaUnit::Seconds, all_pairs: false };
+        let s = PairOptions::new(0.3, DeltaUnit::Seconds, false).unwrap();
         assert_eq!(pairs_from_delta(&p, Some(&stamps), &s).unwrap(), vec![(0, 3), (3, 6), (6, 9)]);
         let s_all = PairOptions { all_pairs: true, ..s };
         assert_eq!(pairs_from_delta(&p, Some(&stamps), &s_all).unwrap().len(), 7);

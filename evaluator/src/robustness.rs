@@ -22,7 +22,7 @@ use serde::Serialize;
 use std::borrow::Borrow;
 
 /// Frame of the angular velocity compared (`--angular-frame`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum AngularFrame {
     /// World frame `ω_w` (`Ṙ Rᵀ = [ω_w]×`), the seed's Eq. 4.
@@ -101,14 +101,16 @@ impl KnotSampler {
                 // Knots in (t0, stamp].
                 let first = t0.div_euclid(dt) + 1;
                 let last = stamp_ns.div_euclid(dt);
-                let bridged = stamp_ns - t0 <= self.max_gap_ns;
+                // Stamp differences saturate, as everywhere in the evaluator (`stages::pairs`).
+                let span = stamp_ns.saturating_sub(t0);
+                let bridged = span <= self.max_gap_ns;
                 if bridged {
                     for j in first..=last {
                         let tau = j * dt;
                         if tau == stamp_ns {
                             emit(j, *pose);
                         } else {
-                            let s = (tau - t0) as f64 / (stamp_ns - t0) as f64;
+                            let s = tau.saturating_sub(t0) as f64 / span as f64;
                             emit(j, interpolate(&p0, pose, s));
                         }
                     }
@@ -247,7 +249,7 @@ impl RobustnessAccumulator {
 }
 
 /// The authors' discrete threshold sweep (`--thresholds START:END:STEP`).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, serde::Deserialize)]
 pub struct Thresholds {
     /// First threshold.
     pub start: f64,

@@ -9,7 +9,7 @@
 use serde::Serialize;
 
 /// Statistics of an error array.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, serde::Deserialize)]
 pub struct ErrorStats {
     /// Root mean square.
     pub rmse: f64,

@@ -79,7 +79,12 @@ pub struct ListenTiming {
 impl ListenTiming {
     /// Every series empty; with `hlog`, the interval log is created now (`now_ns` its start).
     pub fn new(hlog: Option<&Path>, now_ns: i64) -> Result<Self, TimingWriteError> {
-        let mut series = SERIES_NAMES.map(Series::new);
+        // The inter-arrival series correct for coordinated omission (their summaries carry
+        // `synthetic`).
+        let mut series = SERIES_NAMES.map(|name| {
+            let s = Series::new(name);
+            if name.starts_with("inter_arrival") { s.correcting_omission() } else { s }
+        });
         let log = match hlog {
             Some(path) => Some(IntervalLog::create(
                 path,
@@ -163,11 +168,7 @@ impl ListenTiming {
     /// The report section.
     pub fn section(&self) -> TimingSection {
         let stats = |i: usize| SeriesStats::of(&self.series[i].summary(), measures(SERIES_NAMES[i]));
-        let corrected = |i: usize| SeriesStats {
-            synthetic: Some(self.series[i].synthetic()),
-            note: Some(CO_NOTE.to_string()),
-            ..stats(i)
-        };
+        let corrected = |i: usize| SeriesStats { note: Some(CO_NOTE.to_string()), ..stats(i) };
         let comparable = self.comparable > 0;
         let estimator = SeriesStats {
             comparable: Some(comparable),
@@ -223,12 +224,12 @@ mod tests {
         t.record_received(&s, 2_000);
         t.record_updated(1, &s, false, 2_000, 2_700);
         let r = t.section();
-        assert_eq!(r.transport.max, Some(500));
-        assert_eq!(r.compute.max, Some(700));
-        assert_eq!(r.end_to_end.max, Some(1_200));
-        assert_eq!(r.estimator.max, Some(500));
+        assert_eq!(r.transport.summary.max, Some(500));
+        assert_eq!(r.compute.summary.max, Some(700));
+        assert_eq!(r.end_to_end.summary.max, Some(1_200));
+        assert_eq!(r.estimator.summary.max, Some(500));
         assert_eq!(r.estimator.comparable, Some(true));
-        assert_eq!(r.inter_arrival.count, 0, "one pose has no predecessor");
+        assert_eq!(r.inter_arrival.summary.count, 0, "one pose has no predecessor");
     }
 
     #[test]
@@ -242,7 +243,7 @@ mod tests {
         // The reference stream never feeds `estimator`.
         t.record_updated(0, &sample(5, 10, flags::MONOTONIC_STAMP), false, 20, 30);
         let e = t.section().estimator;
-        assert_eq!((e.comparable, e.not_comparable, e.count, e.p50), (Some(false), Some(3), 0, None));
+        assert_eq!((e.comparable, e.not_comparable, e.summary.count, e.summary.p50), (Some(false), Some(3), 0, None));
         assert!(e.note.is_some_and(|n| n.contains("clocks not comparable")));
     }
 
@@ -259,10 +260,10 @@ mod tests {
         // A sensor gap of 40 periods, delivered on time: expected, no synthetic arrivals.
         receive(&mut t, 42 * period, 51 * period);
         let r = t.section();
-        assert_eq!(r.inter_arrival_reference.synthetic, Some(9));
-        assert_eq!(r.inter_arrival_reference.count, 3 + 9);
-        assert_eq!(r.inter_arrival.count, r.inter_arrival_reference.count);
-        assert_eq!(r.inter_arrival_estimate.count, 0);
+        assert_eq!(r.inter_arrival_reference.summary.synthetic, Some(9));
+        assert_eq!(r.inter_arrival_reference.summary.count, 3 + 9);
+        assert_eq!(r.inter_arrival.summary.count, r.inter_arrival_reference.summary.count);
+        assert_eq!(r.inter_arrival_estimate.summary.count, 0);
     }
 
     #[test]
@@ -271,6 +272,6 @@ mod tests {
         t.record_received(&sample(0, 0, 0), 100);
         t.record_received(&sample(0, 200, 0), 100);
         let r = t.section();
-        assert_eq!((r.transport.count, r.transport.skipped), (0, 2));
+        assert_eq!((r.transport.summary.count, r.transport.summary.skipped), (0, 2));
     }
 }

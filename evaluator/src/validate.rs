@@ -11,7 +11,7 @@ use serde::Serialize;
 pub use posegauge_shared::wire::{MAX_POSITION_M, MAX_STAMP_NS};
 
 /// Samples rejected, by reason.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, serde::Deserialize)]
 pub struct RejectCounts {
     /// Wrong magic or wire version.
     pub bad_header: u64,
@@ -61,7 +61,7 @@ pub enum Verdict {
 }
 
 /// Per-stream validation state and counts.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, serde::Deserialize)]
 pub struct StreamValidator {
     /// Samples received (valid or not, end of stream excluded).
     pub received: u64,

@@ -125,7 +125,7 @@ fn the_per_sample_path_and_the_snapshot_allocate_nothing_after_warm_up() {
     let other_paths = EvalOptions {
         association: AssociationOptions { method: AssociationMethod::Interpolate, ..AssociationOptions::default() },
         align: AlignMethod::Sim3,
-        rpe: PairOptions { delta: 2.0, unit: DeltaUnit::Seconds, all_pairs: true },
+        rpe: PairOptions::new(2.0, DeltaUnit::Seconds, true).unwrap(),
         robustness_align: RobustnessAlign::Origin,
         thresholds: Some(Thresholds { start: 0.0, end: 1.0, step: 0.001 }),
         ..every_metric.clone()
@@ -133,7 +133,7 @@ fn the_per_sample_path_and_the_snapshot_allocate_nothing_after_warm_up() {
     let meters = EvalOptions {
         align: AlignMethod::Posyaw,
         n_to_align: Some(5000),
-        rpe: PairOptions { delta: 3.0, unit: DeltaUnit::Meters, all_pairs: true },
+        rpe: PairOptions::new(3.0, DeltaUnit::Meters, true).unwrap(),
         pairs_from_reference: true,
         ..every_metric.clone()
     };

@@ -151,11 +151,23 @@ fn rel(a: f64, b: f64) -> f64 {
     if a == b { 0.0 } else { (a - b).abs() / b.abs().max(1e-300) }
 }
 
+/// Whether `a` is within `tol` relative of `e`. Written as `rel ≤ tol` so that a NaN on either
+/// side (or `∞` against `∞`, whose difference is NaN) is never within: every check below fails on
+/// it, where a `rel > tol` test would let a NaN through.
+fn within(a: f64, e: f64, tol: f64) -> bool {
+    rel(a, e) <= tol
+}
+
+/// Whether `|a − e| ≤ tol`; false on NaN, like [`within`].
+fn within_abs(a: f64, e: f64, tol: f64) -> bool {
+    (a - e).abs() <= tol
+}
+
 /// Every difference between the stream report and the batch report that section 7 forbids.
 fn differences(name: &str, s: &Report, b: &Report) -> Vec<String> {
     let mut out = Vec::new();
     let mut close = |what: &str, a: f64, e: f64, tol: f64| {
-        if rel(a, e) > tol {
+        if !within(a, e, tol) {
             out.push(format!("{name}: {what} {a:.17e} vs batch {e:.17e} (rel {:.1e})", rel(a, e)));
         }
     };
@@ -184,7 +196,7 @@ fn differences(name: &str, s: &Report, b: &Report) -> Vec<String> {
                     ]);
                 }
                 for (f, x, y) in fields {
-                    if rel(x, y) > RELATIVE {
+                    if !within(x, y, RELATIVE) {
                         out.push(format!("{name}: {what}.{f} {x:.17e} vs batch {y:.17e} (rel {:.1e})", rel(x, y)));
                     }
                 }
@@ -211,7 +223,7 @@ fn differences(name: &str, s: &Report, b: &Report) -> Vec<String> {
             ("ape.rotation_deg.median", &s.ape.rotation_deg, &b.ape.rotation_deg),
         ] {
             let (x, y) = (x.and_then(|x| x.median), y.and_then(|y| y.median));
-            if x.zip(y).is_none_or(|(x, y)| rel(x, y) > RELATIVE) {
+            if !x.zip(y).is_some_and(|(x, y)| within(x, y, RELATIVE)) {
                 out.push(format!("{name}: {what} {x:?} vs batch {y:?}"));
             }
         }
@@ -234,7 +246,7 @@ fn differences(name: &str, s: &Report, b: &Report) -> Vec<String> {
                 ));
             }
             for (what, a, e) in [("r_p", x.r_p, y.r_p), ("r_r", x.r_r, y.r_r)] {
-                if (a - e).abs() > ROBUSTNESS_ABSOLUTE {
+                if !within_abs(a, e, ROBUSTNESS_ABSOLUTE) {
                     out.push(format!("{name}: {what} {a:.17e} vs batch {e:.17e}"));
                 }
             }
@@ -292,7 +304,7 @@ fn the_stream_reproduces_the_batch_with_other_alignments_and_pair_rules() {
             return Vec::new();
         }
         let d = default_options();
-        let rpe = |delta, unit, all_pairs| PairOptions { delta, unit, all_pairs };
+        let rpe = |delta, unit, all_pairs| PairOptions::new(delta, unit, all_pairs).unwrap();
         vec![
             ("none", EvalOptions { align: AlignMethod::None, ..d.clone() }),
             ("origin", EvalOptions { align: AlignMethod::Origin, ..d.clone() }),

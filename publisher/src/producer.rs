@@ -26,7 +26,6 @@
 //!   evaluator's metrics snapshot shows the stream ended (samples still queued when a publisher
 //!   port goes away can be lost). [`Drop`] ends the stream too.
 
-use crate::replay::Delivery;
 use iceoryx2::port::update_connections::UpdateConnections as _;
 use iceoryx2::prelude::*;
 use posegauge_shared::Pose;
@@ -39,6 +38,15 @@ use std::time::Duration;
 
 /// How often a lossless producer looks for a dead evaluator, nanoseconds.
 const LIVENESS_PERIOD_NS: i64 = 500_000_000;
+
+/// What happens when the evaluator cannot keep up.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Delivery {
+    /// Block the producer (backpressure); wait for the evaluator before the first sample.
+    Lossless,
+    /// Never block; the evaluator counts what it lost.
+    Lossy,
+}
 
 /// How a [`Producer`] behaves.
 #[derive(Debug, Clone)]

@@ -37,14 +37,7 @@ pub enum Pacing {
     Max,
 }
 
-/// What happens when the evaluator cannot keep up.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Delivery {
-    /// Block the producer (backpressure); wait for the evaluator before the first sample.
-    Lossless,
-    /// Never block; the evaluator counts what it lost.
-    Lossy,
-}
+pub use crate::producer::Delivery;
 
 /// Options of a replay.
 #[derive(Debug, Clone)]

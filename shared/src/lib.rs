@@ -17,7 +17,7 @@
 pub mod bag;
 pub mod clock;
 pub mod formats;
-pub mod peer;
+pub mod input;
 pub mod pose;
 pub mod rng;
 pub mod se3;
@@ -26,6 +26,9 @@ pub mod time;
 pub mod timing;
 pub mod trajectory;
 pub mod wire;
+
+/// The posegauge services on this host, checked against the contract (a part of [`wire`]).
+pub use wire::peer;
 
 pub use pose::Pose;
 pub use trajectory::{Hint, Trajectory};

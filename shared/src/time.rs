@@ -184,6 +184,73 @@ pub fn ns_to_s(ns: i64) -> f64 {
     if ns < 0 { -value } else { value }
 }
 
+/// Exact `seconds.nanoseconds` display of an integer-nanosecond stamp (for messages and files).
+pub(crate) struct Seconds(pub(crate) i64);
+
+impl std::fmt::Display for Seconds {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let sign = if self.0 < 0 { "-" } else { "" };
+        let abs = self.0.unsigned_abs();
+        let per_sec = NANOS_PER_SEC.unsigned_abs();
+        write!(f, "{sign}{}.{:09}", abs / per_sec, abs % per_sec)
+    }
+}
+
+/// A unit stamps can be written in.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TimeUnit {
+    /// Seconds (TUM, KITTI times files).
+    Seconds,
+    /// Milliseconds.
+    Milliseconds,
+    /// Microseconds.
+    Microseconds,
+    /// Nanoseconds (EuRoC).
+    Nanoseconds,
+}
+
+impl TimeUnit {
+    /// Every unit, largest first.
+    pub const ALL: [TimeUnit; 4] =
+        [TimeUnit::Seconds, TimeUnit::Milliseconds, TimeUnit::Microseconds, TimeUnit::Nanoseconds];
+
+    /// The plural name: `"milliseconds"`.
+    pub fn name(self) -> &'static str {
+        match self {
+            TimeUnit::Seconds => "seconds",
+            TimeUnit::Milliseconds => "milliseconds",
+            TimeUnit::Microseconds => "microseconds",
+            TimeUnit::Nanoseconds => "nanoseconds",
+        }
+    }
+
+    /// The power of ten of one unit in seconds: 0, −3, −6, −9.
+    pub fn exponent(self) -> i32 {
+        match self {
+            TimeUnit::Seconds => 0,
+            TimeUnit::Milliseconds => -3,
+            TimeUnit::Microseconds => -6,
+            TimeUnit::Nanoseconds => -9,
+        }
+    }
+
+    /// The hint code for stamps that look like this unit: `stamps_look_like_milliseconds`.
+    pub fn hint_code(self) -> &'static str {
+        match self {
+            TimeUnit::Seconds => "stamps_look_like_seconds",
+            TimeUnit::Milliseconds => "stamps_look_like_milliseconds",
+            TimeUnit::Microseconds => "stamps_look_like_microseconds",
+            TimeUnit::Nanoseconds => "stamps_look_like_nanoseconds",
+        }
+    }
+}
+
+impl std::fmt::Display for TimeUnit {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

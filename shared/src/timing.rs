@@ -86,11 +86,11 @@ pub enum TimingWriteError {
     },
 }
 
-/// A distribution in brief, nanoseconds (`None` when nothing was recorded).
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
+/// A distribution in brief, nanoseconds (`None` when nothing was recorded): the one percentile set
+/// of every latency series, serialized in this order as the `timing.<name>` values of the live
+/// report (which adds its own keys around it, `posegauge_evaluator::report::SeriesStats`).
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct SeriesSummary {
-    /// Values recorded, synthetic ones (coordinated omission) included.
-    pub count: u64,
     /// Median.
     pub p50: Option<u64>,
     /// 90th percentile.
@@ -103,12 +103,16 @@ pub struct SeriesSummary {
     pub max: Option<u64>,
     /// Mean.
     pub mean: Option<f64>,
+    /// Values recorded, synthetic ones (coordinated omission) included.
+    pub count: u64,
     /// Samples that gave no value (no usable time in them).
     pub skipped: u64,
     /// Values above [`HIGHEST_NS`], recorded as it.
     pub saturated: u64,
-    /// Synthetic values added for coordinated omission.
-    pub synthetic: u64,
+    /// Synthetic values added for coordinated omission; `None` (and no key) for a series that
+    /// does not correct for it ([`Series::correcting_omission`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub synthetic: Option<u64>,
 }
 
 /// One named latency distribution: the whole run, and (with an interval log) the current interval.
@@ -120,6 +124,8 @@ pub struct Series {
     skipped: u64,
     saturated: u64,
     synthetic: u64,
+    /// Corrects for coordinated omission: its summary carries `synthetic`.
+    corrects_omission: bool,
 }
 
 impl Series {
@@ -127,7 +133,22 @@ impl Series {
     /// commas, spaces or line breaks).
     pub fn new(name: &'static str) -> Self {
         debug_assert!(Tag::new(name).is_some(), "{name:?} is not a valid interval log tag");
-        Self { name, total: bounded_histogram(), interval: None, skipped: 0, saturated: 0, synthetic: 0 }
+        Self {
+            name,
+            total: bounded_histogram(),
+            interval: None,
+            skipped: 0,
+            saturated: 0,
+            synthetic: 0,
+            corrects_omission: false,
+        }
+    }
+
+    /// The same series, marked as one that corrects for coordinated omission
+    /// ([`Series::record_correct`]): its [`SeriesSummary::synthetic`] is set even when zero.
+    pub fn correcting_omission(mut self) -> Self {
+        self.corrects_omission = true;
+        self
     }
 
     /// Name.
@@ -225,7 +246,7 @@ impl Series {
             mean: (!h.is_empty()).then(|| h.mean()),
             skipped: self.skipped,
             saturated: self.saturated,
-            synthetic: self.synthetic,
+            synthetic: (self.corrects_omission || self.synthetic > 0).then_some(self.synthetic),
         }
     }
 }

@@ -48,6 +48,8 @@ pub struct Hint {
 pub const QUATERNION_NORM_WARN: f64 = 1e-3;
 /// A quaternion norm below this is an error: it has no rotation to normalize to.
 pub const QUATERNION_NORM_MIN: f64 = 1e-6;
+/// Largest `‖RᵀR − I‖_F` a KITTI rotation block may have (real files are orthonormal to ~1e-7).
+pub const ROTATION_TOLERANCE: f64 = 1e-2;
 
 impl Trajectory {
     /// Number of poses.

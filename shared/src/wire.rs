@@ -15,6 +15,8 @@
 //! Each service carries the attribute `posegauge.wire_version`; a peer built with another
 //! [`WIRE_VERSION`] (or another layout) fails to open it with an error naming both versions.
 
+pub mod peer;
+
 use iceoryx2::port::event_id::EventId;
 use iceoryx2::prelude::*;
 use iceoryx2::service::attribute::{AttributeKey, AttributeValue};

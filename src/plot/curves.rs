@@ -36,45 +36,30 @@ impl CurveRun {
         })
     }
 
-    /// From a JSON report (`posegauge.report/1`): `robustness.{kappa, r_p, r_r, curve.{x, f_p, f_r}}`.
-    pub(crate) fn of_json(label: &str, v: &serde_json::Value) -> anyhow::Result<Self> {
-        let r = &v["robustness"];
-        if r["computed"] == serde_json::Value::Bool(false) {
-            let why = r["reason"].as_str().unwrap_or("no reason given");
-            anyhow::bail!("{label}: robustness was not computed ({why}): the report has no robustness curve");
+    /// From a saved report: its `robustness` section (`kappa`, `r_p`, `r_r`, `curve.{x, f_p, f_r}`);
+    /// an error naming `label` when the report has none or its curve is unusable.
+    pub(crate) fn of_saved(label: &str, report: &Report) -> anyhow::Result<Self> {
+        if let Some(why) = &report.robustness_not_computed {
+            anyhow::bail!("{label}: robustness was not computed ({}): the report has no robustness curve", why.reason);
         }
+        let r = report
+            .robustness
+            .as_ref()
+            .with_context(|| format!("{label}: the report has no robustness section (the files had no stamps)"))?;
+        let c = &r.curve;
         anyhow::ensure!(
-            r.is_object(),
-            "{label}: the report has no robustness section (the files had no stamps, or this is not a posegauge report)"
-        );
-        let number = |key: &str| {
-            r[key]
-                .as_f64()
-                .filter(|x| x.is_finite())
-                .with_context(|| format!("{label}: robustness.{key} is not a number"))
-        };
-        let array = |key: &str| -> anyhow::Result<Vec<f64>> {
-            let a =
-                r["curve"][key].as_array().with_context(|| format!("{label}: robustness.curve.{key} is missing"))?;
-            a.iter()
-                .map(|x| x.as_f64().filter(|x| x.is_finite()))
-                .collect::<Option<Vec<f64>>>()
-                .with_context(|| format!("{label}: robustness.curve.{key} holds something other than numbers"))
-        };
-        let (x, f_p, f_r) = (array("x")?, array("f_p")?, array("f_r")?);
-        anyhow::ensure!(
-            !x.is_empty() && x.len() == f_p.len() && x.len() == f_r.len(),
+            !c.x.is_empty() && c.x.len() == c.f_p.len() && c.x.len() == c.f_r.len(),
             "{label}: robustness.curve.x, f_p and f_r differ in length or are empty"
         );
-        Ok(Self {
-            label: label.to_string(),
-            kappa: number("kappa")?,
-            x,
-            f_p,
-            f_r,
-            r_p: number("r_p")?,
-            r_r: number("r_r")?,
-        })
+        let finite = |key: &str, v: &[f64]| {
+            anyhow::ensure!(v.iter().all(|x| x.is_finite()), "{label}: robustness.{key} holds a non-finite number");
+            Ok(())
+        };
+        finite("curve.x", &c.x)?;
+        finite("curve.f_p", &c.f_p)?;
+        finite("curve.f_r", &c.f_r)?;
+        finite("kappa, r_p and r_r", &[r.kappa, r.r_p, r.r_r])?;
+        Ok(Self::of_report(label, report).expect("a robustness section"))
     }
 }
 

@@ -208,22 +208,40 @@ pub fn latency_figures(dir: &Path, hgrm_files: &[PathBuf], opts: &PlotOptions) -
 
 /// The robustness curves of saved JSON reports (`robustness.curve`: `tau`, `x`, `f_p`, `f_r`;
 /// with `r_p`, `r_r` and `kappa`): one curve per report with its label, one figure per
-/// `run.sequence`, `SEQ_robustness` ([`group_stem`]). A report without a robustness curve is an
-/// error naming its label.
+/// `run.sequence`, `SEQ_robustness` ([`group_stem`]). Each JSON value is read as a typed
+/// [`Report`] first; one that is not a report, or has no robustness curve, is an error naming its
+/// label.
 pub fn curve_figures(
     dir: &Path,
     reports: &[(String, serde_json::Value)],
     opts: &PlotOptions,
 ) -> anyhow::Result<Vec<PathBuf>> {
+    let typed = reports
+        .iter()
+        .map(|(label, v)| {
+            use serde::Deserialize as _;
+            Report::deserialize(v)
+                .map(|r| (label.clone(), r))
+                .map_err(|e| anyhow::anyhow!("{label}: not a {} report: {e}", posegauge_evaluator::report::SCHEMA))
+        })
+        .collect::<anyhow::Result<Vec<_>>>()
+        .map_err(input_error)?;
+    report_curve_figures(dir, &typed, opts)
+}
+
+/// [`curve_figures`] of reports already read.
+pub fn report_curve_figures(
+    dir: &Path,
+    reports: &[(String, Report)],
+    opts: &PlotOptions,
+) -> anyhow::Result<Vec<PathBuf>> {
     anyhow::ensure!(!reports.is_empty(), "no report to plot");
     let runs = reports
         .iter()
-        .map(|(label, v)| curves::CurveRun::of_json(label, v))
+        .map(|(label, r)| curves::CurveRun::of_saved(label, r))
         .collect::<anyhow::Result<Vec<_>>>()
         .map_err(input_error)?;
-    let name = |v: &serde_json::Value, key: &str| v["run"][key].as_str().unwrap_or("").to_string();
-    let names: Vec<(String, String)> = reports.iter().map(|(_, v)| (name(v, "method"), name(v, "sequence"))).collect();
-    let groups = by_sequence(names.iter().map(|(m, s)| (m.as_str(), s.as_str())));
+    let groups = by_sequence(reports.iter().map(|(_, r)| (r.run.method.as_str(), r.run.sequence.as_str())));
     let stems = file_stems(groups.iter().map(|g| g.0.as_str()).collect::<Vec<_>>());
     let mut runs: Vec<Option<curves::CurveRun>> = runs.into_iter().map(Some).collect();
     let mut out = Vec::new();
@@ -237,28 +255,37 @@ pub fn curve_figures(
 
 /// The runs of a `posegauge.runs/1` document (`eval --est FOLDER --json`) as single reports,
 /// each labelled `METHOD/SEQUENCE` (then by its estimate's file stem, then `#k`, where labels
-/// repeat); any other JSON is one report, labelled `label`.
+/// repeat); any other JSON is one report, labelled `label` ([`curve_figures`] then says what is
+/// wrong with it).
 pub fn reports_of_document(label: &str, doc: serde_json::Value) -> Vec<(String, serde_json::Value)> {
+    use serde::Deserialize as _;
     let is_runs = doc.get("schema").and_then(serde_json::Value::as_str) == Some(crate::runs::RUNS_SCHEMA);
-    let Some(runs) = doc.get("runs").and_then(serde_json::Value::as_array).filter(|_| is_runs) else {
-        return vec![(label.to_string(), doc)];
+    let runs = match crate::runs::SavedRuns::deserialize(&doc) {
+        Ok(runs) if is_runs => runs.runs,
+        _ => return vec![(label.to_string(), doc)],
     };
-    let text = |v: &serde_json::Value, key: &str| v["run"][key].as_str().unwrap_or("").to_string();
-    let base: Vec<String> = runs.iter().map(|r| format!("{}/{}", text(r, "method"), text(r, "sequence"))).collect();
+    let labelled = run_labels(&runs).into_iter().zip(runs.iter().map(serde_json::to_value));
+    labelled.map(|(l, v)| (l, v.unwrap_or(serde_json::Value::Null))).collect()
+}
+
+/// Labels of the runs of one document: `METHOD/SEQUENCE`, then `: STEM` of the estimate, then
+/// ` #k` where they still repeat.
+pub fn run_labels(runs: &[Report]) -> Vec<String> {
+    let base: Vec<String> = runs.iter().map(|r| format!("{}/{}", r.run.method, r.run.sequence)).collect();
     let repeats = |labels: &[String], k: usize| labels.iter().filter(|l| **l == labels[k]).count() > 1;
     let with_stem: Vec<String> = (0..runs.len())
         .map(|k| {
-            let stem = Path::new(&text(&runs[k], "estimate")).file_stem().map(|s| s.to_string_lossy().into_owned());
+            let estimate = runs[k].run.estimate.as_deref().unwrap_or("");
+            let stem = Path::new(estimate).file_stem().map(|s| s.to_string_lossy().into_owned());
             match stem {
                 Some(stem) if repeats(&base, k) && !stem.is_empty() => format!("{}: {stem}", base[k]),
                 _ => base[k].clone(),
             }
         })
         .collect();
-    let labels: Vec<String> = (0..runs.len())
+    (0..runs.len())
         .map(|k| if repeats(&with_stem, k) { format!("{} #{k}", with_stem[k]) } else { with_stem[k].clone() })
-        .collect();
-    labels.into_iter().zip(runs.iter().cloned()).collect()
+        .collect()
 }
 
 /// The input of a figure is unusable (an unreadable or malformed `.hgrm` file, a report without

@@ -2,13 +2,27 @@
 //! evaluation and `posegauge eval` on the same files.
 
 use super::rel;
+use posegauge_evaluator::report::{Report, SCHEMA};
+use serde::Deserialize as _;
 use serde_json::Value;
 use std::path::Path;
 
-/// A JSON report read from `path`.
+/// A JSON report read from `path`; a `posegauge.report/1` one is also checked to read back as a
+/// typed [`Report`] that writes the same JSON ([`assert_round_trip`]).
 pub fn json(path: &Path) -> Value {
     let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-    serde_json::from_str(&text).expect("report JSON")
+    let v: Value = serde_json::from_str(&text).expect("report JSON");
+    if v.get("schema").and_then(Value::as_str) == Some(SCHEMA) {
+        assert_round_trip(&v, &path.display().to_string());
+    }
+    v
+}
+
+/// `v` (a report as written) reads as a [`Report`] that serializes to exactly `v` again.
+pub fn assert_round_trip(v: &Value, what: &str) {
+    let report = Report::deserialize(v).unwrap_or_else(|e| panic!("{what}: does not read back as a Report: {e}"));
+    let again = serde_json::to_value(&report).expect("serialize");
+    assert!(again == *v, "{what}: the report read back writes different JSON:\n{again}\nnot\n{v}");
 }
 
 /// The number at the dotted `path` of `v` (panics naming it when absent).

@@ -12,30 +12,9 @@
 //! Every input is untrusted: the decoders never index out of bounds and never panic; a message
 //! that is cut short gives [`CdrError::Truncated`] naming the field and byte offset.
 
-/// Why a message is not a valid CDR message of its type.
-#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-pub enum CdrError {
-    /// The message ends before a field does.
-    #[error("cut short: {field} needs {needed} bytes at byte {offset}, but the message has {len} bytes")]
-    Truncated {
-        /// The field being read.
-        field: &'static str,
-        /// Byte offset of the field in the message (the header counts).
-        offset: usize,
-        /// Bytes the field needs.
-        needed: usize,
-        /// Bytes in the message.
-        len: usize,
-    },
-    /// The encapsulation header names a representation other than plain CDR.
-    #[error(
-        "unsupported CDR encapsulation {id:#06x} (expected 0x0000 CDR_BE or 0x0001 CDR_LE, the plain CDR that ROS 2 writes)"
-    )]
-    Encapsulation {
-        /// The first two header bytes, big-endian.
-        id: u16,
-    },
-}
+/// Why a message is not a valid CDR message of its type (defined with the other read errors in
+/// [`crate::input`], which the bag errors that carry it live in).
+pub use crate::input::CdrError;
 
 /// Length of the encapsulation header.
 pub const HEADER_LEN: usize = 4;

@@ -2,65 +2,9 @@
 //! a header line without `#`. Nothing here changes a number: errors get the fix in their message,
 //! readable files get [`Hint`]s.
 
-use std::fmt;
-
 use crate::time::NANOS_PER_SEC;
+pub use crate::time::TimeUnit;
 use crate::trajectory::Hint;
-
-/// A unit stamps can be written in.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum TimeUnit {
-    /// Seconds (TUM, KITTI times files).
-    Seconds,
-    /// Milliseconds.
-    Milliseconds,
-    /// Microseconds.
-    Microseconds,
-    /// Nanoseconds (EuRoC).
-    Nanoseconds,
-}
-
-impl TimeUnit {
-    /// Every unit, largest first.
-    pub const ALL: [TimeUnit; 4] =
-        [TimeUnit::Seconds, TimeUnit::Milliseconds, TimeUnit::Microseconds, TimeUnit::Nanoseconds];
-
-    /// The plural name: `"milliseconds"`.
-    pub fn name(self) -> &'static str {
-        match self {
-            TimeUnit::Seconds => "seconds",
-            TimeUnit::Milliseconds => "milliseconds",
-            TimeUnit::Microseconds => "microseconds",
-            TimeUnit::Nanoseconds => "nanoseconds",
-        }
-    }
-
-    /// The power of ten of one unit in seconds: 0, −3, −6, −9.
-    pub fn exponent(self) -> i32 {
-        match self {
-            TimeUnit::Seconds => 0,
-            TimeUnit::Milliseconds => -3,
-            TimeUnit::Microseconds => -6,
-            TimeUnit::Nanoseconds => -9,
-        }
-    }
-
-    /// The hint code for stamps that look like this unit: `stamps_look_like_milliseconds`.
-    pub fn hint_code(self) -> &'static str {
-        match self {
-            TimeUnit::Seconds => "stamps_look_like_seconds",
-            TimeUnit::Milliseconds => "stamps_look_like_milliseconds",
-            TimeUnit::Microseconds => "stamps_look_like_microseconds",
-            TimeUnit::Nanoseconds => "stamps_look_like_nanoseconds",
-        }
-    }
-}
-
-impl fmt::Display for TimeUnit {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(self.name())
-    }
-}
 
 /// Seconds since the Unix epoch that a real recording can have: 1973 to 2103.
 pub(crate) const EPOCH_SECONDS: std::ops::RangeInclusive<f64> = 1e8..=4.2e9;
@@ -261,6 +205,8 @@ pub(crate) fn is_decimal_number(token: &str) -> bool {
 
 #[cfg(test)]
 mod tests {
+    use super::super::test_support::*;
+    use super::super::{ReadOptions, read_trajectory};
     use super::*;
 
     #[test]
@@ -279,5 +225,65 @@ mod tests {
         assert!(!looks_like_header("x 0 0 0 0 0 0 1"));
         assert!(!looks_like_header("nan 0 0 0 0 0 0 1"));
         assert!(!looks_like_header("1.2.3 0 0 0 0 0 0 1"));
+    }
+    #[test]
+    fn nanosecond_stamps_in_a_tum_file_are_an_error_that_names_the_unit_and_the_fix() {
+        let text = format!("1403715524907143168 {IDENTITY_TAIL}\n1403715524957143168 {IDENTITY_TAIL}\n");
+        let e = read_err("ns.txt", &text, &ReadOptions::default());
+        assert_eq!((e.line, e.column), (Some(1), Some(1)));
+        let message = e.to_string();
+        assert!(message.contains("ns.txt:1:1: stamp \"1403715524907143168\" out of range for seconds"), "{message}");
+        assert!(
+            message.contains("it looks like nanoseconds since the Unix epoch (1403715524.907 s, 2014-06-25)"),
+            "{message}"
+        );
+        assert!(message.contains("TUM stamps are seconds: divide them by 1e9"), "{message}");
+        // Whitespace-separated: no EuRoC advice; comma-separated (forced TUM): the EuRoC advice.
+        assert!(!message.contains("--format euroc"), "{message}");
+        let e = read_err("ns.csv", format!("1403715524907143168,{EUROC_IDENTITY_TAIL}\n"), &tum());
+        assert!(e.to_string().contains("or pass --format euroc if it is a EuRoC csv file"), "{e}");
+        // Microseconds and milliseconds since the epoch, and a KITTI times file.
+        let e = read_err("us.txt", format!("1403715524907143 {IDENTITY_TAIL}\n"), &tum());
+        assert!(e.to_string().contains("it looks like microseconds since the Unix epoch"), "{e}");
+        assert!(e.to_string().contains("divide them by 1e6"), "{e}");
+        let e = read_err("ms.txt", format!("1403715524907.5 {IDENTITY_TAIL}\n"), &tum());
+        assert!(e.to_string().contains("it looks like milliseconds since the Unix epoch"), "{e}");
+        let poses = TempFile::new("kitti.txt", format!("{KITTI_IDENTITY}\n"));
+        let times = TempFile::new("times.txt", "1403715524907143168\n");
+        let opts = ReadOptions { kitti_times: Some(times.path.clone()), ..ReadOptions::default() };
+        let e = read_trajectory(&poses.path, &opts).expect_err("ns times");
+        assert_eq!(e.file, times.path);
+        assert!(e.to_string().contains("times-file stamps are seconds: divide them by 1e9"), "{e}");
+        // A stamp far out of any unit's range keeps the plain message.
+        let e = read_err("far.txt", tum_lines(&["1e30"]), &tum());
+        assert!(!e.to_string().contains("looks like"), "{e}");
+    }
+
+    #[test]
+    fn stamps_in_range_but_spaced_like_milliseconds_get_a_hint_and_unchanged_numbers() {
+        let stamps: Vec<String> = (0..50).map(|i| (i * 33).to_string()).collect();
+        let refs: Vec<&str> = stamps.iter().map(String::as_str).collect();
+        let t = read_str("ms.txt", &tum_lines(&refs), &ReadOptions::default());
+        assert_eq!(t.stamps_ns.as_ref().map(|s| s[1]), Some(33 * NANOS_PER_SEC));
+        assert_eq!(hint_codes(&t), vec!["stamps_look_like_milliseconds"]);
+        let message = &t.input.hints[0].message;
+        assert!(message.contains("median interval between poses is 33 s (0.0303 Hz) read as seconds"), "{message}");
+        assert!(message.contains("33 ms (30.3 Hz) if they are milliseconds"), "{message}");
+        assert!(message.contains("TUM stamps are seconds: divide them by 1e3"), "{message}");
+        // Relative nanoseconds in range: a nanoseconds hint.
+        let stamps: Vec<String> = (0..50).map(|i| (i * 33_333_333).to_string()).collect();
+        let refs: Vec<&str> = stamps.iter().map(String::as_str).collect();
+        let t = read_str("relns.txt", &tum_lines(&refs), &ReadOptions::default());
+        assert_eq!(hint_codes(&t), vec!["stamps_look_like_nanoseconds"]);
+        // EuRoC stamps in microseconds since the epoch (200 Hz): they look like microseconds.
+        let text: String =
+            (0..50).map(|i| format!("{},{EUROC_IDENTITY_TAIL}\n", 1_403_715_524_907_143_i64 + i * 5000)).collect();
+        let t = read_str("us.csv", &text, &ReadOptions::default());
+        assert_eq!(hint_codes(&t), vec!["stamps_look_like_microseconds"]);
+        let message = &t.input.hints[0].message;
+        assert!(message.contains("EuRoC stamps are integer nanoseconds: multiply them by 1e3"), "{message}");
+        // A plausible file has no hint.
+        let t = read_str("ok.txt", &tum_lines(&["1.0", "1.1", "1.2", "1.3"]), &ReadOptions::default());
+        assert!(t.input.hints.is_empty(), "{:?}", t.input.hints);
     }
 }

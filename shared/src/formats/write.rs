@@ -17,8 +17,9 @@ use std::fs::File;
 use std::io::{self, BufWriter, Write};
 use std::path::{Path, PathBuf};
 
-use super::{Format, Seconds};
+use super::Format;
 use crate::pose::matrix_to_quaternion;
+use crate::time::Seconds;
 use crate::trajectory::Trajectory;
 
 /// The EuRoC header line the writer puts first (without the line end).
@@ -161,4 +162,88 @@ pub fn write_trajectory_to(out: &mut impl Write, trajectory: &Trajectory, format
         out.write_all(line.as_bytes()).map_err(io)?;
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::test_support::*;
+    use super::super::{ReadOptions, detect_format};
+    use super::*;
+
+    /// Reads `t` back after writing it as `format`: same stamps, translations and rotations.
+    fn assert_round_trip(t: &Trajectory, format: Format, dir: &Path, rotation_tol: f64) {
+        let out = dir.join(format!("out.{}", format.name()));
+        let written = write_trajectory(&out, t, format).unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(written.poses, t.len());
+        let opts = ReadOptions { kitti_times: written.times_file.clone(), ..ReadOptions::default() };
+        assert_eq!(detect_format(&out).expect("detect"), format);
+        let back = read(&out, &opts);
+        assert!(back.input.hints.is_empty(), "{:?}", back.input.hints);
+        assert_eq!(back.stamps_ns, t.stamps_ns, "{format}");
+        assert_eq!(back.len(), t.len());
+        for (a, b) in t.poses.iter().zip(&back.poses) {
+            assert_eq!(a.translation, b.translation, "{format}");
+            assert!((a.rotation - b.rotation).norm() <= rotation_tol, "{format}: {}", (a.rotation - b.rotation).norm());
+        }
+    }
+
+    #[test]
+    fn writers_round_trip_every_format_exactly() {
+        let h = std::f64::consts::FRAC_1_SQRT_2;
+        let text = format!(
+            "-0.5 1e-7 -2.5e7 3 0 0 {h} {h}\n1403715524.907143168 0.1 0.2 0.30000000000000004 0.1 0.2 0.3 0.9\n1403715524.907143168 1 2 3 0 0 0 1\n"
+        );
+        let file = TempFile::new("src.txt", &text);
+        let t = read(&file.path, &ReadOptions::default());
+        for format in Format::ALL {
+            assert_round_trip(&t, format, &file.dir, 1e-14);
+        }
+        // KITTI stamps go to the times file beside; without stamps, TUM and EuRoC are refused.
+        let written = write_trajectory(&file.dir.join("k.kitti"), &t, Format::Kitti).expect("write");
+        assert_eq!(written.times_file.as_deref(), Some(file.dir.join("k_times.txt").as_path()));
+        let times = std::fs::read_to_string(file.dir.join("k_times.txt")).expect("times");
+        assert_eq!(times.lines().collect::<Vec<_>>(), ["-0.500000000", "1403715524.907143168", "1403715524.907143168"]);
+        let stampless = Trajectory { stamps_ns: None, ..t.clone() };
+        let e = write_trajectory(&file.dir.join("x.txt"), &stampless, Format::Tum).expect_err("no stamps");
+        assert!(matches!(e.kind, WriteErrorKind::NoStamps { format: Format::Tum }), "{e:?}");
+        assert!(!file.dir.join("x.txt").exists());
+        let written = write_trajectory(&file.dir.join("n.kitti"), &stampless, Format::Kitti).expect("write");
+        assert_eq!(written.times_file, None);
+        // The EuRoC header, and the TUM layout.
+        let mut euroc = Vec::new();
+        write_trajectory_to(&mut euroc, &t, Format::Euroc).expect("write");
+        let euroc = String::from_utf8(euroc).expect("utf-8");
+        assert!(euroc.starts_with("#timestamp [ns],p_RS_R_x [m],p_RS_R_y [m],p_RS_R_z [m],q_RS_w [],q_RS_x [],q_RS_y [],q_RS_z []\n-500000000,1e-7,-25000000.0,3.0,"), "{euroc}");
+        let mut tum = Vec::new();
+        write_trajectory_to(&mut tum, &t, Format::Tum).expect("write");
+        let tum = String::from_utf8(tum).expect("utf-8");
+        assert!(tum.lines().nth(3).expect("line 4").starts_with("1403715524.907143168 1.0 2.0 3.0 "), "{tum}");
+    }
+
+    #[test]
+    fn writers_round_trip_the_real_data_files() {
+        let root = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../../shared/data"));
+        if !root.is_dir() {
+            println!("skipping: shared data folder {} not found", root.display());
+            return;
+        }
+        let dir = TempFile::new("marker", "");
+        let kitti_times =
+            ReadOptions { kitti_times: Some(root.join("evo/KITTI_00_gt_times.txt")), ..ReadOptions::default() };
+        for (name, opts) in [
+            ("evo/V102.txt", ReadOptions::default()),
+            ("evo/V102_groundtruth.csv", ReadOptions::default()),
+            ("evo/fr2_desk_groundtruth.txt", ReadOptions::default()),
+            ("evo/georeferenced.tum", ReadOptions::default()),
+            ("evo/KITTI_00_gt.txt", kitti_times),
+        ] {
+            let t = read(&root.join(name), &opts);
+            for format in Format::ALL {
+                // KITTI rotations are orthonormal to ~1e-7 only: as a quaternion they become the
+                // nearest rotation; stored as a matrix they stay as given.
+                let tol = if name.contains("KITTI") && format != Format::Kitti { 1e-6 } else { 1e-14 };
+                assert_round_trip(&t, format, &dir.dir, tol);
+            }
+        }
+    }
 }
