@@ -6,6 +6,7 @@
 //! * [`spline`]: the cumulative cubic B-spline on SE(3) of the SubT-MRS seed and its derivatives;
 //! * [`trajectory`] and [`formats`]: trajectories and their file readers (TUM, KITTI, EuRoC);
 //! * [`bag`]: ROS 2 bags (rosbag2 MCAP) read as trajectories, with a hand-written CDR decoder;
+//! * [`input`]: what every reader shares (the row checks, the input bounds, the read errors);
 //! * [`wire`]: the shared-memory sample types, service names and QoS (WIRE.md); [`peer`]: the
 //!   posegauge services on this host and how one differs from the contract; [`clock`]: injected clocks;
 //! * [`timing`]: bounded latency histograms (HdrHistogram), `.hgrm` files and interval logs, used
