@@ -6,8 +6,9 @@
 //! sequence is missing, a run failed or a run lacks the metric (a report without stamps has no
 //! `R_p`); incomplete rows rank after every complete one, as in the paper.
 
-use crate::runs::{RUNS_SCHEMA, mean};
-use posegauge_evaluator::report::SCHEMA;
+use crate::runs::{FailedRun, RUNS_SCHEMA, SavedRuns, mean};
+use posegauge_evaluator::report::{Report, SCHEMA};
+use serde::{Deserialize, Serialize};
 use serde_json::Value;
 use std::collections::HashMap;
 use std::fmt::Write as _;
@@ -29,44 +30,38 @@ pub enum TableMetric {
 }
 
 impl TableMetric {
-    /// Keys of the metric in a report.
-    fn path(self) -> &'static [&'static str] {
+    /// The report key of the metric (as the messages name it) and its value in a report
+    /// (`None` when the report has none).
+    fn of(self, report: &Report) -> (&'static str, Option<f64>) {
+        let rmse = |stats: &Option<posegauge_evaluator::stats::ErrorStats>| stats.as_ref().map(|s| s.rmse);
         match self {
-            TableMetric::Ate => &["ape", "translation_m", "rmse"],
-            TableMetric::Rpe => &["rpe", "translation_m", "rmse"],
-            TableMetric::RP => &["robustness", "r_p"],
-            TableMetric::RR => &["robustness", "r_r"],
+            TableMetric::Ate => ("ape.translation_m.rmse", rmse(&report.ape.translation_m)),
+            TableMetric::Rpe => ("rpe.translation_m.rmse", rmse(&report.rpe.translation_m)),
+            TableMetric::RP => ("robustness.r_p", report.robustness.as_ref().map(|r| r.r_p)),
+            TableMetric::RR => ("robustness.r_r", report.robustness.as_ref().map(|r| r.r_r)),
         }
     }
 
-    /// The report keys of the options that change this metric's number: runs that differ in
-    /// one of them are not comparable (APE depends on the association and the alignment, RPE
-    /// also on its pair selection, robustness on the association and its own options).
-    pub fn option_keys(self) -> Vec<&'static str> {
-        let mut keys: Vec<&'static str> = ASSOCIATION_OPTIONS.to_vec();
+    /// The options that change this metric's number, each with its report key and how to read
+    /// it from a report: runs that differ in one of them are not comparable (APE depends on the
+    /// association and the alignment, RPE also on its pair selection, robustness on the
+    /// association and its own options).
+    fn options(self) -> Vec<OptionOf> {
+        let mut options: Vec<OptionOf> = ASSOCIATION_OPTIONS.to_vec();
         match self {
-            TableMetric::Ate => keys.push("alignment.method"),
+            TableMetric::Ate => options.push(ALIGNMENT_OPTION),
             TableMetric::Rpe => {
-                keys.push("alignment.method");
-                keys.extend(RPE_OPTIONS);
+                options.push(ALIGNMENT_OPTION);
+                options.extend(RPE_OPTIONS);
             }
-            TableMetric::RP | TableMetric::RR => keys.extend(ROBUSTNESS_OPTIONS),
+            TableMetric::RP | TableMetric::RR => options.extend(ROBUSTNESS_OPTIONS),
         }
-        keys
+        options
     }
 
-    /// The metric options of one report, by key (`null` when the report does not record one).
-    fn options(self, report: &Value) -> Vec<(&'static str, Value)> {
-        self.option_keys()
-            .into_iter()
-            .map(|key| {
-                let mut v = report;
-                for part in key.split('.') {
-                    v = v.get(part).unwrap_or(&Value::Null);
-                }
-                (key, v.clone())
-            })
-            .collect()
+    /// The metric options of one report, by key, as the messages show them.
+    fn options_of(self, report: &Report) -> Vec<(&'static str, String)> {
+        self.options().into_iter().map(|(key, read)| (key, read(report))).collect()
     }
 
     fn higher_is_better(self) -> bool {
@@ -84,22 +79,14 @@ impl TableMetric {
 
     /// The metric of one report: `None` when the report has none (`robustness: null` without
     /// stamps), an error when it holds something no posegauge report holds.
-    fn value(self, report: &Value) -> Result<Option<f64>, String> {
-        let keys = self.path();
-        let mut v = report;
-        for key in keys {
-            match v.get(key) {
-                Some(next) => v = next,
-                None => return Ok(None),
-            }
-        }
-        if v.is_null() {
-            return Ok(None);
-        }
+    fn value(self, report: &Report) -> Result<Option<f64>, String> {
+        let (key, value) = self.of(report);
+        let Some(x) = value else { return Ok(None) };
         let range = if self.higher_is_better() { 0.0..=1.0 } else { 0.0..=f64::MAX };
-        match v.as_f64() {
-            Some(x) if range.contains(&x) => Ok(Some(x)),
-            _ => Err(format!("{} is {v}, not a value a posegauge report holds", keys.join("."))),
+        if range.contains(&x) {
+            Ok(Some(x))
+        } else {
+            Err(format!("{key} is {}, not a value a posegauge report holds", Value::from(x)))
         }
     }
 }
@@ -163,32 +150,61 @@ struct Origin {
     file: String,
     /// `None` for a single-run report, the index in `runs` for a many-run document.
     run: Option<usize>,
-    options: Vec<(&'static str, Value)>,
+    options: Vec<(&'static str, String)>,
 }
 
-/// Report keys of the association options: every metric depends on them.
-const ASSOCIATION_OPTIONS: [&str; 6] = [
-    "association.method",
-    "association.max_dt_s",
-    "association.max_gap_s",
-    "association.t_offset_s",
-    "association.t_start_s",
-    "association.t_end_s",
+/// A metric option: its report key and its value in a report, as the messages show it.
+type OptionOf = (&'static str, fn(&Report) -> String);
+
+/// An option's value as the messages show it: strings bare, anything else as JSON, a value the
+/// report does not record "not recorded".
+fn option_text<T: Serialize>(value: &T) -> String {
+    match serde_json::to_value(value) {
+        Ok(Value::Null) | Err(_) => "not recorded".into(),
+        Ok(Value::String(s)) => s,
+        Ok(other) => other.to_string(),
+    }
+}
+
+/// A robustness option (`not recorded` when the report has no robustness section).
+fn robustness_option<T: Serialize>(
+    report: &Report,
+    read: impl Fn(&posegauge_evaluator::report::RobustnessSection) -> T,
+) -> String {
+    report.robustness.as_ref().map_or_else(|| "not recorded".into(), |r| option_text(&read(r)))
+}
+
+/// The association options: every metric depends on them.
+const ASSOCIATION_OPTIONS: [OptionOf; 6] = [
+    ("association.method", |r| option_text(&r.association.method)),
+    ("association.max_dt_s", |r| option_text(&r.association.max_dt_s)),
+    ("association.max_gap_s", |r| option_text(&r.association.max_gap_s)),
+    ("association.t_offset_s", |r| option_text(&r.association.t_offset_s)),
+    ("association.t_start_s", |r| option_text(&r.association.t_start_s)),
+    ("association.t_end_s", |r| option_text(&r.association.t_end_s)),
 ];
 
-/// Report keys of the RPE pair selection.
-const RPE_OPTIONS: [&str; 4] = ["rpe.delta", "rpe.delta_unit", "rpe.all_pairs", "rpe.pairs_from"];
+/// The APE and RPE alignment.
+const ALIGNMENT_OPTION: OptionOf = ("alignment.method", |r| option_text(&r.alignment.method));
 
-/// Report keys of the robustness options.
-const ROBUSTNESS_OPTIONS: [&str; 8] = [
-    "robustness.method",
-    "robustness.thresholds",
-    "robustness.knot_spacing_s",
-    "robustness.knot_max_gap_s",
-    "robustness.spline",
-    "robustness.angular_frame",
-    "robustness.align",
-    "robustness.kappa",
+/// The RPE pair selection.
+const RPE_OPTIONS: [OptionOf; 4] = [
+    ("rpe.delta", |r| option_text(&r.rpe.delta)),
+    ("rpe.delta_unit", |r| option_text(&r.rpe.delta_unit)),
+    ("rpe.all_pairs", |r| option_text(&r.rpe.all_pairs)),
+    ("rpe.pairs_from", |r| option_text(&r.rpe.pairs_from)),
+];
+
+/// The robustness options.
+const ROBUSTNESS_OPTIONS: [OptionOf; 8] = [
+    ("robustness.method", |r| robustness_option(r, |s| s.method)),
+    ("robustness.thresholds", |r| robustness_option(r, |s| s.thresholds)),
+    ("robustness.knot_spacing_s", |r| robustness_option(r, |s| s.knot_spacing_s)),
+    ("robustness.knot_max_gap_s", |r| robustness_option(r, |s| s.knot_max_gap_s)),
+    ("robustness.spline", |r| robustness_option(r, |s| s.spline)),
+    ("robustness.angular_frame", |r| robustness_option(r, |s| s.angular_frame)),
+    ("robustness.align", |r| robustness_option(r, |s| s.align)),
+    ("robustness.kappa", |r| robustness_option(r, |s| s.kappa)),
 ];
 
 /// Every run of every file, grouped.
@@ -213,21 +229,31 @@ impl Runs {
     }
 }
 
-fn names_of(run: &Value, path: &str, what: &str) -> Result<(String, String), TableError> {
-    let name = |key: &str| run.get("run")?.get(key)?.as_str().map(str::to_string);
-    match (name("method"), name("sequence")) {
-        (Some(m), Some(s)) => Ok((m, s)),
-        _ => Err(TableError::NotReport {
-            path: path.into(),
-            why: format!("{what} has no run.method and run.sequence (written by an older posegauge? evaluate again)"),
-        }),
-    }
-}
-
 /// The identity of a run, its whole report: the same report given twice (the same file, or a
 /// single report also inside a runs document) counts once; two runs never compare equal.
-fn run_key(run: &Value) -> String {
-    run.to_string()
+fn run_key(run: &Report) -> String {
+    serde_json::to_string(run).unwrap_or_default()
+}
+
+/// The failed runs of a many-run document (the rest of it is read as [`SavedRuns`]).
+#[derive(Deserialize)]
+struct FailedRuns {
+    failed: Vec<FailedRun>,
+}
+
+/// Reads `doc` as a `T`, or says where it is not one: the first key (`runs[3].ape.translation_m.rmse`)
+/// whose value does not read, and why (serde's own errors from a `Value` name no place).
+fn read_as<T: serde::de::DeserializeOwned>(doc: &Value) -> Result<T, String> {
+    serde_path_to_error::deserialize(doc).map_err(|e| {
+        let path = e.path().to_string();
+        let inner = e.into_inner().to_string();
+        // A section that reads itself from a buffered value may name itself already.
+        if path.is_empty() || path == "." || inner.starts_with(&format!("{path}: ")) {
+            inner
+        } else {
+            format!("{path}: {inner}")
+        }
+    })
 }
 
 fn collect(paths: &[&Path], metric: TableMetric, warnings: &mut Vec<String>) -> Result<Runs, TableError> {
@@ -244,18 +270,23 @@ fn collect(paths: &[&Path], metric: TableMetric, warnings: &mut Vec<String>) -> 
         let doc: Value =
             serde_json::from_str(&text).map_err(|error| TableError::Json { path: shown.clone(), error })?;
         let not = |why: &str| TableError::NotReport { path: shown.clone(), why: why.into() };
-        let mut add = |runs: &mut Runs, report: &Value, place: Place| -> Result<(), TableError> {
+        let unreadable = |schema: &str, why: String| {
+            not(&format!(
+                "not a posegauge report: {why} (read as {schema}; written by an older posegauge? evaluate again)"
+            ))
+        };
+        let mut add = |runs: &mut Runs, report: &Report, place: Place| -> Result<(), TableError> {
             let what = match place {
                 Place::Single => "the report".to_string(),
                 Place::Run(k) => format!("run {k}"),
             };
-            let (m, s) = names_of(report, &shown, &what)?;
+            let (m, s) = (&report.run.method, &report.run.sequence);
             if !seen.insert(run_key(report)) {
                 warnings.push(format!("{shown}: {what} ({m} on {s}) was given before: counted once"));
                 return Ok(());
             }
             let value = metric.value(report).map_err(|why| not(&format!("{what}: {why}")))?;
-            let cell = runs.cell(&m, &s);
+            let cell = runs.cell(m, s);
             match value {
                 Some(v) => {
                     cell.values.push(v);
@@ -265,7 +296,7 @@ fn collect(paths: &[&Path], metric: TableMetric, warnings: &mut Vec<String>) -> 
                             Place::Single => None,
                             Place::Run(k) => Some(k),
                         },
-                        options: metric.options(report),
+                        options: metric.options_of(report),
                     });
                 }
                 None => cell.missing += 1,
@@ -273,19 +304,18 @@ fn collect(paths: &[&Path], metric: TableMetric, warnings: &mut Vec<String>) -> 
             Ok(())
         };
         match doc.get("schema").and_then(Value::as_str) {
-            Some(s) if s == SCHEMA => add(&mut runs, &doc, Place::Single)?,
+            Some(s) if s == SCHEMA => {
+                let report: Report = read_as(&doc).map_err(|why| unreadable(SCHEMA, why))?;
+                add(&mut runs, &report, Place::Single)?;
+            }
             Some(s) if s == RUNS_SCHEMA => {
-                let reports = doc.get("runs").and_then(Value::as_array).ok_or_else(|| not("no `runs` array"))?;
-                let failed = doc.get("failed").and_then(Value::as_array).ok_or_else(|| not("no `failed` array"))?;
-                for (k, report) in reports.iter().enumerate() {
+                let saved: SavedRuns = read_as(&doc).map_err(|why| unreadable(RUNS_SCHEMA, why))?;
+                let failed: FailedRuns = read_as(&doc).map_err(|why| unreadable(RUNS_SCHEMA, why))?;
+                for (k, report) in saved.runs.iter().enumerate() {
                     add(&mut runs, report, Place::Run(k))?;
                 }
-                for (k, f) in failed.iter().enumerate() {
-                    let name = |key: &str| f.get(key).and_then(Value::as_str).map(str::to_string);
-                    let (Some(m), Some(s)) = (name("method"), name("sequence")) else {
-                        return Err(not(&format!("failed run {k} has no method and sequence")));
-                    };
-                    runs.cell(&m, &s).missing += 1;
+                for f in &failed.failed {
+                    runs.cell(&f.method, &f.sequence).missing += 1;
                 }
             }
             other => {
@@ -300,15 +330,6 @@ fn collect(paths: &[&Path], metric: TableMetric, warnings: &mut Vec<String>) -> 
         return Err(TableError::NotReport { path: "(none)".into(), why: "no report given".into() });
     }
     Ok(runs)
-}
-
-/// An option's value as the messages show it: strings bare, a missing key "not recorded".
-fn option_text(v: &Value) -> String {
-    match v {
-        Value::Null => "not recorded".into(),
-        Value::String(s) => s.clone(),
-        other => other.to_string(),
-    }
 }
 
 /// The runs behind one option value: each file once, with its runs (`runs 0–9`) when it is a
@@ -352,9 +373,9 @@ fn differences(origins: &[(&Origin, &str)], with_cell: bool) -> Option<String> {
     let first = origins.first()?;
     let mut out = Vec::new();
     for (i, (key, _)) in first.0.options.iter().enumerate() {
-        let mut sides: Vec<(&Value, Vec<(&Origin, &str)>)> = Vec::new();
+        let mut sides: Vec<(&str, Vec<(&Origin, &str)>)> = Vec::new();
         for &(o, cell) in origins {
-            let v = &o.options[i].1;
+            let v = o.options[i].1.as_str();
             match sides.iter_mut().find(|s| s.0 == v) {
                 Some(side) => side.1.push((o, cell)),
                 None => sides.push((v, vec![(o, cell)])),
@@ -362,7 +383,7 @@ fn differences(origins: &[(&Origin, &str)], with_cell: bool) -> Option<String> {
         }
         if sides.len() > 1 {
             let each: Vec<String> =
-                sides.iter().map(|(v, side)| format!("{} in {}", option_text(v), side_text(side, with_cell))).collect();
+                sides.iter().map(|(v, side)| format!("{v} in {}", side_text(side, with_cell))).collect();
             out.push(format!("{key} is {}", each.join(" but ")));
         }
     }
@@ -513,7 +534,7 @@ pub struct TableOptions {
 }
 
 /// Builds the leaderboard over the reports in `paths`. Runs evaluated with different metric
-/// options ([`TableMetric::option_keys`]) in one table are refused unless `mixed_options`.
+/// options ([`TableMetric::options`]) in one table are refused unless `mixed_options`.
 /// Warnings (runs given twice, options combined anyway) are pushed to `warnings`.
 pub fn table(paths: &[&Path], opts: TableOptions, warnings: &mut Vec<String>) -> Result<String, TableError> {
     let TableOptions { metric, format, digits, spread, mixed_options } = opts;

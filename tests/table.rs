@@ -76,16 +76,51 @@ fn leaderboard_of_the_rpg_ten_trial_runs_in_markdown_csv_and_latex() {
     assert_eq!(from_doc, from_singles);
 }
 
-/// A minimal report of `method` on `sequence` with the four table metrics.
+/// A full report of a small synthetic run (`posegauge eval` once per test process, with
+/// robustness computed), for the tests to patch.
+fn base_report() -> serde_json::Value {
+    static BASE: std::sync::OnceLock<serde_json::Value> = std::sync::OnceLock::new();
+    BASE.get_or_init(|| {
+        let s = Scratch::new("table-base");
+        let (mut reference, mut estimate) = (String::new(), String::new());
+        for i in 0..200 {
+            let t = f64::from(i) * 0.05;
+            let (x, y) = (t.cos(), t.sin());
+            let noise = 0.01 * (7.0 * f64::from(i)).sin();
+            reference.push_str(&format!("{t:.3} {x:.6} {y:.6} 0 0 0 0 1\n"));
+            estimate.push_str(&format!("{t:.3} {:.6} {y:.6} 0 0 0 0 1\n", x + noise));
+        }
+        let (gt, est) = (s.file("ref.txt", &reference), s.file("est.txt", &estimate));
+        let json = s.path("base.json");
+        run(posegauge().arg("eval").arg("--ref").arg(&gt).arg("--est").arg(&est).arg("--json").arg(&json));
+        let doc: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).expect("read")).expect("json");
+        assert_eq!(doc["robustness"]["computed"], true, "the base report has robustness");
+        doc
+    })
+    .clone()
+}
+
+/// The base report as `method` on `sequence` with the given APE RMSE (RPE: a tenth of it).
+fn report_doc(method: &str, sequence: &str, ate: serde_json::Value) -> serde_json::Value {
+    let mut doc = base_report();
+    doc["run"]["method"] = method.into();
+    doc["run"]["sequence"] = sequence.into();
+    doc["rpe"]["translation_m"]["rmse"] = ate.as_f64().map_or(serde_json::Value::Null, |a| (a / 10.0).into());
+    doc["ape"]["translation_m"]["rmse"] = ate;
+    doc
+}
+
+/// A report of `method` on `sequence` with the four table metrics (`R_r` half of `R_p`; no
+/// robustness without `r_p`, as a report without stamps).
 fn report(dir: &Scratch, name: &str, method: &str, sequence: &str, ate: f64, r_p: Option<f64>) -> PathBuf {
-    let robustness = r_p.map_or(serde_json::Value::Null, |r| serde_json::json!({ "r_p": r, "r_r": r / 2.0 }));
-    let doc = serde_json::json!({
-        "schema": "posegauge.report/1",
-        "run": { "method": method, "sequence": sequence },
-        "ape": { "translation_m": { "rmse": ate } },
-        "rpe": { "translation_m": { "rmse": ate / 10.0 } },
-        "robustness": robustness,
-    });
+    let mut doc = report_doc(method, sequence, ate.into());
+    match r_p {
+        Some(r) => {
+            doc["robustness"]["r_p"] = r.into();
+            doc["robustness"]["r_r"] = (r / 2.0).into();
+        }
+        None => doc["robustness"] = serde_json::Value::Null,
+    }
     dir.file(name, &doc.to_string())
 }
 
@@ -156,15 +191,26 @@ fn names_are_escaped_for_each_format() {
 #[test]
 fn files_that_are_not_reports_are_refused_with_their_name() {
     let s = Scratch::new("table-bad");
-    let cases = [
-        ("text.json", "not json at all", "not a JSON report"),
-        ("other.json", r#"{"schema": "evo/1"}"#, "not a posegauge report"),
-        ("noschema.json", r#"{"ape": 1}"#, "schema missing"),
-        ("norun.json", r#"{"schema": "posegauge.report/1", "ape": {}}"#, "no run.method"),
-        ("runs.json", r#"{"schema": "posegauge.runs/1", "runs": []}"#, "no `failed` array"),
+    let mut no_method = report_doc("m", "s", 1.0.into());
+    no_method["run"].as_object_mut().expect("run").remove("method");
+    let cases: [(&str, String, &str); 6] = [
+        ("text.json", "not json at all".into(), "not a JSON report"),
+        ("other.json", r#"{"schema": "evo/1"}"#.into(), "not a posegauge report"),
+        ("noschema.json", r#"{"ape": 1}"#.into(), "schema missing"),
+        (
+            "norun.json",
+            r#"{"schema": "posegauge.report/1", "ape": {}}"#.into(),
+            "not a posegauge report: missing field `run`",
+        ),
+        ("nomethod.json", no_method.to_string(), "not a posegauge report: run: missing field `method`"),
+        (
+            "runs.json",
+            r#"{"schema": "posegauge.runs/1", "runs": []}"#.into(),
+            "not a posegauge report: missing field `failed`",
+        ),
     ];
     for (name, text, why) in cases {
-        let path = s.file(name, text);
+        let path = s.file(name, &text);
         let out = posegauge().arg("table").arg(&path).output().expect("run");
         assert_eq!(out.status.code(), Some(2), "{name}");
         let err = String::from_utf8_lossy(&out.stderr);
@@ -194,9 +240,9 @@ fn a_report_given_twice_counts_once_with_a_warning() {
 fn values_no_report_holds_are_refused_and_huge_ones_print_as_exponents() {
     let s = Scratch::new("table-values");
     let text = |v: &str| {
-        format!(
-            r#"{{"schema": "posegauge.report/1", "run": {{"method": "m", "sequence": "s"}}, "ape": {{"translation_m": {{"rmse": {v}}}}}, "robustness": {{"r_p": 1.5}}}}"#
-        )
+        let mut doc = report_doc("m", "s", serde_json::from_str(v).expect("value"));
+        doc["robustness"]["r_p"] = 1.5.into();
+        doc.to_string()
     };
     for (name, v) in [("string.json", "\"0.5\""), ("negative.json", "-1.0"), ("object.json", "{}")] {
         let path = s.file(name, &text(v));
@@ -218,18 +264,20 @@ fn values_no_report_holds_are_refused_and_huge_ones_print_as_exponents() {
     assert!(tex.contains("line one line two"), "{tex}");
 }
 
-/// A report like [`report`] with the metric options a real report records.
+/// A report like [`report`] with the given alignment and RPE delta, robustness not computed.
 fn report_with(dir: &Scratch, name: &str, method: &str, sequence: &str, ate: f64, align: &str, delta: f64) -> PathBuf {
-    let doc = serde_json::json!({
-        "schema": "posegauge.report/1",
-        "run": { "method": method, "sequence": sequence },
-        "association": { "method": "nearest", "max_dt_s": 0.01, "max_gap_s": 0.1, "t_offset_s": 0.0 },
-        "alignment": { "method": align },
-        "ape": { "translation_m": { "rmse": ate } },
-        "rpe": { "delta": delta, "delta_unit": "frames", "all_pairs": false, "pairs_from": "estimate",
-                 "translation_m": { "rmse": ate / 10.0 } },
-        "robustness": { "computed": false, "reason": "the reference is too sparse", "fix": "--knot-spacing 1" },
-    });
+    let mut doc = report_doc(method, sequence, ate.into());
+    doc["association"]["method"] = "nearest".into();
+    doc["association"]["max_dt_s"] = 0.01.into();
+    doc["association"]["max_gap_s"] = 0.1.into();
+    doc["association"]["t_offset_s"] = 0.0.into();
+    doc["alignment"]["method"] = align.into();
+    doc["rpe"]["delta"] = delta.into();
+    doc["rpe"]["delta_unit"] = "frames".into();
+    doc["rpe"]["all_pairs"] = false.into();
+    doc["rpe"]["pairs_from"] = "estimate".into();
+    doc["robustness"] =
+        serde_json::json!({ "computed": false, "reason": "the reference is too sparse", "fix": "--knot-spacing 1" });
     dir.file(name, &doc.to_string())
 }
 
