@@ -124,7 +124,7 @@ struct DuplicateInfo {
 
 #[derive(Debug, Serialize)]
 struct HintInfo {
-    code: &'static str,
+    code: String,
     message: String,
 }
 
@@ -223,7 +223,7 @@ fn file_info(
             first: input.duplicate_stamps.first().map(|&(a, b)| [a, b]),
         },
         sorted: input.sorted,
-        hints: input.hints.iter().map(|h| HintInfo { code: h.code, message: h.message.clone() }).collect(),
+        hints: input.hints.iter().map(|h| HintInfo { code: h.code.to_string(), message: h.message.clone() }).collect(),
     }
 }
 

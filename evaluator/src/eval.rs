@@ -106,7 +106,7 @@ fn run(
     if opts.robustness_align == RobustnessAlign::None
         && let Some(fw) = frame_check(&association, &alignment.alignment)
     {
-        warnings.push(Hint { code: "robustness_frames_apart", message: fw.message.clone() });
+        warnings.push(Hint { code: "robustness_frames_apart".into(), message: fw.message.clone() });
         if let Some(r) = robustness.as_mut() {
             r.frame_warning = Some(fw);
         }
@@ -370,7 +370,7 @@ fn input_hints(reference: &Trajectory, est: &Trajectory) -> Vec<Hint> {
     let mut out = Vec::new();
     for (name, t) in [("reference", reference), ("estimate", est)] {
         for h in &t.input.hints {
-            out.push(Hint { code: h.code, message: format!("{name} file: {}", h.message) });
+            out.push(Hint { code: h.code.clone(), message: format!("{name} file: {}", h.message) });
         }
     }
     out
@@ -484,7 +484,7 @@ fn plausibility_checks(
             "one file's quaternion columns may be in another order".to_string()
         };
         out.push(Hint {
-            code: "quaternions_look_w_first",
+            code: "quaternions_look_w_first".into(),
             message: format!(
                 "APE rotation median is {median:.1} deg while positions fit (APE translation rmse {:.3} m over {size:.3} m of extent): {which}; TUM wants qx qy qz qw after the position",
                 t.rmse
@@ -497,7 +497,7 @@ fn plausibility_checks(
             let ratio = le / lr;
             if !(1.0 / UNIT_RATIO..=UNIT_RATIO).contains(&ratio) {
                 out.push(Hint {
-                    code: "unit_mismatch",
+                    code: "unit_mismatch".into(),
                     message: format!(
                         "the matched estimate path is {ratio:.4} times the reference's ({le:.3} m against {lr:.3} m): are the files in different units (millimetres against metres)? Convert one, or align a scale (--align sim3) for a monocular estimate"
                     ),
@@ -513,7 +513,7 @@ fn plausibility_checks(
         for (name, d) in [("estimate", duration(es)), ("reference", duration(rs))] {
             if d > 0.0 && span < MIN_COVERAGE * d {
                 out.push(Hint {
-                    code: "low_coverage",
+                    code: "low_coverage".into(),
                     message: format!(
                         "the matched poses span {span:.3} s, {:.0} % of the {name}'s {d:.3} s: the metrics describe only that part (check that the files are of the same run, and --t-offset)",
                         100.0 * span / d

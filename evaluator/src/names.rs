@@ -6,7 +6,6 @@
 use posegauge_shared::wire::health_rules;
 use serde::de::Error as _;
 use serde::{Deserialize, Deserializer};
-use std::sync::{Mutex, PoisonError};
 
 /// Schema name and version of the report.
 pub const SCHEMA: &str = "posegauge.report/1";
@@ -58,29 +57,11 @@ pub(crate) fn health_level<'de, D: Deserializer<'de>>(d: D) -> Result<&'static s
     one_of(d, &["ok", "warn", "error"])
 }
 
-/// Most distinct warning codes one process reads back ([`warning_code`]).
-const MAX_WARNING_CODES: usize = 256;
-
-/// A `warnings[].code` as the `&'static str` of `Hint::code`. Codes are stable names spread
-/// over the readers and the evaluation's checks (no single list to match against), so each
-/// distinct code is kept once for the process; at most [`MAX_WARNING_CODES`] of them, each a
-/// snake_case name of at most 64 characters, so that a file cannot make it grow without bound.
-pub(crate) fn warning_code(code: &str) -> Result<&'static str, String> {
+/// A `warnings[].code` as read back: any snake_case name of at most 64 characters (codes are
+/// stable names spread over the readers and the evaluation's checks, with no single list).
+pub(crate) fn warning_code(code: String) -> Result<String, String> {
     let well_formed = !code.is_empty()
         && code.len() <= 64
         && code.bytes().all(|b| b.is_ascii_lowercase() || b.is_ascii_digit() || b == b'_');
-    if !well_formed {
-        return Err(format!("warning code {code:?} is not a snake_case name"));
-    }
-    static CODES: Mutex<Vec<&'static str>> = Mutex::new(Vec::new());
-    let mut codes = CODES.lock().unwrap_or_else(PoisonError::into_inner);
-    if let Some(known) = codes.iter().copied().find(|c| *c == code) {
-        return Ok(known);
-    }
-    if codes.len() >= MAX_WARNING_CODES {
-        return Err(format!("more than {MAX_WARNING_CODES} distinct warning codes read"));
-    }
-    let kept: &'static str = Box::leak(code.to_owned().into_boxed_str());
-    codes.push(kept);
-    Ok(kept)
+    if well_formed { Ok(code) } else { Err(format!("warning code {code:?} is not a snake_case name")) }
 }

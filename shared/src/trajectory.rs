@@ -38,8 +38,9 @@ pub struct InputStats {
 /// A likely mistake in the input, with the fix: a `warnings[]` entry of the report.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Hint {
-    /// Stable machine-readable name (`uncommented_header`, `stamps_look_like_nanoseconds`, …).
-    pub code: &'static str,
+    /// Stable machine-readable name (`uncommented_header`, `stamps_look_like_nanoseconds`, …):
+    /// borrowed where posegauge raises it, owned when read back from a saved report.
+    pub code: std::borrow::Cow<'static, str>,
     /// One sentence for a person: what was seen and what to do.
     pub message: String,
 }

@@ -187,12 +187,17 @@ impl<'a> Evaluator<'a> {
 
     /// Reads and evaluates every estimate on `jobs` threads (default one per core), in order,
     /// with a progress bar that is drawn only when stderr is a terminal.
+    ///
+    /// `after` runs on the worker for every run that gave a report, while its estimate is still
+    /// in memory (`eval --save-aligned` writes it from there instead of reading the file again);
+    /// its first failure is returned once every run is done.
     pub(super) fn evaluate_all(
         &self,
         input: &InputArgs,
         reference: &Trajectory,
         estimates: &[PathBuf],
         jobs: Option<u32>,
+        after: &AfterRun<'_>,
     ) -> Result<Vec<Evaluated>, Failure> {
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(jobs.map_or(0, |n| n as usize))
@@ -206,26 +211,36 @@ impl<'a> Evaluator<'a> {
             .map_err(other)?
             .progress_chars("=> "),
         );
-        let results = pool.install(|| {
+        let results: Vec<(Evaluated, Result<(), Failure>)> = pool.install(|| {
             use rayon::prelude::*;
             estimates
                 .par_iter()
-                .map(|path| {
-                    let result = input
-                        .read_estimate(path)
-                        .map_err(|f| f.error)
-                        .and_then(|estimate| self.evaluate(reference, &estimate, path));
+                .enumerate()
+                .map(|(k, path)| {
+                    let mut saved = Ok(());
+                    let result = input.read_estimate(path).map_err(|f| f.error).and_then(|estimate| {
+                        let run = self.evaluate(reference, &estimate, path)?;
+                        saved = after(k, path, &estimate, &run.0, run.1.as_ref());
+                        Ok(run)
+                    });
                     progress
                         .set_message(path.file_name().map_or_else(String::new, |n| n.to_string_lossy().into_owned()));
                     progress.inc(1);
-                    result
+                    (result, saved)
                 })
                 .collect()
         });
         progress.finish_and_clear();
+        let (results, saved): (Vec<Evaluated>, Vec<Result<(), Failure>>) = results.into_iter().unzip();
+        saved.into_iter().collect::<Result<(), Failure>>()?;
         Ok(results)
     }
 }
+
+/// What [`Evaluator::evaluate_all`] does with each run that gave a report: (index of the
+/// estimate, its path, the estimate, its report, its series).
+pub(super) type AfterRun<'a> =
+    dyn Fn(usize, &Path, &Trajectory, &Report, Option<&PlotSeries>) -> Result<(), Failure> + Sync + 'a;
 
 /// Writes the run figures of `runs` to `dir`, and says which files.
 fn write_run_figures(
@@ -245,13 +260,12 @@ fn write_run_figures(
 }
 
 /// `--save-errors` and `--save-aligned` of one run: FILE for a single estimate (`label` `None`),
-/// FOLDER/LABEL_errors.csv and FOLDER/LABEL_aligned.EXT for one of several. `estimate` is the
-/// trajectory when already read (it is read again otherwise).
+/// FOLDER/LABEL_errors.csv and FOLDER/LABEL_aligned.EXT for one of several.
 fn save_run(
     args: &EvalArgs,
     label: Option<&str>,
     path: &Path,
-    estimate: Option<&Trajectory>,
+    estimate: &Trajectory,
     report: &Report,
     series: Option<&PlotSeries>,
 ) -> Result<(), Failure> {
@@ -263,14 +277,6 @@ fn save_run(
         save::write_errors(&file, series).map_err(other)?;
     }
     let Some(target) = &args.save_aligned else { return Ok(()) };
-    let read;
-    let estimate = match estimate {
-        Some(e) => e,
-        None => {
-            read = args.input.read_estimate(path)?;
-            &read
-        }
-    };
     let forced = args.input.est_format.unwrap_or(args.input.format).format();
     let format = forced.unwrap_or_else(|| posegauge_shared::formats::detect_format(path).unwrap_or(Format::Tum));
     let file = match label {
@@ -318,7 +324,7 @@ pub(crate) fn run(args: &EvalArgs) -> Result<ExitCode, Failure> {
         if let Some(path) = &args.json {
             write_json(&report, path)?;
         }
-        save_run(args, None, &estimates[0], Some(&estimate), &report, series.as_ref())?;
+        save_run(args, None, &estimates[0], &estimate, &report, series.as_ref())?;
         if let (Some(dir), Some(series)) = (&args.plot, &series) {
             let run = plot::RunData { label: &labels[0], report: &report, series };
             write_run_figures(dir, &args.plot_format.options(args.plot_scale), &[run], json_to_stdout)?;
@@ -327,11 +333,14 @@ pub(crate) fn run(args: &EvalArgs) -> Result<ExitCode, Failure> {
     }
 
     let reference = args.input.read_reference(&args.reference)?;
-    let results = evaluator.evaluate_all(&args.input, &reference, &estimates, args.jobs)?;
+    let save = |k: usize, path: &Path, estimate: &Trajectory, report: &Report, series: Option<&PlotSeries>| {
+        save_run(args, Some(&labels[k]), path, estimate, report, series)
+    };
+    let results = evaluator.evaluate_all(&args.input, &reference, &estimates, args.jobs, &save)?;
     let mut reports = Vec::new();
     let mut kept = Vec::new();
     let mut failed = Vec::new();
-    for ((path, label), result) in estimates.iter().zip(labels).zip(results) {
+    for ((path, label), result) in estimates.iter().zip(labels.iter().cloned()).zip(results) {
         match result {
             Ok(run) => {
                 reports.push(run);
@@ -352,12 +361,6 @@ pub(crate) fn run(args: &EvalArgs) -> Result<ExitCode, Failure> {
     for (label, report) in kept.iter().zip(&reports) {
         for w in &report.warnings {
             eprintln!("posegauge: warning: {label}: {}", w.message);
-        }
-    }
-    if args.save_errors.is_some() || args.save_aligned.is_some() {
-        for ((label, report), series) in kept.iter().zip(&reports).zip(&series) {
-            let path = report.run.estimate.as_deref().map(PathBuf::from).unwrap_or_default();
-            save_run(args, Some(label), &path, None, report, series.as_ref())?;
         }
     }
     let aggregate = runs::Aggregate::of(&reports, &failed);

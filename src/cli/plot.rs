@@ -85,7 +85,7 @@ pub(crate) fn run(args: &PlotArgs) -> Result<(), Failure> {
         let evaluator =
             Evaluator::new(reference_path, &args.estimate, &args.metrics, &args.names, true)?.cropped(&args.crop);
         let mut evaluated = Vec::new();
-        for result in evaluator.evaluate_all(&args.input, &reference, &estimates, args.jobs)? {
+        for result in evaluator.evaluate_all(&args.input, &reference, &estimates, args.jobs, &|_, _, _, _, _| Ok(()))? {
             match result {
                 Ok((report, Some(series))) => evaluated.push((report, series)),
                 Ok((_, None)) => return Err(other(anyhow::anyhow!("an evaluation returned no series"))),

@@ -134,7 +134,7 @@ impl Serialize for Report {
         out.serialize_field("health", &self.health())?;
         out.serialize_field("failure_awareness", &self.failure_awareness())?;
         let warnings: Vec<WarningJson<'_>> =
-            warnings.iter().map(|h| WarningJson { code: h.code, message: &h.message }).collect();
+            warnings.iter().map(|h| WarningJson { code: &h.code, message: &h.message }).collect();
         out.serialize_field("warnings", &warnings)?;
         out.end()
     }
@@ -238,7 +238,10 @@ impl<'de> Deserialize<'de> for Report {
             .warnings
             .into_iter()
             .map(|w| {
-                Ok(Hint { code: crate::names::warning_code(&w.code).map_err(D::Error::custom)?, message: w.message })
+                Ok(Hint {
+                    code: crate::names::warning_code(w.code).map_err(D::Error::custom)?.into(),
+                    message: w.message,
+                })
             })
             .collect::<Result<Vec<_>, D::Error>>()?;
         Ok(Report {

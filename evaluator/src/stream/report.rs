@@ -141,7 +141,7 @@ impl StreamEngine {
         let robustness = robustness.map(|mut r| {
             r.frame_warning = self.frame_warning();
             if let Some(fw) = &r.frame_warning {
-                warnings.push(Hint { code: "robustness_frames_apart", message: fw.message.clone() });
+                warnings.push(Hint { code: "robustness_frames_apart".into(), message: fw.message.clone() });
             }
             r
         });

@@ -86,7 +86,7 @@ pub fn detect_from<R: BufRead>(reader: R, name: &Path) -> Result<Detection, Read
                 f[0]
             );
             let hint = Hint {
-                code: "format_detected",
+                code: "format_detected".into(),
                 message: format!(
                     "read as TUM with commas as the delimiter (timestamp tx ty tz qx qy qz qw, stamps in seconds, quaternion x y z w): {reason}; TUM files are space-separated, and evo reads only those"
                 ),

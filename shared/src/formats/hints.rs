@@ -166,7 +166,7 @@ pub(crate) fn stamp_unit_hint(stamps_ns: &[i64], source: StampSource) -> Option<
         source.rule(),
         conversion(unit, written),
     );
-    Some(Hint { code: unit.hint_code(), message })
+    Some(Hint { code: unit.hint_code().into(), message })
 }
 
 /// The fields of a data line: comma-separated when it has a comma, else whitespace-separated.

@@ -72,6 +72,6 @@ pub(crate) fn assert_close(a: &Matrix3<f64>, b: &Matrix3<f64>) {
     assert!((a - b).norm() < 1e-12, "{a} != {b}");
 }
 
-pub(crate) fn hint_codes(t: &Trajectory) -> Vec<&'static str> {
-    t.input.hints.iter().map(|h| h.code).collect()
+pub(crate) fn hint_codes(t: &Trajectory) -> Vec<&str> {
+    t.input.hints.iter().map(|h| h.code.as_ref()).collect()
 }
