@@ -22,7 +22,11 @@
 //!   gaps, jumps, stamps at the ends of `MAX_STAMP_NS`, no stamps, coordinates from 1e-9 m to
 //!   1e300 m) under random options (every alignment, association and delta unit, all pairs, KITTI
 //!   and rpg drift, thresholds, knots, robustness alignment, `n_to_align`, `t_offset`); options
-//!   that `EvalOptions::validate` refuses are counted and skipped.
+//!   that `EvalOptions::validate` refuses are counted and skipped. That wild generator makes a
+//!   fixed share of the cases ([`BATCH_WILD_PERCENT`]); the rest are plausible runs
+//!   ([`batch_plausible`]: an overlapping estimate with enough matched poses, options in their
+//!   valid ranges fitted to the trajectories), so that most cases reach a full report. The
+//!   summary counts the outcomes (full report, options refused, evaluation error) per share.
 //!
 //! Besides panics it counts *findings*: outputs that break a documented invariant (a pose that is
 //! not finite or not a rotation, stamps out of order after a successful read, validator counts that
@@ -807,6 +811,8 @@ fn random_options(r: &mut Rng) -> EvalOptions {
             kitti: false,
             rpg: false,
             require_pairs: false,
+            t_offset_search_ns: None,
+            subt_scorer: false,
         };
     }
     let unit =
@@ -851,6 +857,9 @@ fn random_options(r: &mut Rng) -> EvalOptions {
         kitti: false,
         rpg: false,
         require_pairs: false,
+        // Batch only: the engine refuses them (tests/t_offset.rs).
+        t_offset_search_ns: None,
+        subt_scorer: false,
     }
 }
 
@@ -985,10 +994,14 @@ fn target_engine(seed: u64, log: bool) -> (u64, Vec<Finding>) {
             report.association.matched,
             report.ape.translation_m.map(|s| s.rmse),
             report.rpe.translation_m.map(|s| s.count),
-            report.robustness.as_ref().map(|r| (r.reference_samples, r.matched_samples, r.r_p))
+            report.robustness.as_ref().and_then(|r| r.section()).map(|r| (
+                r.reference_samples,
+                r.matched_samples,
+                r.r_p
+            ))
         );
     }
-    if let Some(rob) = &report.robustness {
+    if let Some(rob) = report.robustness.as_ref().and_then(|r| r.section()) {
         for (name, v) in [("r_p", rob.r_p), ("r_r", rob.r_r)] {
             if !(0.0..=1.0 + 1e-12).contains(&v) {
                 findings.push(format!("report robustness.{name} = {v}"));
@@ -1231,7 +1244,195 @@ fn batch_options(r: &mut Rng) -> EvalOptions {
         kitti: r.chance(0.15),
         rpg: r.chance(0.15),
         require_pairs: r.chance(0.3),
+        t_offset_search_ns: if r.chance(0.05) { Some(1 + r.index(2_000_000_000) as i64) } else { None },
+        subt_scorer: r.chance(0.2),
     }
+}
+
+// The plausible share of `batch`: runs an evaluation is meant for, so that most cases reach a
+// full report and exercise every metric on real numbers (the wild generators above reject most
+// of theirs early: no stamps on one side, no overlap, options out of range, too few pairs).
+
+/// Percent of `batch` cases drawn from the wild generators ([`batch_trajectories`],
+/// [`batch_options`]: bad inputs and invalid options, most refused before a report); the rest
+/// are plausible ([`batch_plausible`]). A fixed share, so the counts of both stay comparable.
+const BATCH_WILD_PERCENT: u64 = 25;
+
+/// A plausible reference: `n ≥ 20` poses a regular `dt` apart (jitter below a tenth of it, a
+/// few duplicate stamps and short gaps), starting at 0, an epoch, a negative stamp or within a
+/// span of either end of [`MAX_STAMP_NS`]; a helix, a random walk or a figure eight (never
+/// collinear, so every alignment is defined), turning about z with some roll and pitch.
+fn plausible_reference(r: &mut Rng, n: usize, dt: i64) -> (Vec<i64>, Vec<Pose>) {
+    let span = dt.saturating_mul(6 * n as i64 / 5 + 10);
+    let start = match r.below(10) {
+        0 | 1 => 0,
+        2 => -(r.below(1 << 40) as i64),
+        3 => MAX_STAMP_NS - span,
+        4 => -MAX_STAMP_NS,
+        _ => 1_403_715_524_000_000_000 + r.below(1 << 30) as i64,
+    };
+    let mut stamps = Vec::with_capacity(n);
+    let mut t = start;
+    for _ in 0..n {
+        stamps.push(t.min(MAX_STAMP_NS));
+        let step = match r.below(200) {
+            0 => 0,
+            1 => dt * (2 + r.below(4) as i64),
+            _ => dt + r.below(dt as u64 / 10 + 1) as i64 - dt / 20,
+        };
+        t = t.saturating_add(step);
+    }
+    let scale = *r.pick(&[1.0, 1.0, 1.0, 0.1, 10.0, 100.0]);
+    let offset = *r.pick(&[0.0, 0.0, 100.0, 5e5, -1e6]);
+    let shape = r.below(3);
+    let yaw_rate = *r.pick(&[0.02, 0.05, 0.1]);
+    let wobble = *r.pick(&[0.0, 0.05, 0.2]);
+    let mut walk = [0.0f64; 3];
+    let poses = (0..n)
+        .map(|i| {
+            let s = i as f64 * 0.05;
+            let p = match shape {
+                0 => [s.cos(), s.sin(), 0.1 * s],
+                1 => {
+                    for w in &mut walk {
+                        *w += (r.unit() - 0.5) * 0.1;
+                    }
+                    walk
+                }
+                _ => [(0.5 * s).sin(), (s).sin() * 0.5, 0.05 * (3.0 * s).cos()],
+            };
+            let (yaw, roll, pitch) = (yaw_rate * i as f64, wobble * (0.3 * s).sin(), wobble * (0.2 * s).cos());
+            let (cy, sy, cr, sr, cp, sp) = (
+                (yaw / 2.0).cos(),
+                (yaw / 2.0).sin(),
+                (roll / 2.0).cos(),
+                (roll / 2.0).sin(),
+                (pitch / 2.0).cos(),
+                (pitch / 2.0).sin(),
+            );
+            // z-y-x (yaw, pitch, roll) as a quaternion (x, y, z, w).
+            let q = [
+                sr * cp * cy - cr * sp * sy,
+                cr * sp * cy + sr * cp * sy,
+                cr * cp * sy - sr * sp * cy,
+                cr * cp * cy + sr * sp * sy,
+            ];
+            pose_at(p.map(|c| c * scale + offset), q)
+        })
+        .collect();
+    (stamps, poses)
+}
+
+/// A plausible case: the reference, an estimate that overlaps it (the reference moved by a rigid
+/// or similarity transform, noised, thinned, cut to a window and re-stamped with jitter below
+/// `max_dt`, possibly on a clock offset that `t_offset` undoes), and options in their valid
+/// ranges chosen to fit (a delta the trajectories can pair, knots no finer than the rate, drift
+/// metrics only on paths long enough when pairs are required). One case in twenty has no stamps
+/// on either side (two KITTI files, paired by index).
+fn batch_plausible(r: &mut Rng) -> (Trajectory, Trajectory, EvalOptions) {
+    let n = match r.below(10) {
+        0..=5 => 20 + r.index(200),
+        6..=8 => 220 + r.index(600),
+        _ => 820 + r.index(1600),
+    };
+    let dt = *r.pick(&[10_000_000i64, 20_000_000, 50_000_000, 100_000_000]);
+    let (stamps, poses) = plausible_reference(r, n, dt);
+    let kitti_files = r.chance(0.05);
+    let max_dt_ns = if kitti_files { 10_000_000 } else { *r.pick(&[dt / 2, dt / 2, dt, 10_000_000.min(dt / 2)]) };
+    let jitter = if kitti_files { 0 } else { *r.pick(&[0i64, 0, 1, max_dt_ns / 4]) };
+    let clock_offset =
+        if kitti_files || r.chance(0.7) { 0 } else { *r.pick(&[5_000_000i64, 1_000_000_000, 3_600_000_000_000]) };
+    // Towards zero, so that the estimate's own stamps stay within the bound at either end.
+    let clock_offset = if stamps[0] > 0 { clock_offset } else { -clock_offset };
+    let keep = if kitti_files { 1.0 } else { *r.pick(&[1.0, 1.0, 0.9, 0.5]) };
+    let (first, last) = if kitti_files || r.chance(0.6) { (0, n) } else { (r.index(n / 4), n - r.index(n / 4)) };
+    let similarity = *r.pick(&[1.0, 1.0, 1.0, 0.5, 2.0]);
+    let g = pose_at([r.unit() * 10.0, r.unit() * 10.0, r.unit()], unit_quaternion(r));
+    let noise = *r.pick(&[0.0, 0.001, 0.01, 0.05]);
+    let mut est_stamps = Vec::new();
+    let mut est_poses = Vec::new();
+    for i in first..last {
+        if i > first && i + 1 < last && !r.chance(keep) {
+            continue;
+        }
+        let j = if jitter > 0 { r.below(jitter as u64 + 1) as i64 - jitter / 2 } else { 0 };
+        est_stamps.push(stamps[i].saturating_sub(clock_offset).saturating_add(j).clamp(-MAX_STAMP_NS, MAX_STAMP_NS));
+        let mut translation = g.rotation * poses[i].translation * similarity + g.translation;
+        for c in translation.iter_mut() {
+            *c += (r.unit() - 0.5) * noise;
+        }
+        est_poses.push(Pose::new(g.rotation * poses[i].rotation, translation));
+    }
+    let mut order: Vec<usize> = (0..est_stamps.len()).collect();
+    order.sort_by_key(|&i| est_stamps[i]);
+    let est_stamps: Vec<i64> = order.iter().map(|&i| est_stamps[i]).collect();
+    let est_poses: Vec<Pose> = order.iter().map(|&i| est_poses[i]).collect();
+    let reference = batch_trajectory((!kitti_files).then_some(stamps), poses);
+    let estimate = batch_trajectory((!kitti_files).then_some(est_stamps), est_poses);
+
+    let path_m = reference.path_length_m();
+    let require_pairs = r.chance(0.3);
+    let unit = *r.pick(&[
+        DeltaUnit::Frames,
+        DeltaUnit::Frames,
+        DeltaUnit::Meters,
+        DeltaUnit::Seconds,
+        DeltaUnit::Degrees,
+        DeltaUnit::Radians,
+    ]);
+    let unit = if kitti_files && unit == DeltaUnit::Seconds { DeltaUnit::Frames } else { unit };
+    let delta = match unit {
+        DeltaUnit::Frames => *r.pick(&[1.0, 1.0, 2.0, 5.0, 10.0]),
+        DeltaUnit::Meters => (path_m * *r.pick(&[0.01, 0.05, 0.2])).max(1e-3),
+        DeltaUnit::Seconds => dt as f64 * 1e-9 * *r.pick(&[1.0, 2.0, 5.0]),
+        DeltaUnit::Degrees => *r.pick(&[1.0, 5.0, 10.0]),
+        _ => *r.pick(&[0.02, 0.1, 0.2]),
+    };
+    let knot_spacing_ns = (dt * *r.pick(&[1i64, 2, 5])).max(10_000_000);
+    let opts = EvalOptions {
+        association: AssociationOptions {
+            method: if kitti_files {
+                AssociationMethod::Index
+            } else {
+                *r.pick(&[AssociationMethod::Nearest, AssociationMethod::Nearest, AssociationMethod::Interpolate])
+            },
+            max_dt_ns,
+            max_gap_ns: (*r.pick(&[100_000_000, 1_000_000_000])).max(3 * dt),
+            t_offset_ns: clock_offset,
+        },
+        align: *r.pick(&[
+            AlignMethod::None,
+            AlignMethod::Origin,
+            AlignMethod::Se3,
+            AlignMethod::Se3,
+            AlignMethod::Sim3,
+            AlignMethod::Scale,
+            AlignMethod::Posyaw,
+        ]),
+        n_to_align: if r.chance(0.15) { Some(*r.pick(&[3, 10, 100, 1_000_000])) } else { None },
+        rpe: PairOptions { delta: Delta::requested(delta, unit), all_pairs: n <= 400 && r.chance(0.15) },
+        pairs_from_reference: r.chance(0.3),
+        robustness: RobustnessOptions {
+            knot_spacing_ns,
+            knot_max_gap_ns: (*r.pick(&[300_000_000, 1_000_000_000])).max(3 * knot_spacing_ns),
+            spline: *r.pick(&[SplineKind::Se3, SplineKind::Split]),
+            angular_frame: *r.pick(&[AngularFrame::World, AngularFrame::Body]),
+            kappa: *r.pick(&[10.0, 10.0, 1.0, 100.0]),
+        },
+        robustness_align: *r.pick(&[RobustnessAlign::None, RobustnessAlign::Origin, RobustnessAlign::Se3]),
+        thresholds: r.chance(0.2).then(|| Thresholds {
+            start: 0.0,
+            end: *r.pick(&[1.0, 10.0]),
+            step: *r.pick(&[0.01, 0.1, 1.0]),
+        }),
+        // KITTI's shortest segment is 100 m, rpg's sub-trajectories need a few metres of path.
+        kitti: (!require_pairs || path_m > 250.0) && r.chance(0.15),
+        rpg: (!require_pairs || path_m > 10.0) && r.chance(0.15),
+        require_pairs,
+        t_offset_search_ns: if r.chance(0.1) { Some(200_000_000 + r.index(800_000_000) as i64) } else { None },
+        subt_scorer: r.chance(0.3),
+    };
+    (reference, estimate, opts)
 }
 
 /// Numbers in the `Debug` text of a report that are not finite, with the field they are in.
@@ -1257,12 +1458,21 @@ fn non_finite_fields(debug: &str) -> Vec<String> {
     out
 }
 
-/// One batch evaluation, `evaluate` and `evaluate_with_series`, under random options.
+/// One batch evaluation, `evaluate` and `evaluate_with_series`, under random options: a
+/// plausible case ([`batch_plausible`]) or, in [`BATCH_WILD_PERCENT`] of the cases, a wild one.
 fn target_batch(seed: u64, log: bool) -> (u64, Vec<Finding>) {
     let mut r = Rng::new(seed);
-    let (reference, estimate) = batch_trajectories(&mut r);
-    let opts = batch_options(&mut r);
+    let wild = r.below(100) < BATCH_WILD_PERCENT;
+    let (reference, estimate, opts) = if wild {
+        let (reference, estimate) = batch_trajectories(&mut r);
+        (reference, estimate, batch_options(&mut r))
+    } else {
+        batch_plausible(&mut r)
+    };
+    let share = &BATCH_OUTCOMES[usize::from(wild)];
+    share[OUTCOME_STARTED].fetch_add(1, Ordering::Relaxed);
     if log {
+        eprintln!("{} case", if wild { "wild" } else { "plausible" });
         eprintln!("options {opts:#?}");
         eprintln!(
             "reference {} poses, stamps {:?}",
@@ -1277,6 +1487,7 @@ fn target_batch(seed: u64, log: bool) -> (u64, Vec<Finding>) {
     }
     if let Err(e) = opts.validate() {
         BATCH_INVALID.fetch_add(1, Ordering::Relaxed);
+        share[OUTCOME_REFUSED].fetch_add(1, Ordering::Relaxed);
         if log {
             eprintln!("options refused: {e}");
         }
@@ -1289,7 +1500,9 @@ fn target_batch(seed: u64, log: bool) -> (u64, Vec<Finding>) {
         Ok(report) => report,
         Err(e) => {
             BATCH_ERRORS.fetch_add(1, Ordering::Relaxed);
+            share[OUTCOME_ERROR].fetch_add(1, Ordering::Relaxed);
             let kind: String = kind_of(&e.to_string()).chars().take(60).collect();
+            let kind = format!("{}: {kind}", if wild { "wild" } else { "plausible" });
             *BATCH_ERROR_KINDS.lock().unwrap_or_else(|e| e.into_inner()).entry(kind).or_default() += 1;
             if log {
                 eprintln!("evaluate: {e}");
@@ -1300,6 +1513,10 @@ fn target_batch(seed: u64, log: bool) -> (u64, Vec<Finding>) {
             return (1, findings);
         }
     };
+    share[OUTCOME_REPORT].fetch_add(1, Ordering::Relaxed);
+    if report.robustness.as_ref().and_then(|r| r.section()).is_some() {
+        share[OUTCOME_ROBUSTNESS].fetch_add(1, Ordering::Relaxed);
+    }
     let json = match serde_json::to_string(&report) {
         Ok(json) => json,
         Err(e) => {
@@ -1314,7 +1531,7 @@ fn target_batch(seed: u64, log: bool) -> (u64, Vec<Finding>) {
         Some(Err(e)) => findings.push(format!("evaluate succeeded but evaluate_with_series failed: {e}")),
         Some(Ok(_)) | None => {}
     }
-    if let Some(rob) = &report.robustness {
+    if let Some(rob) = report.robustness.as_ref().and_then(|r| r.section()) {
         for (name, v) in [("r_p", rob.r_p), ("r_r", rob.r_r)] {
             if !(0.0..=1.0 + 1e-12).contains(&v) {
                 findings.push(format!("report robustness.{name} = {v}"));
@@ -1454,6 +1671,18 @@ static BATCH_GIANT: AtomicBool = AtomicBool::new(false);
 static BATCH_INVALID: AtomicU64 = AtomicU64::new(0);
 /// Batch cases whose evaluation returned an error (no pairs, no stamps, …).
 static BATCH_ERRORS: AtomicU64 = AtomicU64::new(0);
+/// Batch cases by share (`[plausible, wild]`) and outcome (the `OUTCOME_*` indices).
+static BATCH_OUTCOMES: [[AtomicU64; 5]; 2] = [const { [const { AtomicU64::new(0) }; 5] }; 2];
+/// Cases generated (those that panic are the started ones not counted in the next three).
+const OUTCOME_STARTED: usize = 0;
+/// Options refused by `EvalOptions::validate`.
+const OUTCOME_REFUSED: usize = 1;
+/// `evaluate` returned an error.
+const OUTCOME_ERROR: usize = 2;
+/// `evaluate` returned a full report.
+const OUTCOME_REPORT: usize = 3;
+/// ... with the robustness section computed.
+const OUTCOME_ROBUSTNESS: usize = 4;
 /// Batch evaluation errors by kind (their text without numbers, cut), for the summary.
 static BATCH_ERROR_KINDS: Mutex<std::collections::BTreeMap<String, u64>> =
     Mutex::new(std::collections::BTreeMap::new());
@@ -1573,14 +1802,23 @@ fn main() {
         }
         if target == "batch" {
             println!(
-                "  (batch: {} of the cases had options EvalOptions::validate refused, {} evaluations returned an error)",
+                "  (batch: {} of the cases had options EvalOptions::validate refused, {} evaluations returned an error, {} a full report)",
                 BATCH_INVALID.load(Ordering::Relaxed),
-                BATCH_ERRORS.load(Ordering::Relaxed)
+                BATCH_ERRORS.load(Ordering::Relaxed),
+                BATCH_OUTCOMES.iter().map(|share| share[OUTCOME_REPORT].load(Ordering::Relaxed)).sum::<u64>()
             );
+            for (name, share) in ["plausible", "wild"].iter().zip(&BATCH_OUTCOMES) {
+                let [started, refused, error, report, robustness] = share.each_ref().map(|c| c.load(Ordering::Relaxed));
+                let panicked = started.saturating_sub(refused + error + report);
+                println!(
+                    "    {name:<9} {started:>7} cases: {report:>7} full reports ({:.1} %, {robustness} with robustness), {refused:>6} options refused, {error:>6} errors, {panicked} panics",
+                    100.0 * report as f64 / started.max(1) as f64
+                );
+            }
             let kinds = BATCH_ERROR_KINDS.lock().unwrap_or_else(|e| e.into_inner());
             let mut kinds: Vec<_> = kinds.iter().collect();
             kinds.sort_by(|a, b| b.1.cmp(a.1));
-            for (kind, n) in kinds.iter().take(8) {
+            for (kind, n) in kinds.iter().take(12) {
                 println!("    {n:>7} × {kind}…");
             }
         }

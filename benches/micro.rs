@@ -246,7 +246,10 @@ fn engine(c: &mut Criterion) {
     let report = engine.finish();
     assert!(report.ape.rotation_deg.is_some_and(|s| s.count > 1000), "APE must have run");
     assert!(report.rpe.rotation_deg.is_some_and(|s| s.count > 1000), "RPE must have run");
-    assert!(report.robustness.is_some_and(|r| r.matched_samples > 1000), "robustness must have run");
+    assert!(
+        report.robustness.as_ref().and_then(|r| r.section()).is_some_and(|r| r.matched_samples > 1000),
+        "robustness must have run"
+    );
     println!(
         "engine: {} samples pushed ({} s of stream), {} matched, {} knots, R_p {:.4}, R_r {:.4}",
         feed.pushed,

@@ -36,6 +36,21 @@ pub struct Percentiles {
     pub count: u64,
 }
 
+impl Percentiles {
+    /// Read from the JSON object `v` with these keys for p50, p99, p99.9 and the count (0 where
+    /// one is missing).
+    fn from_json(v: &Value, [p50, p99, p999, count]: [&str; 4]) -> Self {
+        let get = |key: &str| v[key].as_u64().unwrap_or(0);
+        Self { p50_ns: get(p50), p99_ns: get(p99), p999_ns: get(p999), count: get(count) }
+    }
+
+    /// `p50 … us  p99 … us  p99.9 … us  (n = N)`.
+    fn text(&self) -> String {
+        let [p50, p99, p999] = [self.p50_ns, self.p99_ns, self.p999_ns].map(|ns| ns as f64 / 1e3);
+        format!("p50 {p50:>8.2} us  p99 {p99:>8.2} us  p99.9 {p999:>8.2} us  (n = {})", self.count)
+    }
+}
+
 /// Role of a bench peer process.
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
 pub enum PeerRole {
@@ -188,12 +203,6 @@ fn wait_success(mut child: Child, what: &str) -> anyhow::Result<()> {
     Ok(())
 }
 
-fn scratch() -> anyhow::Result<PathBuf> {
-    let dir = std::env::temp_dir().join(format!("posegauge-bench-{}", std::process::id()));
-    std::fs::create_dir_all(&dir)?;
-    Ok(dir)
-}
-
 fn bare_run(exe: &Path, opts: &BenchOptions, wait: PeerWait, dir: &Path) -> anyhow::Result<Percentiles> {
     let topic = format!("bench-bare-{}-{}", std::process::id(), wait.name());
     let out = dir.join(format!("bare-{}.json", wait.name()));
@@ -211,12 +220,7 @@ fn bare_run(exe: &Path, opts: &BenchOptions, wait: PeerWait, dir: &Path) -> anyh
     wait_success(publisher, "the bare publisher")?;
     wait_success(sub, "the bare subscriber")?;
     let v: Value = serde_json::from_str(&std::fs::read_to_string(&out)?)?;
-    Ok(Percentiles {
-        p50_ns: v["p50_ns"].as_u64().unwrap_or(0),
-        p99_ns: v["p99_ns"].as_u64().unwrap_or(0),
-        p999_ns: v["p999_ns"].as_u64().unwrap_or(0),
-        count: v["count"].as_u64().unwrap_or(0),
-    })
+    Ok(Percentiles::from_json(&v, ["p50_ns", "p99_ns", "p999_ns", "count"]))
 }
 
 /// The scenario the pipeline runs: 200 Hz reference + 20 Hz estimate = 220 samples per scenario
@@ -251,14 +255,9 @@ fn listen_report(
     Ok(serde_json::from_str(&std::fs::read_to_string(&out)?)?)
 }
 
+/// One timing series of a `listen --json` report.
 fn series(report: &Value, name: &str) -> Percentiles {
-    let s = &report["timing"][name];
-    Percentiles {
-        p50_ns: s["p50"].as_u64().unwrap_or(0),
-        p99_ns: s["p99"].as_u64().unwrap_or(0),
-        p999_ns: s["p999"].as_u64().unwrap_or(0),
-        count: s["count"].as_u64().unwrap_or(0),
-    }
+    Percentiles::from_json(&report["timing"][name], ["p50", "p99", "p999", "count"])
 }
 
 /// Runs the whole benchmark, prints it, and returns the JSON result.
@@ -267,7 +266,8 @@ pub fn run(opts: &BenchOptions) -> anyhow::Result<Value> {
     if opts.pin && Command::new("taskset").arg("--version").stdout(Stdio::null()).status().is_err() {
         bail!("--pin needs taskset (util-linux)");
     }
-    let dir = scratch()?;
+    let dir = std::env::temp_dir().join(format!("posegauge-bench-{}", std::process::id()));
+    std::fs::create_dir_all(&dir)?;
     let duration_s = opts.samples as f64 / SCENARIO_SAMPLES_PER_S;
     let rate_factor = opts.rate_hz / SCENARIO_SAMPLES_PER_S;
     let paced: Vec<String> = ["--scenario", "corridor", "--seed", "1"]
@@ -291,29 +291,14 @@ pub fn run(opts: &BenchOptions) -> anyhow::Result<Value> {
             engine = Some(series(&report, "compute"));
         }
         let ratio = |a: u64, b: u64| if b == 0 { f64::NAN } else { a as f64 / b as f64 };
-        crate::out::outln!(
-            "  {:<5} bare     p50 {:>8.2} us  p99 {:>8.2} us  p99.9 {:>8.2} us  (n = {})",
-            wait.name(),
-            bare.p50_ns as f64 / 1e3,
-            bare.p99_ns as f64 / 1e3,
-            bare.p999_ns as f64 / 1e3,
-            bare.count
-        )?;
-        crate::out::outln!(
-            "  {:<5} pipeline p50 {:>8.2} us  p99 {:>8.2} us  p99.9 {:>8.2} us  (n = {})  ratio p50 {:.2}  p99 {:.2}",
-            wait.name(),
-            pipeline.p50_ns as f64 / 1e3,
-            pipeline.p99_ns as f64 / 1e3,
-            pipeline.p999_ns as f64 / 1e3,
-            pipeline.count,
-            ratio(pipeline.p50_ns, bare.p50_ns),
-            ratio(pipeline.p99_ns, bare.p99_ns)
-        )?;
+        let (p50, p99) = (ratio(pipeline.p50_ns, bare.p50_ns), ratio(pipeline.p99_ns, bare.p99_ns));
         let w = wait.name();
+        crate::out::outln!("  {w:<5} bare     {}", bare.text())?;
+        crate::out::outln!("  {w:<5} pipeline {}  ratio p50 {p50:.2}  p99 {p99:.2}", pipeline.text())?;
         result["bare"][w] = serde_json::to_value(bare)?;
         result["pipeline"][w] = serde_json::to_value(pipeline)?;
-        result["ratio"][format!("{w}_p50")] = serde_json::json!(ratio(pipeline.p50_ns, bare.p50_ns));
-        result["ratio"][format!("{w}_p99")] = serde_json::json!(ratio(pipeline.p99_ns, bare.p99_ns));
+        result["ratio"][format!("{w}_p50")] = serde_json::json!(p50);
+        result["ratio"][format!("{w}_p99")] = serde_json::json!(p99);
     }
     let engine = engine.unwrap_or_default();
     result["engine"]["update_ns"] = serde_json::json!({ "p50": engine.p50_ns, "p99": engine.p99_ns });

@@ -6,20 +6,21 @@
 //! as one document, schema `posegauge.info/1`. `--to FORMAT OUT` writes the one input file in
 //! another format through [`posegauge_shared::formats::write_trajectory`].
 
-use std::io::Write as _;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use clap::Args;
 use posegauge_shared::Trajectory;
 use posegauge_shared::bag::is_bag;
-use posegauge_shared::formats::{Format, ReadOptions, Written, detect, read_trajectory, write_trajectory};
-use posegauge_shared::time::NANOS_PER_SEC;
+use posegauge_shared::formats::{Format, Written, detect, read_trajectory, write_trajectory};
+use posegauge_shared::time::ns_to_s;
 use posegauge_shared::trajectory::QUATERNION_NORM_WARN;
 use serde::Serialize;
 
 use crate::cli::args::InputArgs;
 use crate::cli::failure::{Failure, bad_input, other};
+use crate::out;
+use crate::save::exact_seconds;
 
 /// Schema name of `info --json`.
 pub const SCHEMA: &str = "posegauge.info/1";
@@ -150,42 +151,30 @@ struct InfoDocument {
     converted: Option<Converted>,
 }
 
-fn seconds(ns: i64) -> f64 {
-    posegauge_shared::time::ns_to_s(ns)
-}
-
-/// Exact `s.nnnnnnnnn` of a stamp.
-fn exact(ns: i64) -> String {
-    let sign = if ns < 0 { "-" } else { "" };
-    let abs = ns.unsigned_abs();
-    let per = NANOS_PER_SEC.unsigned_abs();
-    format!("{sign}{}.{:09}", abs / per, abs % per)
-}
-
 fn stamp_info(t: &Trajectory, stamps: &[i64], factor: f64) -> StampInfo {
     let (first, last) = (stamps[0], stamps[stamps.len() - 1]);
-    let duration_s = seconds(last - first);
+    let duration_s = ns_to_s(last - first);
     let mut positive: Vec<i64> = stamps.windows(2).map(|w| w[1] - w[0]).filter(|&d| d > 0).collect();
     let median_ns = (!positive.is_empty()).then(|| {
         let mid = positive.len() / 2;
         *positive.select_nth_unstable(mid).1
     });
-    let median_interval_s = median_ns.map(seconds);
+    let median_interval_s = median_ns.map(ns_to_s);
     let threshold_s = median_interval_s.map(|m| m * factor);
-    let count = threshold_s.map_or(0, |th| stamps.windows(2).filter(|w| seconds(w[1] - w[0]) > th).count());
+    let count = threshold_s.map_or(0, |th| stamps.windows(2).filter(|w| ns_to_s(w[1] - w[0]) > th).count());
     let largest = (0..stamps.len().saturating_sub(1))
         .max_by_key(|&i| (stamps[i + 1] - stamps[i], std::cmp::Reverse(i)))
         .map(|i| Interval {
-            duration_s: seconds(stamps[i + 1] - stamps[i]),
-            from_s: seconds(stamps[i]),
-            to_s: seconds(stamps[i + 1]),
+            duration_s: ns_to_s(stamps[i + 1] - stamps[i]),
+            from_s: ns_to_s(stamps[i]),
+            to_s: ns_to_s(stamps[i + 1]),
             from_line: t.lines[i],
             to_line: t.lines[i + 1],
             index: i,
         });
     StampInfo {
-        first_s: seconds(first),
-        last_s: seconds(last),
+        first_s: ns_to_s(first),
+        last_s: ns_to_s(last),
         first_ns: first,
         last_ns: last,
         duration_s,
@@ -237,7 +226,7 @@ fn text(info: &FileInfo, t: &Trajectory) -> String {
     row("poses", format!("{} ({units} {}–{})", info.poses, info.lines[0], info.lines[1]));
     match (&info.stamps, t.stamps_ns.as_deref()) {
         (Some(st), Some(stamps)) => {
-            row("stamps", format!("{} … {} s", exact(stamps[0]), exact(stamps[stamps.len() - 1])));
+            row("stamps", format!("{} … {} s", exact_seconds(stamps[0]), exact_seconds(stamps[stamps.len() - 1])));
             row("duration", format!("{:.3} s", st.duration_s));
             let rate = st.mean_rate_hz.map_or("-".to_owned(), |r| format!("{r:.2} Hz mean"));
             let median = st.median_interval_s.map(|m| format!(", median interval {m:.4} s")).unwrap_or_default();
@@ -256,9 +245,9 @@ fn text(info: &FileInfo, t: &Trajectory) -> String {
                     format!(
                         "{:.4} s, from {} s ({unit} {}) to {} s ({unit} {})",
                         g.duration_s,
-                        exact(stamps[i]),
+                        exact_seconds(stamps[i]),
                         g.from_line,
-                        exact(stamps[i + 1]),
+                        exact_seconds(stamps[i + 1]),
                         g.to_line
                     ),
                 );
@@ -295,19 +284,12 @@ fn text(info: &FileInfo, t: &Trajectory) -> String {
 
 /// Reads one file the way `eval` would, and how its format was decided.
 fn read(args: &InfoArgs, path: &Path) -> Result<(Trajectory, String, String, Option<String>), Failure> {
-    let forced = args.input.format.format();
+    let mut opts = args.input.read_options(None, args.topic.as_ref());
     if is_bag(path).map_err(bad_input)? {
-        let opts = ReadOptions {
-            format: forced,
-            topic: args.topic.clone(),
-            bag_stamps: args.input.bag_stamps,
-            sort: args.input.sort,
-            kitti_times: args.input.kitti_times.clone(),
-        };
         let t = read_trajectory(path, &opts).map_err(bad_input)?;
         return Ok((t, "ros2-bag".to_owned(), "a ROS 2 bag (rosbag2 MCAP)".to_owned(), args.topic.clone()));
     }
-    let (format, reason) = match forced {
+    let (format, reason) = match opts.format {
         Some(format) => (format, "given with --format".to_owned()),
         None => {
             let d = detect(path).map_err(bad_input)?;
@@ -315,14 +297,9 @@ fn read(args: &InfoArgs, path: &Path) -> Result<(Trajectory, String, String, Opt
         }
     };
     // The times file belongs to KITTI files: with several files, the others are read without it.
-    let kitti_times = args.input.kitti_times.clone().filter(|_| format == Format::Kitti || args.files.len() == 1);
-    let opts = ReadOptions {
-        format: forced,
-        kitti_times,
-        sort: args.input.sort,
-        topic: args.topic.clone(),
-        bag_stamps: args.input.bag_stamps,
-    };
+    if format != Format::Kitti && args.files.len() > 1 {
+        opts.kitti_times = None;
+    }
     let t = read_trajectory(path, &opts).map_err(bad_input)?;
     Ok((t, format.name().to_owned(), reason, None))
 }
@@ -366,23 +343,16 @@ pub fn run(args: &InfoArgs) -> Result<ExitCode, Failure> {
         }
     }
     let mut doc = InfoDocument { schema: SCHEMA, files: Vec::new(), failed: Vec::new(), converted: None };
-    let mut out = std::io::stdout().lock();
     let mut status = ExitCode::SUCCESS;
-    let mut printed = 0;
     for path in &args.files {
         match read(args, path) {
             Ok((t, format, reason, topic)) => {
                 let info = file_info(path, &t, format, reason, topic, args.gap_factor);
                 if args.json {
-                    for h in &info.hints {
-                        eprintln!("posegauge: warning: {}: {}", info.path, h.message);
-                    }
+                    info.hints.iter().for_each(|h| out::warn(format_args!("{}: {}", info.path, h.message)));
                 } else {
-                    let separator = if printed > 0 { "\n" } else { "" };
-                    if let Err(e) = write!(out, "{separator}{}", text(&info, &t)) {
-                        return quiet_on_closed_pipe(e);
-                    }
-                    printed += 1;
+                    let separator = if doc.files.is_empty() { "" } else { "\n" };
+                    out::print(&format!("{separator}{}", text(&info, &t))).map_err(other)?;
                 }
                 if let Some(to) = &args.to {
                     let written = convert(args, to, &t)?;
@@ -421,15 +391,7 @@ pub fn run(args: &InfoArgs) -> Result<ExitCode, Failure> {
         }
     }
     if args.json {
-        let text = serde_json::to_string_pretty(&doc).map_err(other)?;
-        if let Err(e) = writeln!(out, "{text}") {
-            return quiet_on_closed_pipe(e);
-        }
+        out::outln!("{}", serde_json::to_string_pretty(&doc).map_err(other)?).map_err(other)?;
     }
     Ok(status)
-}
-
-/// A closed stdout (`| head`) ends the command quietly, as Unix tools do.
-fn quiet_on_closed_pipe(e: std::io::Error) -> Result<ExitCode, Failure> {
-    if e.kind() == std::io::ErrorKind::BrokenPipe { Ok(ExitCode::SUCCESS) } else { Err(other(e)) }
 }

@@ -1,5 +1,6 @@
 //! Standard output as Unix tools treat it: a reader that went away (`posegauge eval … | head`)
-//! ends the program quietly with status 0, with no panic and no error line.
+//! ends the program quietly with status 0, with no panic and no error line. Also the lines every
+//! command writes the same way: the files it wrote, its warnings.
 
 use std::io::Write as _;
 
@@ -10,6 +11,16 @@ pub fn print(text: &str) -> std::io::Result<()> {
         Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => quiet_exit(),
         other => other,
     }
+}
+
+/// `wrote PATH` for each file written, through [`print()`].
+pub fn wrote(paths: &[std::path::PathBuf]) -> std::io::Result<()> {
+    paths.iter().try_for_each(|path| print(&format!("wrote {}\n", path.display())))
+}
+
+/// A warning on stderr.
+pub fn warn(message: impl std::fmt::Display) {
+    eprintln!("posegauge: warning: {message}");
 }
 
 /// Whether `error` (or anything in its chain) is a write to a closed pipe.

@@ -26,12 +26,10 @@ pub fn expand_estimates(estimates: &[PathBuf], reference: &Path) -> anyhow::Resu
             out.push(path.clone());
             continue;
         }
-        let entries = std::fs::read_dir(path)
-            .map_err(|e| anyhow::anyhow!("{}: cannot list the estimate folder: {e}", path.display()))?;
+        let listing = |e: std::io::Error| anyhow::anyhow!("{}: cannot list the estimate folder: {e}", path.display());
         let mut files: Vec<PathBuf> = Vec::new();
-        for entry in entries {
-            let entry =
-                entry.map_err(|e| anyhow::anyhow!("{}: cannot list the estimate folder: {e}", path.display()))?;
+        for entry in std::fs::read_dir(path).map_err(listing)? {
+            let entry = entry.map_err(listing)?;
             let file = entry.path();
             let name = entry.file_name();
             let hidden = name.to_string_lossy().starts_with('.');
@@ -175,28 +173,19 @@ pub(crate) fn mean(values: &[f64]) -> f64 {
     if m.is_finite() { m } else { values.iter().map(|v| v / n).sum() }
 }
 
-/// The scalar metrics a leaderboard or an aggregate uses, by name.
-pub const HEADLINE: [(&str, &str); 6] = [
-    ("ape_translation_rmse_m", "ATE rmse (m)"),
-    ("ape_rotation_rmse_deg", "APE rotation rmse (deg)"),
-    ("rpe_translation_rmse_m", "RPE rmse (m)"),
-    ("rpe_rotation_rmse_deg", "RPE rotation rmse (deg)"),
-    ("r_p", "R_p"),
-    ("r_r", "R_r"),
-];
+/// A headline metric: its name, its title and its value in a report (`None` when the report has
+/// none, e.g. no stamps).
+pub type Headline = (&'static str, &'static str, fn(&Report) -> Option<f64>);
 
-/// One headline metric of a report (`None` when the report has none, e.g. no stamps).
-pub fn headline(report: &Report, name: &str) -> Option<f64> {
-    match name {
-        "ape_translation_rmse_m" => report.ape.translation_m.as_ref().map(|s| s.rmse),
-        "ape_rotation_rmse_deg" => report.ape.rotation_deg.as_ref().map(|s| s.rmse),
-        "rpe_translation_rmse_m" => report.rpe.translation_m.as_ref().map(|s| s.rmse),
-        "rpe_rotation_rmse_deg" => report.rpe.rotation_deg.as_ref().map(|s| s.rmse),
-        "r_p" => report.robustness.as_ref().map(|r| r.r_p),
-        "r_r" => report.robustness.as_ref().map(|r| r.r_r),
-        _ => None,
-    }
-}
+/// The scalar metrics a leaderboard or an aggregate uses.
+pub const HEADLINE: [Headline; 6] = [
+    ("ape_translation_rmse_m", "ATE rmse (m)", |r| r.ape.translation_m.as_ref().map(|s| s.rmse)),
+    ("ape_rotation_rmse_deg", "APE rotation rmse (deg)", |r| r.ape.rotation_deg.as_ref().map(|s| s.rmse)),
+    ("rpe_translation_rmse_m", "RPE rmse (m)", |r| r.rpe.translation_m.as_ref().map(|s| s.rmse)),
+    ("rpe_rotation_rmse_deg", "RPE rotation rmse (deg)", |r| r.rpe.rotation_deg.as_ref().map(|s| s.rmse)),
+    ("r_p", "R_p", |r| r.robustness.as_ref().and_then(|r| r.section()).map(|r| r.r_p)),
+    ("r_r", "R_r", |r| r.robustness.as_ref().and_then(|r| r.section()).map(|r| r.r_r)),
+];
 
 /// A run that produced no report.
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -239,12 +228,12 @@ fn from_map<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<(&'static str, Option
     for (key, value) in map {
         let name = HEADLINE
             .iter()
-            .map(|(name, _)| *name)
+            .map(|(name, _, _)| *name)
             .find(|name| *name == key)
             .ok_or_else(|| D::Error::custom(format_args!("aggregate.metrics has an unknown metric {key:?}")))?;
         out.push((name, Option::<OverRuns>::deserialize(value).map_err(D::Error::custom)?));
     }
-    out.sort_by_key(|(name, _)| HEADLINE.iter().position(|(n, _)| n == name));
+    out.sort_by_key(|(name, _)| HEADLINE.iter().position(|(n, _, _)| n == name));
     Ok(out)
 }
 
@@ -260,8 +249,8 @@ impl Aggregate {
             reports.iter().map(|r| r.run.sequence.as_str()).chain(failed.iter().map(|f| f.sequence.as_str()));
         let metrics = HEADLINE
             .iter()
-            .map(|&(name, _)| {
-                let values: Vec<f64> = reports.iter().filter_map(|r| headline(r, name)).collect();
+            .map(|&(name, _, value)| {
+                let values: Vec<f64> = reports.iter().filter_map(value).collect();
                 (name, OverRuns::of(&values))
             })
             .collect();
@@ -279,15 +268,16 @@ impl Aggregate {
         let mut o = String::new();
         let width = labels.iter().map(|l| l.chars().count()).max().unwrap_or(3).max(3);
         let _ = write!(o, "{:<width$}  {:>8}", "run", "matched");
-        for (_, title) in [HEADLINE[0], HEADLINE[2], HEADLINE[4], HEADLINE[5]] {
+        let shown = [HEADLINE[0], HEADLINE[2], HEADLINE[4], HEADLINE[5]];
+        for (_, title, _) in shown {
             let _ = write!(o, "  {title:>12}");
         }
         let _ = writeln!(o);
         let cell = |v: Option<f64>| v.map_or_else(|| format!("{:>12}", "-"), |v| format!("{v:>12.6}"));
         for (label, report) in labels.iter().zip(reports) {
             let _ = write!(o, "{label:<width$}  {:>8}", report.association.matched);
-            for (name, _) in [HEADLINE[0], HEADLINE[2], HEADLINE[4], HEADLINE[5]] {
-                let _ = write!(o, "  {}", cell(headline(report, name)));
+            for (_, _, value) in shown {
+                let _ = write!(o, "  {}", cell(value(report)));
             }
             let _ = writeln!(o);
         }
@@ -296,7 +286,7 @@ impl Aggregate {
         }
         let _ =
             writeln!(o, "aggregate over {} of {} runs (mean ± std, population):", self.runs - self.failed, self.runs);
-        for ((_, title), (_, m)) in HEADLINE.iter().zip(&self.metrics) {
+        for ((_, title, _), (_, m)) in HEADLINE.iter().zip(&self.metrics) {
             if let Some(m) = m {
                 let _ = writeln!(
                     o,

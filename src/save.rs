@@ -12,15 +12,18 @@ use std::path::Path;
 /// Header of `--save-errors`: one row per APE pose, then one per RPE pair.
 pub const ERRORS_HEADER: &str = "metric,start,end,translation_m,rotation_deg";
 
-/// A stamp in seconds written exactly (the nanoseconds as a decimal), or an index.
+/// A stamp in seconds written exactly: the nanoseconds as a decimal (`-1.500000000`).
+pub fn exact_seconds(ns: i64) -> String {
+    let sign = if ns < 0 { "-" } else { "" };
+    let abs = ns.unsigned_abs();
+    format!("{sign}{}.{:09}", abs / 1_000_000_000, abs % 1_000_000_000)
+}
+
+/// A stamp as [`exact_seconds`], or an index.
 fn abscissa_text(at: i64, abscissa: Abscissa) -> String {
     match abscissa {
         Abscissa::Index => at.to_string(),
-        Abscissa::StampNs => {
-            let sign = if at < 0 { "-" } else { "" };
-            let ns = at.unsigned_abs();
-            format!("{sign}{}.{:09}", ns / 1_000_000_000, ns % 1_000_000_000)
-        }
+        Abscissa::StampNs => exact_seconds(at),
     }
 }
 

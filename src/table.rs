@@ -27,28 +27,23 @@ pub enum TableMetric {
     /// Robustness `R_r`, angular velocity (higher is better).
     #[value(name = "r_r")]
     RR,
+    /// The SubT-MRS released scorer's translation area (`--subt-scorer`; higher is better).
+    #[value(name = "subt_r_p", alias = "subt_scorer")]
+    SubtRP,
+    /// The SubT-MRS released scorer's rotation area (higher is better).
+    #[value(name = "subt_r_r")]
+    SubtRR,
 }
 
 impl TableMetric {
-    /// The report key of the metric (as the messages name it) and its value in a report
-    /// (`None` when the report has none).
-    fn of(self, report: &Report) -> (&'static str, Option<f64>) {
-        let rmse = |stats: &Option<posegauge_evaluator::stats::ErrorStats>| stats.as_ref().map(|s| s.rmse);
-        match self {
-            TableMetric::Ate => ("ape.translation_m.rmse", rmse(&report.ape.translation_m)),
-            TableMetric::Rpe => ("rpe.translation_m.rmse", rmse(&report.rpe.translation_m)),
-            TableMetric::RP => ("robustness.r_p", report.robustness.as_ref().map(|r| r.r_p)),
-            TableMetric::RR => ("robustness.r_r", report.robustness.as_ref().map(|r| r.r_r)),
-        }
-    }
-
     /// The options that change this metric's number, each with its report key and how to read
     /// it from a report: runs that differ in one of them are not comparable (APE depends on the
     /// association and the alignment, RPE also on its pair selection, robustness on the
-    /// association and its own options).
+    /// association and its own options; the released scorer has fixed rules of its own).
     fn options(self) -> Vec<OptionOf> {
         let mut options: Vec<OptionOf> = ASSOCIATION_OPTIONS.to_vec();
         match self {
+            TableMetric::SubtRP | TableMetric::SubtRR => options.clear(),
             TableMetric::Ate => options.push(ALIGNMENT_OPTION),
             TableMetric::Rpe => {
                 options.push(ALIGNMENT_OPTION);
@@ -65,7 +60,7 @@ impl TableMetric {
     }
 
     fn higher_is_better(self) -> bool {
-        matches!(self, TableMetric::RP | TableMetric::RR)
+        matches!(self, TableMetric::RP | TableMetric::RR | TableMetric::SubtRP | TableMetric::SubtRR)
     }
 
     fn title(self) -> &'static str {
@@ -74,13 +69,23 @@ impl TableMetric {
             TableMetric::Rpe => "RPE: translation RMSE (m), lower is better",
             TableMetric::RP => "R_p: robustness on linear velocity, higher is better",
             TableMetric::RR => "R_r: robustness on angular velocity, higher is better",
+            TableMetric::SubtRP => "SubT-MRS released scorer R_p: per-frame RPE translation, higher is better",
+            TableMetric::SubtRR => "SubT-MRS released scorer R_r: per-frame RPE rotation, higher is better",
         }
     }
 
     /// The metric of one report: `None` when the report has none (`robustness: null` without
-    /// stamps), an error when it holds something no posegauge report holds.
+    /// stamps), an error naming its report key when it holds something no posegauge report holds.
     fn value(self, report: &Report) -> Result<Option<f64>, String> {
-        let (key, value) = self.of(report);
+        let rmse = |stats: &Option<posegauge_evaluator::stats::ErrorStats>| stats.as_ref().map(|s| s.rmse);
+        let (key, value) = match self {
+            TableMetric::Ate => ("ape.translation_m.rmse", rmse(&report.ape.translation_m)),
+            TableMetric::Rpe => ("rpe.translation_m.rmse", rmse(&report.rpe.translation_m)),
+            TableMetric::RP => ("robustness.r_p", report.robustness.as_ref().and_then(|r| r.section()).map(|r| r.r_p)),
+            TableMetric::RR => ("robustness.r_r", report.robustness.as_ref().and_then(|r| r.section()).map(|r| r.r_r)),
+            TableMetric::SubtRP => ("subt_scorer.r_p", report.subt_scorer.as_ref().map(|s| s.r_p)),
+            TableMetric::SubtRR => ("subt_scorer.r_r", report.subt_scorer.as_ref().map(|s| s.r_r)),
+        };
         let Some(x) = value else { return Ok(None) };
         let range = if self.higher_is_better() { 0.0..=1.0 } else { 0.0..=f64::MAX };
         if range.contains(&x) {
@@ -100,39 +105,6 @@ pub enum TableFormat {
     Csv,
     /// LaTeX `tabular` (booktabs).
     Latex,
-}
-
-/// Why a leaderboard cannot be built.
-#[derive(Debug, thiserror::Error)]
-pub enum TableError {
-    /// A file could not be read.
-    #[error("{path}: cannot read the report: {error}")]
-    Read {
-        /// The file.
-        path: String,
-        /// The OS error.
-        error: std::io::Error,
-    },
-    /// A file is not JSON.
-    #[error("{path}: not a JSON report: {error}")]
-    Json {
-        /// The file.
-        path: String,
-        /// The parser's message.
-        error: serde_json::Error,
-    },
-    /// A JSON file that is not a posegauge report.
-    #[error("{path}: {why}")]
-    NotReport {
-        /// The file.
-        path: String,
-        /// What is wrong with it.
-        why: String,
-    },
-    /// Runs evaluated with different metric options would share a cell or a table (without
-    /// `--mixed-options`).
-    #[error("{0}")]
-    MixedOptions(String),
 }
 
 /// Entries of one (method, sequence) cell.
@@ -171,7 +143,11 @@ fn robustness_option<T: Serialize>(
     report: &Report,
     read: impl Fn(&posegauge_evaluator::report::RobustnessSection) -> T,
 ) -> String {
-    report.robustness.as_ref().map_or_else(|| "not recorded".into(), |r| option_text(&read(r)))
+    report
+        .robustness
+        .as_ref()
+        .and_then(|r| r.section())
+        .map_or_else(|| "not recorded".into(), |r| option_text(&read(r)))
 }
 
 /// The association options: every metric depends on them.
@@ -256,30 +232,23 @@ fn read_as<T: serde::de::DeserializeOwned>(doc: &Value) -> Result<T, String> {
     })
 }
 
-fn collect(paths: &[&Path], metric: TableMetric, warnings: &mut Vec<String>) -> Result<Runs, TableError> {
-    #[derive(Clone, Copy)]
-    enum Place {
-        Single,
-        Run(usize),
-    }
+fn collect(paths: &[&Path], metric: TableMetric, warnings: &mut Vec<String>) -> anyhow::Result<Runs> {
     let mut runs = Runs::default();
     let mut seen = std::collections::HashSet::new();
     for path in paths {
         let shown = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|error| TableError::Read { path: shown.clone(), error })?;
+        let text = std::fs::read_to_string(path)
+            .map_err(|error| anyhow::anyhow!("{shown}: cannot read the report: {error}"))?;
         let doc: Value =
-            serde_json::from_str(&text).map_err(|error| TableError::Json { path: shown.clone(), error })?;
-        let not = |why: &str| TableError::NotReport { path: shown.clone(), why: why.into() };
+            serde_json::from_str(&text).map_err(|error| anyhow::anyhow!("{shown}: not a JSON report: {error}"))?;
+        let not = |why: &str| anyhow::anyhow!("{shown}: {why}");
         let unreadable = |schema: &str, why: String| {
             not(&format!(
                 "not a posegauge report: {why} (read as {schema}; written by an older posegauge? evaluate again)"
             ))
         };
-        let mut add = |runs: &mut Runs, report: &Report, place: Place| -> Result<(), TableError> {
-            let what = match place {
-                Place::Single => "the report".to_string(),
-                Place::Run(k) => format!("run {k}"),
-            };
+        let mut add = |runs: &mut Runs, report: &Report, run: Option<usize>| -> anyhow::Result<()> {
+            let what = run.map_or_else(|| "the report".to_string(), |k| format!("run {k}"));
             let (m, s) = (&report.run.method, &report.run.sequence);
             if !seen.insert(run_key(report)) {
                 warnings.push(format!("{shown}: {what} ({m} on {s}) was given before: counted once"));
@@ -290,14 +259,7 @@ fn collect(paths: &[&Path], metric: TableMetric, warnings: &mut Vec<String>) -> 
             match value {
                 Some(v) => {
                     cell.values.push(v);
-                    cell.origins.push(Origin {
-                        file: shown.clone(),
-                        run: match place {
-                            Place::Single => None,
-                            Place::Run(k) => Some(k),
-                        },
-                        options: metric.options_of(report),
-                    });
+                    cell.origins.push(Origin { file: shown.clone(), run, options: metric.options_of(report) });
                 }
                 None => cell.missing += 1,
             }
@@ -306,13 +268,13 @@ fn collect(paths: &[&Path], metric: TableMetric, warnings: &mut Vec<String>) -> 
         match doc.get("schema").and_then(Value::as_str) {
             Some(s) if s == SCHEMA => {
                 let report: Report = read_as(&doc).map_err(|why| unreadable(SCHEMA, why))?;
-                add(&mut runs, &report, Place::Single)?;
+                add(&mut runs, &report, None)?;
             }
             Some(s) if s == RUNS_SCHEMA => {
                 let saved: SavedRuns = read_as(&doc).map_err(|why| unreadable(RUNS_SCHEMA, why))?;
                 let failed: FailedRuns = read_as(&doc).map_err(|why| unreadable(RUNS_SCHEMA, why))?;
                 for (k, report) in saved.runs.iter().enumerate() {
-                    add(&mut runs, report, Place::Run(k))?;
+                    add(&mut runs, report, Some(k))?;
                 }
                 for f in &failed.failed {
                     runs.cell(&f.method, &f.sequence).missing += 1;
@@ -327,7 +289,7 @@ fn collect(paths: &[&Path], metric: TableMetric, warnings: &mut Vec<String>) -> 
         }
     }
     if runs.methods.is_empty() {
-        return Err(TableError::NotReport { path: "(none)".into(), why: "no report given".into() });
+        anyhow::bail!("(none): no report given");
     }
     Ok(runs)
 }
@@ -394,7 +356,7 @@ fn differences(origins: &[(&Origin, &str)], with_cell: bool) -> Option<String> {
 /// leaderboard whose rows or columns used different options ranks what does not compare):
 /// the error names each differing option and the files on each side. With `mixed` they are
 /// combined, with a warning each.
-fn check_options(runs: &Runs, mixed: bool, warnings: &mut Vec<String>) -> Result<(), TableError> {
+fn check_options(runs: &Runs, mixed: bool, warnings: &mut Vec<String>) -> anyhow::Result<()> {
     let mut keys: Vec<(usize, usize)> = runs.cells.keys().copied().collect();
     keys.sort_unstable();
     let name = |(m, s): (usize, usize)| format!("{} on {}", runs.methods[m], runs.sequences[s]);
@@ -423,10 +385,10 @@ fn check_options(runs: &Runs, mixed: bool, warnings: &mut Vec<String>) -> Result
         warnings.extend(problems.into_iter().map(|p| format!("{p} (combined anyway: --mixed-options)")));
         return Ok(());
     }
-    Err(TableError::MixedOptions(format!(
+    anyhow::bail!(
         "{}; the entries would not compare: evaluate them again with the same options, or give --mixed-options to combine them anyway",
         problems.join("; ")
-    )))
+    )
 }
 
 /// One entry of the leaderboard: the mean over the cell's runs, its rank in the column, and
@@ -536,7 +498,7 @@ pub struct TableOptions {
 /// Builds the leaderboard over the reports in `paths`. Runs evaluated with different metric
 /// options ([`TableMetric::options`]) in one table are refused unless `mixed_options`.
 /// Warnings (runs given twice, options combined anyway) are pushed to `warnings`.
-pub fn table(paths: &[&Path], opts: TableOptions, warnings: &mut Vec<String>) -> Result<String, TableError> {
+pub fn table(paths: &[&Path], opts: TableOptions, warnings: &mut Vec<String>) -> anyhow::Result<String> {
     let TableOptions { metric, format, digits, spread, mixed_options } = opts;
     let runs = collect(paths, metric, warnings)?;
     check_options(&runs, mixed_options, warnings)?;
@@ -559,13 +521,26 @@ fn number(v: f64, digits: usize) -> String {
     if v.abs() >= 1e6 { format!("{v:.digits$e}") } else { format!("{v:.digits$}") }
 }
 
-fn rank_text(rank: usize) -> String {
-    if rank == 0 { "-".into() } else { rank.to_string() }
+/// A rank, or `none` for an unranked row.
+fn rank_text(rank: usize, none: &str) -> String {
+    if rank == 0 { none.into() } else { rank.to_string() }
 }
 
 /// `n=10`, or `n=9 of 10` when a run of the cell lacks the metric.
 fn count_text(e: &Entry) -> String {
     if e.n == e.runs { format!("n={}", e.n) } else { format!("n={} of {}", e.n, e.runs) }
+}
+
+/// An entry's value as Markdown and LaTeX show it: the mean, with `spread` followed by `pm`, the
+/// std and [`count_text`].
+fn entry_text(e: &Entry, digits: usize, spread: bool, pm: &str) -> String {
+    let mean = number(e.mean, digits);
+    if spread { format!("{mean} {pm} {} ({})", number(e.std, digits), count_text(e)) } else { mean }
+}
+
+/// A row's average (with the incomplete mark `star`), or `none` when it has none.
+fn average_text(r: &Row, digits: usize, star: &str, none: &str) -> String {
+    r.average.map_or_else(|| none.to_string(), |a| format!("{}{star}", number(a, digits)))
 }
 
 fn markdown(
@@ -586,25 +561,14 @@ fn markdown(
     let _ = writeln!(o, "| ---: | :--- |{} ---: |", " ---: |".repeat(sequences.len()));
     for r in rows {
         let star = if r.complete { "" } else { "*" };
-        let _ = write!(o, "| {} | {}{star} |", rank_text(r.rank), esc(&r.method));
+        let _ = write!(o, "| {} | {}{star} |", rank_text(r.rank, "-"), esc(&r.method));
         for e in &r.entries {
-            match e {
-                Some(e) if spread => {
-                    let (v, sd, rank) = (number(e.mean, digits), number(e.std, digits), e.rank);
-                    let _ = write!(o, " {v} ± {sd} ({}) ({rank}) |", count_text(e));
-                }
-                Some(e) => {
-                    let _ = write!(o, " {} ({}) |", number(e.mean, digits), e.rank);
-                }
-                None => o.push_str(" - |"),
-            }
+            let cell = e
+                .as_ref()
+                .map_or_else(|| "-".into(), |e| format!("{} ({})", entry_text(e, digits, spread, "±"), e.rank));
+            let _ = write!(o, " {cell} |");
         }
-        match r.average {
-            Some(a) => {
-                let _ = writeln!(o, " {}{star} |", number(a, digits));
-            }
-            None => o.push_str(" - |\n"),
-        }
+        let _ = writeln!(o, " {} |", average_text(r, digits, star, "-"));
     }
     let runs = per_entry.iter().map(usize::to_string).collect::<Vec<_>>().join(" or ");
     if spread {
@@ -636,13 +600,7 @@ fn csv(sequences: &[String], rows: &[Row], spread: bool) -> String {
     }
     o.push_str(",average\r\n");
     for r in rows {
-        let _ = write!(
-            o,
-            "{},{},{}",
-            if r.rank == 0 { String::new() } else { r.rank.to_string() },
-            field(&r.method),
-            r.complete
-        );
+        let _ = write!(o, "{},{},{}", rank_text(r.rank, ""), field(&r.method), r.complete);
         for e in &r.entries {
             match e {
                 Some(e) => {
@@ -694,30 +652,15 @@ fn latex(sequences: &[String], rows: &[Row], metric: TableMetric, digits: usize,
     let _ = writeln!(o, "\\midrule");
     for r in rows {
         let star = if r.complete { "" } else { "$^*$" };
-        let _ = write!(
-            o,
-            "{} & {}{star}",
-            if r.rank == 0 { "--".into() } else { r.rank.to_string() },
-            latex_escape(&r.method)
-        );
+        let _ = write!(o, "{} & {}{star}", rank_text(r.rank, "--"), latex_escape(&r.method));
         for e in &r.entries {
-            match e {
-                Some(e) if spread => {
-                    let (v, sd, rank) = (number(e.mean, digits), number(e.std, digits), e.rank);
-                    let _ = write!(o, " & {v} $\\pm$ {sd} ({})\\textsuperscript{{{rank}}}", count_text(e));
-                }
-                Some(e) => {
-                    let _ = write!(o, " & {}\\textsuperscript{{{}}}", number(e.mean, digits), e.rank);
-                }
-                None => o.push_str(" & --"),
-            }
+            let cell = e.as_ref().map_or_else(
+                || "--".into(),
+                |e| format!("{}\\textsuperscript{{{}}}", entry_text(e, digits, spread, "$\\pm$"), e.rank),
+            );
+            let _ = write!(o, " & {cell}");
         }
-        match r.average {
-            Some(a) => {
-                let _ = writeln!(o, " & {}{star} \\\\", number(a, digits));
-            }
-            None => o.push_str(" & -- \\\\\n"),
-        }
+        let _ = writeln!(o, " & {} \\\\", average_text(r, digits, star, "--"));
     }
     let _ = writeln!(o, "\\bottomrule");
     let _ = writeln!(o, "\\end{{tabular}}");

@@ -76,7 +76,7 @@ fn eval(dir: &Path, args: &[&str]) -> Result<Value, (Option<i32>, String)> {
     if !out.status.success() {
         return Err((out.status.code(), String::from_utf8_lossy(&out.stderr).into_owned()));
     }
-    Ok(serde_json::from_slice(&out.stdout).expect("report JSON"))
+    Ok(common::compare::parse(&String::from_utf8_lossy(&out.stdout), "bag report"))
 }
 
 /// The report without its `run` section, which names the sources (a bag path is not a TUM path).
@@ -269,7 +269,7 @@ fn a_replay_straight_from_a_bag_gives_the_counts_of_eval() {
     assert!(p.is_some_and(|s| s.success()), "publisher {p:?}");
     assert!(l.is_some_and(|s| s.success()), "listener {l:?}");
     let text = std::fs::read_to_string(&live_json).expect("live report");
-    let live: Value = serde_json::from_str(&text).expect("live report JSON");
+    let live: Value = common::compare::parse(&text, "live bag report");
     for key in [
         "association.matched",
         "ape.translation_m.count",

@@ -131,7 +131,7 @@ impl Run {
     /// The JSON report of a successful `--json -` run (stdout holds nothing else).
     fn report(&self) -> Value {
         self.assert_success();
-        serde_json::from_str(&self.stdout).unwrap_or_else(|e| panic!("stdout is not JSON: {e}\n{}", self.context()))
+        common::compare::parse(&self.stdout, &self.context())
     }
 }
 

@@ -373,7 +373,10 @@ fn posegauge_eval_agrees_with_the_evo_cli_on_options_the_csv_lacks() {
             if !out.status.success() {
                 return Err(format!("exit {:?}: {}", out.status.code(), String::from_utf8_lossy(&out.stderr).trim()));
             }
-            serde_json::from_slice(&out.stdout).map_err(|e| format!("JSON report does not parse: {e}"))
+            let report: serde_json::Value =
+                serde_json::from_slice(&out.stdout).map_err(|e| format!("JSON report does not parse: {e}"))?;
+            common::compare::checked(&report, "evo_cli report");
+            Ok(report)
         })
         .collect();
 

@@ -39,7 +39,7 @@ fn first_stamp_ns(path: &Path) -> i64 {
 fn eval_json(args: &[&std::ffi::OsStr]) -> Value {
     let out = common::posegauge().arg("eval").args(args).args(["--json", "-"]).output().expect("run eval");
     assert!(out.status.success(), "eval {args:?} failed:\n{}", String::from_utf8_lossy(&out.stderr));
-    serde_json::from_slice(&out.stdout).expect("JSON report")
+    common::compare::parse(&String::from_utf8_lossy(&out.stdout), "eval report")
 }
 
 /// The numbers of a report that the window changes (its `run` names the files, which differ).

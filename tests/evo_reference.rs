@@ -259,6 +259,7 @@ fn the_posegauge_binary_reproduces_a_sample_of_the_evo_rows() {
                 continue;
             }
         };
+        common::compare::checked(&report, &label);
         let v = variant(&row.args);
         let section = match (v.rpe.is_some(), v.rotation) {
             (false, false) => "/ape/translation_m",

@@ -322,7 +322,7 @@ fn iceoryx2_root() -> PathBuf {
 
 fn report(path: &Path) -> Value {
     let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("no report at {}: {e}", path.display()));
-    serde_json::from_str(&text).expect("report JSON")
+    common::compare::parse(&text, &path.display().to_string())
 }
 
 fn at<'a>(v: &'a Value, path: &str) -> &'a Value {

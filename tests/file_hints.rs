@@ -66,7 +66,7 @@ fn nanosecond_stamps_in_a_tum_file_are_an_error_naming_the_unit_and_the_fix() {
     let ns = dir.file("ns.txt", &lines(|i| (1_403_715_524_000_000_000u64 + i as u64 * 50_000_000).to_string(), " "));
     let good = dir.file("good.txt", &lines(seconds, " "));
     let expected = format!(
-        "posegauge: error: {}:1:1: stamp \"1403715524000000000\" out of range for seconds (expected at most ±9.2e9 s, the range of integer nanoseconds): it looks like nanoseconds since the Unix epoch (1403715524.000 s, 2014-06-25); TUM stamps are seconds: divide them by 1e9",
+        "posegauge: error: {}:1:1: stamp \"1403715524000000000\" out of range for seconds (expected at most ±4611686018.427387904 s = 2^62 ns, the bound on every input stamp): it looks like nanoseconds since the Unix epoch (1403715524.000 s, 2014-06-25); TUM stamps are seconds: divide them by 1e9",
         ns.display()
     );
     for o in [run(&["info", s(&ns)]), run(&["eval", "--ref", s(&good), "--est", s(&ns)])] {
@@ -124,7 +124,7 @@ fn a_comma_separated_tum_file_is_read_as_tum_and_says_so() {
     // The same poses as the space-separated file: eval of one against the other is exact.
     let o = run(&["eval", "--ref", s(&spaces), "--est", s(&commas), "--json", "-"]);
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
-    let report: Value = serde_json::from_slice(&o.stdout).expect("report");
+    let report: Value = common::compare::parse(&String::from_utf8_lossy(&o.stdout), "eval report");
     assert_eq!(report["association"]["matched"], N);
     assert!(report["ape"]["translation_m"]["max"].as_f64().expect("ape max") < 1e-9);
 }

@@ -26,7 +26,7 @@ impl Run {
     }
 
     fn json(&self) -> Value {
-        serde_json::from_str(&self.stdout).unwrap_or_else(|e| panic!("not JSON: {e}\n{}", self.describe()))
+        common::compare::parse(&self.stdout, &self.describe())
     }
 }
 

@@ -139,7 +139,7 @@ fn assert_same_trajectory(a: &Path, b: &Path, b_opts: &[&str]) {
         let args = ["eval", "--ref", s(a), "--est", s(b), "--align", "none", "--json", "-"];
         let o = run(&args);
         assert_eq!(o.status.code(), Some(0), "{args:?}: {}", stderr(&o));
-        let report: Value = serde_json::from_slice(&o.stdout).expect("report");
+        let report: Value = common::compare::parse(&String::from_utf8_lossy(&o.stdout), "eval report");
         assert_eq!(report["association"]["matched"], fa["poses"]);
         assert!(num(&report["ape"]["translation_m"]["max"]) < 1e-9, "{}", report["ape"]);
     }

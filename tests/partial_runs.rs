@@ -70,7 +70,7 @@ impl Drop for Proc {
 
 fn report(path: &Path) -> Value {
     let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("no report at {}: {e}", path.display()));
-    serde_json::from_str(&text).unwrap_or_else(|e| panic!("the report is not JSON ({e}):\n{text}"))
+    common::compare::parse(&text, &path.display().to_string())
 }
 
 fn at<'a>(v: &'a Value, path: &str) -> &'a Value {

@@ -295,8 +295,7 @@ fn three_trials_of_one_sequence_share_a_robustness_figure_and_a_motion_band() {
             .status()
             .expect("eval");
         assert!(status.success());
-        let report: serde_json::Value =
-            serde_json::from_str(&std::fs::read_to_string(&json).expect("report")).expect("json");
+        let report = common::compare::json(&json);
         let (r_p, r_r) =
             (report["robustness"]["r_p"].as_f64().expect("r_p"), report["robustness"]["r_r"].as_f64().expect("r_r"));
         let auc = format!("R_p {}   R_r {}", sig(r_p), sig(r_r));
@@ -539,7 +538,7 @@ fn the_demo_runs_both_processes_and_writes_its_report_and_figures() {
         .expect("demo");
     let status = wait_or_kill(&mut demo, HANG_GUARD);
     assert!(status.is_some_and(|s| s.success()), "demo {status:?}");
-    let report: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).expect("report")).expect("json");
+    let report = common::compare::json(&json);
     assert_eq!(report["stream"]["transport"]["complete"], true);
     let topic = report["run"]["method"].as_str().expect("run.method").to_string();
     assert!(topic.starts_with("demo-"), "the live default method is the topic: {topic}");

@@ -68,7 +68,7 @@ fn posyaw_recovers_a_known_yaw_and_translation_of_a_real_trajectory() {
             .output()
             .expect("run posegauge");
         assert!(out.status.success(), "posegauge eval failed: {}", String::from_utf8_lossy(&out.stderr));
-        let report: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON report");
+        let report = common::compare::parse(&String::from_utf8_lossy(&out.stdout), "eval report");
         let label = format!("yaw {yaw_deg}°, t {t:?}");
         assert_eq!(report.pointer("/alignment/method").and_then(|m| m.as_str()), Some("posyaw"), "{label}");
         assert_eq!(report.pointer("/association/matched").and_then(|m| m.as_u64()), Some(n as u64), "{label}");

@@ -117,7 +117,8 @@ fn report(reference: &Trajectory, estimate: &Trajectory, opts: &EvalOptions) -> 
 }
 
 fn robustness(reference: &Trajectory, estimate: &Trajectory, opts: &EvalOptions) -> RobustnessSection {
-    report(reference, estimate, opts).robustness.expect("stamped trajectories have a robustness section")
+    let report = report(reference, estimate, opts);
+    report.robustness.and_then(|r| r.section().cloned()).expect("stamped trajectories have a robustness section")
 }
 
 /// `2|E|/(|E|+|G|)`, the score of an estimate that is perfect wherever it is valid.

@@ -12,7 +12,7 @@ const MH04: &str = "rpg_trajectory_evaluation/results/euroc_vislam_mono/laptop/v
 fn json_of(cmd: &mut std::process::Command) -> Value {
     let out = cmd.output().expect("run posegauge");
     assert!(out.status.success(), "{cmd:?}: {}", String::from_utf8_lossy(&out.stderr));
-    serde_json::from_slice(&out.stdout).expect("json on stdout")
+    common::compare::parse(&String::from_utf8_lossy(&out.stdout), "json on stdout")
 }
 
 fn eval(reference: &Path, estimates: &[PathBuf]) -> std::process::Command {
@@ -123,7 +123,7 @@ fn a_failed_run_is_listed_the_others_are_reported_and_the_exit_status_says_so() 
     assert!(err.contains("2 of 3 runs failed") && err.contains("broken.txt:2:4"), "{err}");
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert!(stdout.contains("stamped_traj_estimate0") && stdout.contains("aggregate over 1 of 3 runs"), "{stdout}");
-    let doc: Value = serde_json::from_slice(&std::fs::read(&json).expect("written")).expect("json");
+    let doc: Value = common::compare::json(&json);
     assert_eq!(doc["runs"].as_array().map(Vec::len), Some(1));
     let failed = doc["failed"].as_array().expect("failed");
     assert_eq!(failed.len(), 2);

@@ -28,8 +28,7 @@ fn publish(name: &str, args: &[&str]) -> Output {
 }
 
 fn read_json(path: &Path) -> Value {
-    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-    serde_json::from_str(&text).unwrap_or_else(|e| panic!("{} is not JSON ({e}): {text}", path.display()))
+    common::compare::json(path)
 }
 
 /// The events of a truth file as `(kind, start_ns, end_ns)`.

@@ -27,7 +27,7 @@ fn ten_trials(data: &Path, scratch: &Scratch, method: &str, sequence: &str) -> P
         .arg(&folder)
         .args(["--method", &format!("vislam_{method}"), "--sequence", sequence, "--json"])
         .arg(&json));
-    let doc: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).expect("read")).expect("json");
+    let doc = common::compare::json(&json);
     assert_eq!(doc["aggregate"]["runs"], 10, "{method} {sequence}: ten trials");
     assert_eq!(doc["aggregate"]["failed"], 0);
     json
@@ -93,7 +93,7 @@ fn base_report() -> serde_json::Value {
         let (gt, est) = (s.file("ref.txt", &reference), s.file("est.txt", &estimate));
         let json = s.path("base.json");
         run(posegauge().arg("eval").arg("--ref").arg(&gt).arg("--est").arg(&est).arg("--json").arg(&json));
-        let doc: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).expect("read")).expect("json");
+        let doc = common::compare::json(&json);
         assert_eq!(doc["robustness"]["computed"], true, "the base report has robustness");
         doc
     })
@@ -377,7 +377,7 @@ fn spread_of_ten_trials_is_the_aggregate_std_of_their_runs_document() {
     let scratch = Scratch::new("table-spread-rpg");
     let doc = ten_trials(&data, &scratch, "ba", "V1_02");
     let csv = table(std::slice::from_ref(&doc), &["--spread", "--format", "csv"]);
-    let runs: serde_json::Value = serde_json::from_slice(&std::fs::read(&doc).expect("read")).expect("json");
+    let runs = common::compare::json(&doc);
     let agg = &runs["aggregate"]["metrics"]["ape_translation_rmse_m"];
     let row: Vec<&str> = csv.lines().nth(1).expect("row").split(',').collect();
     let (mean, std): (f64, f64) = (row[3].parse().expect("mean"), row[5].parse().expect("std"));

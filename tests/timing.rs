@@ -107,7 +107,7 @@ fn live_run(name: &str, duration: &str) -> Run {
     let l = wait_or_kill(&mut listener, HANG_GUARD);
     assert!(l.is_some_and(|s| s.success()), "listener {l:?}");
     let text = std::fs::read_to_string(&json).expect("live report");
-    let report = serde_json::from_str(&text).expect("report JSON");
+    let report = common::compare::parse(&text, "live report");
     Run { scratch, report, publisher_stderr }
 }
 
@@ -188,7 +188,7 @@ fn a_batch_report_has_a_null_timing_section() {
         .status()
         .expect("eval");
     assert!(status.success());
-    let report: Value = serde_json::from_str(&std::fs::read_to_string(&json).expect("report")).expect("JSON");
+    let report: Value = common::compare::json(&json);
     assert!(report.get("timing").is_some_and(Value::is_null), "timing: {:?}", report.get("timing"));
 }
 

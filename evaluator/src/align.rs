@@ -249,23 +249,12 @@ impl UmeyamaSums {
             return Err(AlignError::NoSpread { method: name });
         }
         let scale = if with_scale { tr_ds / m.sigma_x2 } else { 1.0 };
-        let alignment = if method == AlignMethod::Scale {
-            Alignment {
-                method,
-                scale,
-                rotation: Matrix3::identity(),
-                translation: Vector3::zeros(),
-                fitted_pairs: self.n,
-            }
+        let (rotation, translation) = if method == AlignMethod::Scale {
+            (Matrix3::identity(), Vector3::zeros())
         } else {
-            Alignment {
-                method,
-                scale,
-                rotation,
-                translation: m.mean_y - scale * (rotation * m.mean_x),
-                fitted_pairs: self.n,
-            }
+            (rotation, m.mean_y - scale * (rotation * m.mean_x))
         };
+        let alignment = Alignment { method, scale, rotation, translation, fitted_pairs: self.n };
         let sse = match method {
             AlignMethod::Sim3 => m.n * (m.sigma_y2 - tr_ds * tr_ds / m.sigma_x2),
             AlignMethod::Se3 => m.n * (m.sigma_y2 + m.sigma_x2 - 2.0 * tr_ds),

@@ -1,19 +1,10 @@
-//! Time association of estimate and reference poses (METRICS.md section 1).
-//!
-//! * [`AssociationMethod::Nearest`] reproduces evo's `nearest_time` (`evo.core.sync`): after adding
-//!   the offset to the estimate stamps, evo walks the SHORTER trajectory and, for each of its poses,
-//!   takes the pose of the longer one whose stamp is nearest (the earlier one on a tie, the last of
-//!   equal earlier stamps), keeping the pair when `|Δt| ≤ max_dt`. A pose of the longer trajectory
-//!   may be used several times. Those decisions are taken in evo's own `f64` arithmetic on seconds
-//!   ([`ns_to_s`]), so posegauge gives evo's pairs bit for bit, ties included.
-//! * [`AssociationMethod::Interpolate`] reproduces evo 1.38's `--sync_method interpolation`: the
-//!   pairs are exactly those of `Nearest` (same walk, same `max_dt`, same offset); then the LONGER
-//!   trajectory (more poses; the reference when both have as many) is interpolated at the matched
-//!   stamps of the shorter one, converted to the longer one's own clock by the offset, with
-//!   [`interpolate_evo_s`] (evo's `PoseTrajectory3D.interpolate`: `searchsorted` left, index
-//!   clamped to `[1, n−1]`, `frac` clamped to `[0, 1]`, position lerp, `quaternion_slerp`).
-//!   `max_gap` plays no part in it (it only names the reason of an unmatched pose).
-//! * KITTI files without stamps pair by line index.
+//! Time association of estimate and reference poses, as METRICS.md section 1 specifies them:
+//! evo's `nearest_time` ([`AssociationMethod::Nearest`]: the shorter trajectory walked, the
+//! nearest stamp of the longer one, the earlier one on a tie), evo 1.38's `--sync_method
+//! interpolation` ([`AssociationMethod::Interpolate`]: the same pairs, the longer trajectory
+//! resampled with [`interpolate_evo_s`]; `max_gap` only names the reason of an unmatched pose)
+//! and KITTI's line index. The decisions are taken in evo's own `f64` arithmetic on seconds
+//! ([`ns_to_s`]), so posegauge gives evo's pairs bit for bit, ties included.
 
 use nalgebra::Vector3;
 use posegauge_shared::time::ns_to_s;
@@ -168,14 +159,8 @@ fn associate_by_index(reference: &Trajectory, est: &Trajectory) -> Result<Associ
         return Err(AssociateError::LengthMismatch { reference: reference.len(), estimate: est.len() });
     }
     let pairs = (0..est.len()).map(|i| MatchedPair { stamp_ns: None, est_index: i, ref_index: i }).collect();
-    Ok(Association {
-        pairs,
-        reference_poses: reference.poses.clone(),
-        estimate_poses: est.poses.clone(),
-        unmatched: Unmatched::default(),
-        walked_reference: false,
-        method: AssociationMethod::Index,
-    })
+    let (reference_poses, estimate_poses) = (reference.poses.clone(), est.poses.clone());
+    Ok(Association { pairs, reference_poses, estimate_poses, ..Association::empty(AssociationMethod::Index) })
 }
 
 /// Which of the two candidates of one nearest-stamp decision evo picks.
@@ -204,10 +189,8 @@ pub fn nearest_side(diff_lower: f64, diff_upper: f64, max_diff: f64) -> Option<N
 }
 
 /// evo 1.38's `matching_time_indices` for one stamp: the index in the sorted `stamps` (seconds as
-/// `f64`, the offset already added) of the stamp nearest `t`, or `None` when it is more than
-/// `max_diff` away. The candidates are the last stamp `≤ t` and the first stamp `> t`; the later
-/// one wins only when strictly nearer (the earlier one wins a tie, and of several equal stamps
-/// `≤ t` the last is used); see [`nearest_side`].
+/// `f64`, the offset already added) of the stamp nearest `t` by [`nearest_side`] (of several equal
+/// stamps `≤ t` the last), or `None` when it is more than `max_diff` away.
 pub fn nearest_index(stamps: &[f64], t: f64, max_diff: f64) -> Option<usize> {
     let (&first, &last) = (stamps.first()?, stamps.last()?);
     if t < first - max_diff || t > last + max_diff {
@@ -410,14 +393,6 @@ pub fn interpolate_evo_s(t0: f64, p0: &Pose, t1: f64, p1: &Pose, t: f64) -> Pose
     Pose::from_translation_quaternion(position, [x, y, z, w])
 }
 
-/// [`interpolate_evo_s`] on integer-nanosecond stamps, each turned into evo's `f64` seconds by
-/// [`ns_to_s`]: what the stream calls for `--associate interpolate`. For the exact batch value with
-/// a time offset, pass the query as evo forms it, `ns_to_s(t) + ns_to_s(offset)` (or `−`), to
-/// [`interpolate_evo_s`]: `ns_to_s(t + offset)` can differ from it in the last bit.
-pub fn interpolate_evo(t0_ns: i64, p0: &Pose, t1_ns: i64, p1: &Pose, t_ns: i64) -> Pose {
-    interpolate_evo_s(ns_to_s(t0_ns), p0, ns_to_s(t1_ns), p1, ns_to_s(t_ns))
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -539,6 +514,7 @@ mod tests {
 
     #[test]
     fn evo_interpolation_lerps_slerps_and_clamps() {
+        let interpolate_evo = |t0, p0, t1, p1, t| interpolate_evo_s(ns_to_s(t0), p0, ns_to_s(t1), p1, ns_to_s(t));
         let (p0, p1) = (rz(10.0, 1.0), rz(100.0, 3.0));
         let m = interpolate_evo(1_000_000_000, &p0, 2_000_000_000, &p1, 1_250_000_000);
         assert!((m.translation.x - 1.5).abs() <= 1e-15);

@@ -12,6 +12,7 @@
 //!   `(Qᵢ⁻¹Qⱼ)⁻¹(Pᵢ⁻¹Pⱼ)`.
 
 use crate::stats::ErrorStats;
+use nalgebra::Matrix3;
 use posegauge_shared::Pose;
 use serde::Serialize;
 
@@ -79,7 +80,7 @@ pub fn kitti_drift(reference: &[Pose], est: &[Pose]) -> KittiDrift {
             let delta_gt = reference[i].between(&reference[j]);
             let delta_est = est[i].between(&est[j]);
             let e = delta_est.between(&delta_gt);
-            let r = kitti_rotation_error(&e);
+            let r = kitti_rotation_error(&e.rotation);
             t_sum += e.translation.norm() / len;
             r_sum += r / len;
             n += 1;
@@ -106,10 +107,10 @@ pub fn kitti_drift(reference: &[Pose], est: &[Pose]) -> KittiDrift {
     }
 }
 
-/// The devkit's rotation error: `acos(clamp((tr R − 1)/2, −1, 1))`.
-fn kitti_rotation_error(e: &Pose) -> f64 {
-    let d = 0.5 * (e.rotation.trace() - 1.0);
-    d.clamp(-1.0, 1.0).acos()
+/// The devkit's rotation error, radians: `acos(clamp((tr R − 1)/2, −1, 1))` (the health rules'
+/// angles too).
+pub(crate) fn kitti_rotation_error(r: &Matrix3<f64>) -> f64 {
+    (0.5 * (r.trace() - 1.0)).clamp(-1.0, 1.0).acos()
 }
 
 /// rpg relative error for one sub-trajectory length.

@@ -13,6 +13,12 @@ pub enum EvalError {
     /// Association impossible.
     #[error(transparent)]
     Associate(#[from] AssociateError),
+    /// `--t-offset auto` found no offset it can stand by.
+    #[error("--t-offset auto: {0}")]
+    Offset(#[from] crate::offset::OffsetError),
+    /// `--subt-scorer` cannot run on this pair.
+    #[error(transparent)]
+    Subt(#[from] crate::subt::SubtError),
     /// No pose matched.
     #[error("no estimate pose matched the reference: {0}")]
     NoMatches(String),

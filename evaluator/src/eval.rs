@@ -3,8 +3,9 @@
 //! [`evaluate_with_series`] also keeps the per-sample values behind it for the figures.
 
 use crate::align::{AlignMethod, Alignment, UmeyamaSums, origin_alignment};
-use crate::associate::{Association, associate};
+use crate::associate::{Association, AssociationOptions, associate};
 use crate::drift::{KittiDrift, RpgLength, kitti_drift, rpg_relative_errors};
+use crate::offset::{OffsetOptions, estimate_offset, preferred_offset};
 pub use crate::options::{CURVE_STEP, CURVE_STEPS, EvalOptions, OptionsError, RobustnessAlign};
 use crate::relative::{DeltaUnit, ape_errors, pairs_from_delta, rpe_errors};
 use crate::report::*;
@@ -15,10 +16,11 @@ use crate::series::{
 };
 use crate::stages::{
     self,
-    knots::{KnotScore, KnotSink, VelocityErrors, curve_tau},
+    knots::{KnotScore, KnotSink, curve_tau},
     motion::MotionAccumulator,
 };
-use crate::stats::ErrorStats;
+use crate::stats::{ErrorStats, median};
+use crate::subt::subt_scorer;
 use posegauge_shared::pose::rotation_angle_rad;
 use posegauge_shared::se3::isometry_from_pose;
 use posegauge_shared::time::ns_to_s;
@@ -75,6 +77,25 @@ fn run(
     spline_series: Option<&mut SplineSeries>,
 ) -> Result<Report, EvalError> {
     opts.validate()?;
+    // `--t-offset auto`: the estimated offset replaces the given one everywhere below.
+    let t_offset_estimate = match opts.t_offset_search_ns {
+        Some(search_ns) => {
+            let search = OffsetOptions { center_ns: opts.association.t_offset_ns, search_ns, ..Default::default() };
+            Some(estimate_offset(est, reference, &search)?)
+        }
+        None => None,
+    };
+    let resolved;
+    let opts = match &t_offset_estimate {
+        Some(e) => {
+            resolved = EvalOptions {
+                association: AssociationOptions { t_offset_ns: e.offset_ns, ..opts.association },
+                ..opts.clone()
+            };
+            &resolved
+        }
+        None => opts,
+    };
     let association = associate(reference, est, &opts.association)?;
     if association.pairs.is_empty() {
         return Err(EvalError::NoMatches(stages::explain_unmatched(&association.unmatched, &opts.association, 0)));
@@ -84,57 +105,90 @@ fn run(
     let robustness_alignment = match opts.robustness_align {
         RobustnessAlign::None => None,
         RobustnessAlign::Origin => Some(origin_alignment(&association.estimate_poses[0], &refs[0])),
-        RobustnessAlign::Se3 => Some(se3_of(&association, opts)?),
+        RobustnessAlign::Se3 => Some(umeyama_sums(&association, opts.n_to_align).solve(AlignMethod::Se3)?.alignment),
     };
-    // Robustness and motion are independent of APE/RPE: they run on a second thread.
-    let (relative, spline) = std::thread::scope(|s| {
+    // Robustness and motion are independent of APE/RPE: they run on a second thread, and so do
+    // the released scorer and the clock-offset check.
+    let (relative, spline, side) = std::thread::scope(|s| {
         let spline =
             s.spawn(|| robustness_and_motion(reference, est, robustness_alignment.as_ref(), opts, spline_series));
+        let side = s.spawn(|| {
+            let subt = opts.subt_scorer.then(|| subt_scorer(reference, est)).transpose();
+            let offset = t_offset_estimate.is_none().then(|| offset_warning(reference, est, opts)).flatten();
+            (subt, offset)
+        });
         let relative = relative_metrics(&association, &alignment, opts, relative_series);
-        (relative, spline.join())
+        (relative, spline.join(), side.join())
     });
+    let (subt_scorer, offset_warning) = side.unwrap_or_else(|panic| std::panic::resume_unwind(panic));
+    let subt_scorer = subt_scorer?;
     let (ape, rpe, kitti, rpg) = relative?;
-    let (robustness, motion) = match spline {
-        Ok(result) => result,
-        Err(panic) => std::panic::resume_unwind(panic),
-    };
-    let (mut robustness, robustness_not_computed) = match robustness {
-        Ok(section) => (Some(section), None),
-        Err(why) => (None, Some(why)),
-    };
+    let (mut robustness, motion) = spline.unwrap_or_else(|panic| std::panic::resume_unwind(panic));
     let mut warnings = input_hints(reference, est);
     if opts.robustness_align == RobustnessAlign::None
         && let Some(fw) = frame_check(&association, &alignment.alignment)
     {
         warnings.push(Hint { code: "robustness_frames_apart".into(), message: fw.message.clone() });
-        if let Some(r) = robustness.as_mut() {
+        if let Ok(r) = robustness.as_mut() {
             r.frame_warning = Some(fw);
         }
     }
     warnings.extend(plausibility_checks(reference, est, &association, &alignment.alignment, &ape, opts));
+    warnings.extend(offset_warning);
+    let mut association_section = stages::association_section(
+        &opts.association,
+        association.method,
+        (reference.len() as u64, est.len() as u64),
+        association.pairs.len() as u64,
+        (association.unmatched.total(), association.unmatched),
+        if association.walked_reference { "reference" } else { "estimate" },
+    );
+    association_section.t_offset_estimate = t_offset_estimate;
 
     Ok(Report {
         schema: SCHEMA,
         run: RunSection::default(),
-        association: stages::association_section(
-            &opts.association,
-            association.method,
-            (reference.len() as u64, est.len() as u64),
-            association.pairs.len() as u64,
-            (association.unmatched.total(), association.unmatched),
-            if association.walked_reference { "reference" } else { "estimate" },
-        ),
+        association: association_section,
         alignment: alignment.alignment,
         ape,
         rpe,
         kitti,
         rpg,
-        robustness,
+        robustness: Some(robustness.into()),
+        subt_scorer,
         motion,
-        input: InputSection::of(reference, est),
+        input: PerStream { reference: InputCounts::of(reference), estimate: InputCounts::of(est) },
         stream: None,
-        robustness_not_computed,
         warnings,
+    })
+}
+
+/// The span of the clock-offset check without `--t-offset auto`: the first two minutes of the
+/// estimate, so that the check costs a bounded time however long the files are.
+const OFFSET_CHECK_SPAN_NS: i64 = 120_000_000_000;
+
+/// A warning when the data clearly prefer another clock offset than the one used
+/// ([`preferred_offset`] over the first [`OFFSET_CHECK_SPAN_NS`] of the estimate; nothing when it
+/// finds no confident offset, or without stamps).
+fn offset_warning(reference: &Trajectory, est: &Trajectory, opts: &EvalOptions) -> Option<Hint> {
+    let used = opts.association.t_offset_ns;
+    let first = *est.stamps_ns.as_ref()?.first()?;
+    let end = first.saturating_add(OFFSET_CHECK_SPAN_NS);
+    let search = OffsetOptions::default();
+    let margin = search.search_ns.saturating_add(OFFSET_CHECK_SPAN_NS / 10);
+    let est = est.within(None, Some(end))?;
+    let from = first.saturating_add(used).saturating_sub(margin);
+    let reference = reference.within(Some(from), Some(end.saturating_add(used).saturating_add(margin)))?;
+    let better = preferred_offset(&est, &reference, used, &search)?;
+    Some(Hint {
+        code: "clock_offset_suspected".into(),
+        message: format!(
+            "the data prefer a clock offset of {:+.4} s between estimate and reference over the {:+.4} s used (angular rates correlate at {:.3}, {:.1}x the next peak): check the clocks, or try --t-offset auto",
+            better.offset_s,
+            ns_to_s(used),
+            better.correlation,
+            better.sharpness,
+        ),
     })
 }
 
@@ -234,7 +288,7 @@ fn robustness_and_motion(
     let est_knots = knot_states(&est_shifted, est_poses, &opts.robustness);
     let mut series = series;
     let robustness = robustness_section(&ref_knots, &est_knots, opts, series.as_deref_mut())
-        .map_err(|_| no_reference_velocity(reference, rs, &opts.robustness));
+        .ok_or_else(|| no_reference_velocity(reference, rs, &opts.robustness));
     let dt = opts.robustness.knot_spacing_ns;
     let motion = MotionSection { reference: motion_of(reference, &ref_knots), estimate: motion_of(est, &est_knots) };
     if let Some(s) = series {
@@ -258,31 +312,16 @@ fn umeyama_sums(association: &Association, n: Option<usize>) -> UmeyamaSums {
     sums
 }
 
-fn se3_of(association: &Association, opts: &EvalOptions) -> Result<Alignment, EvalError> {
-    Ok(umeyama_sums(association, opts.n_to_align).solve(AlignMethod::Se3)?.alignment)
-}
-
 fn fit_alignment(association: &Association, opts: &EvalOptions) -> Result<FittedAlignment, EvalError> {
-    let (first_est, first_ref) = (&association.estimate_poses[0], &association.reference_poses[0]);
-    Ok(match opts.align {
-        AlignMethod::None => {
-            FittedAlignment { alignment: Alignment::identity(AlignMethod::None), closed_form_sse: None }
-        }
-        AlignMethod::Origin => {
-            FittedAlignment { alignment: origin_alignment(first_est, first_ref), closed_form_sse: None }
-        }
-        method => {
-            let sums = umeyama_sums(association, opts.n_to_align);
-            let sol = sums.solve(method)?;
-            // The closed form describes the fitted pairs; it equals the APE SSE when all are fitted.
-            let all_fitted = sums.count() == association.pairs.len() as u64;
-            FittedAlignment { alignment: sol.alignment, closed_form_sse: all_fitted.then_some(sol.sse) }
-        }
-    })
+    let first = (&association.estimate_poses[0], &association.reference_poses[0]);
+    let sums = umeyama_sums(association, opts.n_to_align);
+    let (alignment, sse) = stages::fit_alignment(opts.align, first, &sums)?;
+    // The closed form describes the fitted pairs; it equals the APE SSE when all are fitted.
+    let all_fitted = sums.count() == association.pairs.len() as u64;
+    Ok(FittedAlignment { alignment, closed_form_sse: sse.filter(|_| all_fitted) })
 }
 
-/// The batch's [`KnotSink`] and [`VelocityErrors`]: every error, sorted at the end, and the plot
-/// series when asked for.
+/// The batch's [`KnotSink`]: every error, sorted at the end, and the plot series when asked for.
 struct KnotValues<'a> {
     spacing_ns: i64,
     dv: Vec<f64>,
@@ -305,9 +344,7 @@ impl KnotSink for KnotValues<'_> {
             s.dropouts_ns.push(knot.saturating_mul(self.spacing_ns));
         }
     }
-}
 
-impl VelocityErrors for KnotValues<'_> {
     fn curve_f(&self, linear: bool, _: u64, reference: u64) -> Vec<f64> {
         let sorted = if linear { &self.dv } else { &self.dw };
         curve_tau().map(|t| f_score(sorted, reference, t)).collect()
@@ -327,17 +364,14 @@ fn robustness_section(
     est_knots: &[KnotState],
     opts: &EvalOptions,
     series: Option<&mut SplineSeries>,
-) -> Result<RobustnessSection, EvalError> {
+) -> Option<RobustnessSection> {
     let mut score = KnotScore::new(opts.robustness.kappa);
     let spacing_ns = opts.robustness.knot_spacing_ns;
     let mut values = KnotValues { spacing_ns, dv: Vec::new(), dw: Vec::new(), series };
     score.merge_all(ref_knots, est_knots, &mut values);
     values.dv.sort_unstable_by(f64::total_cmp);
     values.dw.sort_unstable_by(f64::total_cmp);
-    stages::knots::robustness_section(opts, &score, &values).ok_or(EvalError::NoReferenceVelocity {
-        spacing_s: ns_to_s(spacing_ns),
-        gap_s: ns_to_s(opts.robustness.knot_max_gap_ns),
-    })
+    stages::knots::robustness_section(opts, &score, &values)
 }
 
 /// [`MotionAccumulator`] over every value of `t`.
@@ -429,13 +463,9 @@ fn w_first_reread(r: &nalgebra::Matrix3<f64>) -> nalgebra::Matrix3<f64> {
     *meant.to_rotation_matrix().matrix()
 }
 
+/// [`median`] of `v`, NaN when empty.
 fn median_of(mut v: Vec<f64>) -> f64 {
-    v.sort_unstable_by(f64::total_cmp);
-    let n = v.len();
-    if n == 0 {
-        return f64::NAN;
-    }
-    if n % 2 == 1 { v[n / 2] } else { 0.5 * (v[n / 2 - 1] + v[n / 2]) }
+    median(&mut v).unwrap_or(f64::NAN)
 }
 
 /// The evaluation's own plausibility checks: w-first quaternions, a unit mismatch, low coverage.
@@ -684,7 +714,7 @@ mod tests {
         assert_eq!(series.rpe.len() as u64, report.rpe.translation_m.as_ref().expect("rpe").count);
         assert!(series.rpe.windows(2).all(|w| w[0].at < w[1].at), "RPE ends in time order");
 
-        let rb = report.robustness.as_ref().expect("robustness");
+        let rb = report.robustness.as_ref().and_then(Robustness::section).expect("robustness");
         assert_eq!(series.velocity_error.len() as u64, rb.matched_samples);
         assert_eq!(series.dropouts_ns.len() as u64, rb.reference_samples - rb.matched_samples);
         let gap = 12_000_000_000..14_000_000_000;

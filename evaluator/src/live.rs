@@ -148,7 +148,8 @@ struct Status {
     end_to_end_p99_ns: i64,
     last_estimate_stamp_ns: i64,
     flags: u32,
-    /// The windowed values and the health level (the other fields unused).
+    /// The windowed values and the health level ([`HealthMonitor::fill_snapshot`] on a default
+    /// snapshot: the other fields as `MetricsSnapshot::default()`).
     window: MetricsSnapshot,
 }
 
@@ -193,22 +194,8 @@ fn fmt_opt(v: Option<f64>, digits: usize) -> String {
 
 fn snapshot_of(s: &Status, sequence: u64) -> MetricsSnapshot {
     let m = &s.metrics;
-    let w = &s.window;
+    // The windowed fields and the health level come from the window, every other field is set here.
     MetricsSnapshot {
-        window_ns: w.window_ns,
-        win_drift_translation_m_per_s: w.win_drift_translation_m_per_s,
-        win_drift_rotation_deg_per_s: w.win_drift_rotation_deg_per_s,
-        win_velocity_error_median_m_per_s: w.win_velocity_error_median_m_per_s,
-        win_angular_velocity_error_median_deg_per_s: w.win_angular_velocity_error_median_deg_per_s,
-        win_r_p: w.win_r_p,
-        win_r_r: w.win_r_r,
-        win_estimate_rate_hz: w.win_estimate_rate_hz,
-        win_longest_estimate_gap_s: w.win_longest_estimate_gap_s,
-        win_latency_p99_ns: w.win_latency_p99_ns,
-        confidence_last: w.confidence_last,
-        win_confidence_min: w.win_confidence_min,
-        health_level: w.health_level,
-        health_active: w.health_active,
         flags: s.flags,
         sequence,
         estimate_received: s.estimate.received,
@@ -227,7 +214,7 @@ fn snapshot_of(s: &Status, sequence: u64) -> MetricsSnapshot {
         r_r: m.r_r.unwrap_or(f64::NAN),
         latency_p50_ns: s.latency_p50_ns,
         latency_p99_ns: s.latency_p99_ns,
-        ..MetricsSnapshot::default()
+        ..s.window
     }
 }
 
@@ -360,10 +347,9 @@ fn open_inlet(node: &Node<ipc::Service>, topic: &str, stream: Stream) -> Result<
     let channel = pose_channel(node, topic, stream)?;
     let subscriber = channel.pubsub.subscriber_builder().create().map_err(|e| ipc("create subscriber", e))?;
     let listener = channel.event.listener_builder().create().map_err(|e| ipc("create listener", e))?;
-    let kind = stream;
     Ok((
         Inlet {
-            kind,
+            kind: stream,
             channel,
             subscriber,
             validator: StreamValidator::default(),
@@ -502,6 +488,7 @@ pub fn listen(opts: &ListenOptions) -> Result<ListenOutcome, ListenError> {
             if !matches!(verdict, Verdict::EndOfStream) {
                 timing.record_received(&s, received_ns);
                 if s.publish_ns > 0 {
+                    // Both positive (the receive time a clock reading): the difference fits.
                     health.on_latency(received_ns, received_ns - s.publish_ns);
                 }
             }
@@ -565,8 +552,6 @@ pub fn listen(opts: &ListenOptions) -> Result<ListenOutcome, ListenError> {
         if received_any {
             first_sample_ns.get_or_insert(now);
             last_activity_ns = now;
-        }
-        if received_any {
             // The samples ran the health rules; their changes go out now (time alone runs them on the tick).
             publish_health(&mut health, &tx);
         }
@@ -598,11 +583,9 @@ pub fn listen(opts: &ListenOptions) -> Result<ListenOutcome, ListenError> {
                     died = true;
                 }
             }
-            if died {
-                // Drain what is still in the buffers first: the loop comes back once more.
-                if !received_any {
-                    break EndReason::PublisherDied;
-                }
+            // Drain what is still in the buffers first: the loop comes back once more.
+            if died && !received_any {
+                break EndReason::PublisherDied;
             }
             // Reference-free monitoring: the estimate ended and no reference producer ever came.
             if inlets[1].validator.ended && !inlets[0].seen_publisher && inlets[0].validator.received == 0 {
@@ -636,7 +619,7 @@ pub fn listen(opts: &ListenOptions) -> Result<ListenOutcome, ListenError> {
     let mut window = MetricsSnapshot::default();
     health.fill_snapshot(&mut window, end_ns);
     publish_health(&mut health, &tx);
-    let report_final = engine.finish();
+    let mut report = engine.finish();
     let (health_section, failure_awareness) = health.finish();
     // The files are written before the report; a failure is returned once the report is out.
     let timing_written = timing.finish(end_ns, opts.hgrm.as_deref());
@@ -657,11 +640,12 @@ pub fn listen(opts: &ListenOptions) -> Result<ListenOutcome, ListenError> {
         health: Some(health_section),
         failure_awareness,
     };
-    let mut report = report_final;
     report.run = opts.run.clone();
     if let Some(stream) = report.stream.as_mut() {
         stream.transport = Some(transport.clone());
         stream.complete = Some(complete);
+        stream.end_reason = Some(end_reason);
+        stream.rejected = Some(inlets[0].validator.rejected + inlets[1].validator.rejected);
         stream.coverage = Some(coverage);
     }
     if let Some(path) = &opts.json {
@@ -677,10 +661,7 @@ pub fn listen(opts: &ListenOptions) -> Result<ListenOutcome, ListenError> {
         Status::of(live, &inlets, &timing, last_estimate_stamp_ns, metrics_flags::FINAL | ended_flags(&inlets), window);
     let _ = tx.send(ReporterMessage::Final(final_status));
     drop(tx);
-    match reporter.join() {
-        Ok(result) => result?,
-        Err(panic) => std::panic::resume_unwind(panic),
-    }
+    reporter.join().unwrap_or_else(|panic| std::panic::resume_unwind(panic))?;
     timing_written?;
     let publisher_seen = inlets.iter().any(|i| i.seen_publisher);
     Ok(ListenOutcome { report, transport, publisher_seen })

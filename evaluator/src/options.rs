@@ -16,6 +16,8 @@ pub const CURVE_STEPS: usize = 100;
 pub const CURVE_STEP: f64 = 0.01;
 /// Smallest knot spacing: the work per sample grows with gap / spacing.
 pub const MIN_KNOT_SPACING_NS: i64 = 1_000_000;
+/// Widest `--t-offset-search`: the correlation costs one pass over the overlap per 5 ms of it.
+pub const MAX_OFFSET_SEARCH_NS: i64 = 60_000_000_000;
 /// Most thresholds of a `--thresholds START:END:STEP` sweep (a stream keeps a counter for each).
 pub const THRESHOLD_CAPACITY: usize = 65536;
 /// evo's relative tolerance for metres, angles (all-pairs) and posegauge's for seconds.
@@ -231,6 +233,11 @@ pub struct EvalOptions {
     /// ([`crate::eval::EvalError::NoPairs`], naming the largest delta that works) instead of a
     /// report without those statistics (`posegauge eval` sets it).
     pub require_pairs: bool,
+    /// `--t-offset auto`: estimate the clock offset from the data ([`crate::offset`]) within
+    /// `±search` ns around `association.t_offset_ns`, and associate with it (batch only).
+    pub t_offset_search_ns: Option<i64>,
+    /// Also run the SubT-MRS released scorer (`--subt-scorer`, [`crate::subt`]; batch only).
+    pub subt_scorer: bool,
 }
 
 impl Default for EvalOptions {
@@ -249,6 +256,8 @@ impl Default for EvalOptions {
             kitti: false,
             rpg: false,
             require_pairs: false,
+            t_offset_search_ns: None,
+            subt_scorer: false,
         }
     }
 }
@@ -259,6 +268,12 @@ pub enum OptionsError {
     /// The RPE delta is invalid.
     #[error(transparent)]
     Delta(#[from] PairError),
+    /// A `--t-offset-search` of zero, negative or beyond [`MAX_OFFSET_SEARCH_NS`].
+    #[error("--t-offset-search must be above 0 and at most 60 s, got {} s", ns_to_s(*ns))]
+    OffsetSearch {
+        /// Value given, ns.
+        ns: i64,
+    },
     /// A negative tolerance.
     #[error("{what} must not be negative, got {ns} ns")]
     NegativeTolerance {
@@ -323,6 +338,9 @@ impl EvalOptions {
         }
         if a.t_offset_ns.unsigned_abs() > MAX_STAMP_NS as u64 {
             return Err(OptionsError::TimeOffset { ns: a.t_offset_ns });
+        }
+        if let Some(ns) = self.t_offset_search_ns.filter(|&ns| !(1..=MAX_OFFSET_SEARCH_NS).contains(&ns)) {
+            return Err(OptionsError::OffsetSearch { ns });
         }
         if r.knot_spacing_ns < MIN_KNOT_SPACING_NS {
             return Err(OptionsError::KnotSpacing { ns: r.knot_spacing_ns });

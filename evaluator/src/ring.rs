@@ -74,6 +74,15 @@ impl<T: Copy, const N: usize> Ring<T, N> {
         Ok(())
     }
 
+    /// Appends `value`, first dropping the oldest value when the ring is full; returns the
+    /// value dropped.
+    #[inline]
+    pub(crate) fn push_evicting(&mut self, value: T) -> Option<T> {
+        let old = if self.is_full() { self.pop_front() } else { None };
+        let _ = self.push_back(value);
+        old
+    }
+
     #[inline]
     pub(crate) fn pop_front(&mut self) -> Option<T> {
         if self.is_empty() {

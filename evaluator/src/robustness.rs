@@ -106,6 +106,7 @@ impl KnotSampler {
                 let bridged = span <= self.max_gap_ns;
                 if bridged {
                     for j in first..=last {
+                        // In (t0, stamp]: fits.
                         let tau = j * dt;
                         if tau == stamp_ns {
                             emit(j, *pose);
@@ -114,7 +115,7 @@ impl KnotSampler {
                             emit(j, interpolate(&p0, pose, s));
                         }
                     }
-                } else if last * dt == stamp_ns && last >= first {
+                } else if last.saturating_mul(dt) == stamp_ns && last >= first {
                     emit(last, *pose);
                 }
             }

@@ -80,19 +80,10 @@ impl ErrorStats {
             min = min.min(e);
             max = max.max(e);
         }
-        // Selection, not a sort: O(n). For an even count the lower middle is the largest value
-        // left of the upper middle.
-        let (left, &mut upper, _) = errors.select_nth_unstable_by(n / 2, f64::total_cmp);
-        let median = if n % 2 == 1 {
-            upper
-        } else {
-            let lower = left.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-            (lower + upper) / 2.0
-        };
         Some(ErrorStats {
             rmse: (sse / n as f64).sqrt(),
             mean,
-            median: Some(median),
+            median: median(errors),
             std,
             min,
             max,
@@ -100,6 +91,18 @@ impl ErrorStats {
             count: n as u64,
         })
     }
+}
+
+/// The median of `v` as evo's (numpy's) statistics give it, the mean of the two middle values for
+/// an even count; `None` when empty. Selection, not a sort: O(n), and `v` is reordered.
+pub fn median(v: &mut [f64]) -> Option<f64> {
+    let n = v.len();
+    if n == 0 {
+        return None;
+    }
+    // For an even count the lower middle is the largest value left of the upper middle.
+    let (left, &mut upper, _) = v.select_nth_unstable_by(n / 2, f64::total_cmp);
+    Some(if n % 2 == 1 { upper } else { (left.iter().copied().fold(f64::NEG_INFINITY, f64::max) + upper) / 2.0 })
 }
 
 /// The statistics of [`ErrorStats`] but the median, in O(1) memory (Welford's running variance).

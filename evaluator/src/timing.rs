@@ -33,31 +33,22 @@ const ESTIMATOR: usize = 3;
 const INTER_ARRIVAL: usize = 4;
 /// `INTER_ARRIVAL_OF + stream` (0 reference, 1 estimate).
 const INTER_ARRIVAL_OF: usize = 5;
-const SERIES: usize = 7;
 
-/// Names of the series, in report order (also the `.hgrm` file stems and interval-log tags).
-pub const SERIES_NAMES: [&str; SERIES] = [
-    "transport",
-    "compute",
-    "end_to_end",
-    "estimator",
-    "inter_arrival",
-    "inter_arrival_reference",
-    "inter_arrival_estimate",
+/// The series in report order: name (also the `.hgrm` file stem and interval-log tag) and from
+/// which instant to which it measures.
+pub const SERIES: [(&str, &str); 7] = [
+    ("transport", "publish -> received by the evaluator (CLOCK_MONOTONIC), every received sample"),
+    ("compute", "received -> every metric updated, every accepted pose"),
+    ("end_to_end", "publish -> every metric updated, every accepted pose"),
+    ("estimator", "sensor stamp -> publish, estimate poses stamped on CLOCK_MONOTONIC"),
+    ("inter_arrival", "received -> received, consecutive accepted poses of one stream, both streams"),
+    ("inter_arrival_reference", "received -> received, consecutive accepted reference poses"),
+    ("inter_arrival_estimate", "received -> received, consecutive accepted estimate poses"),
 ];
 
-/// From which instant to which each series measures.
+/// From which instant to which the series `name` measures.
 fn measures(name: &str) -> &'static str {
-    match name {
-        "transport" => "publish -> received by the evaluator (CLOCK_MONOTONIC), every received sample",
-        "compute" => "received -> every metric updated, every accepted pose",
-        "end_to_end" => "publish -> every metric updated, every accepted pose",
-        "estimator" => "sensor stamp -> publish, estimate poses stamped on CLOCK_MONOTONIC",
-        "inter_arrival" => "received -> received, consecutive accepted poses of one stream, both streams",
-        "inter_arrival_reference" => "received -> received, consecutive accepted reference poses",
-        "inter_arrival_estimate" => "received -> received, consecutive accepted estimate poses",
-        _ => "",
-    }
+    SERIES.iter().find(|(n, _)| *n == name).map_or("", |(_, m)| m)
 }
 
 const CO_NOTE: &str = "corrected for coordinated omission; expected interval: the stamp delta to the previous pose of the same stream (assumes real-time publishing)";
@@ -68,7 +59,7 @@ pub type StreamIndex = usize;
 /// The live evaluator's series and its optional interval log. Created once before the hot loop;
 /// recording never allocates.
 pub struct ListenTiming {
-    series: [Series; SERIES],
+    series: [Series; SERIES.len()],
     log: Option<IntervalLog>,
     /// Per stream: (receive time, stamp) of the previous accepted pose.
     previous: [Option<(i64, i64)>; 2],
@@ -81,7 +72,7 @@ impl ListenTiming {
     pub fn new(hlog: Option<&Path>, now_ns: i64) -> Result<Self, TimingWriteError> {
         // The inter-arrival series correct for coordinated omission (their summaries carry
         // `synthetic`).
-        let mut series = SERIES_NAMES.map(|name| {
+        let mut series = SERIES.map(|(name, _)| {
             let s = Series::new(name);
             if name.starts_with("inter_arrival") { s.correcting_omission() } else { s }
         });
@@ -101,6 +92,7 @@ impl ListenTiming {
     #[inline]
     pub fn record_received(&mut self, sample: &PoseSample, received_ns: i64) {
         let s = &mut self.series[TRANSPORT];
+        // Plain differences here and in `record_updated`: both instants positive, so they fit.
         if sample.publish_ns > 0 && received_ns >= sample.publish_ns {
             s.record((received_ns - sample.publish_ns) as u64);
         } else {
@@ -131,7 +123,8 @@ impl ListenTiming {
             } else {
                 self.comparable += 1;
                 if sample.publish_ns > 0 && sample.publish_ns >= sample.stamp_ns {
-                    self.series[ESTIMATOR].record((sample.publish_ns - sample.stamp_ns) as u64);
+                    // `publish_ns` is not validated: up to `i64::MAX` less a stamp of −2^62.
+                    self.series[ESTIMATOR].record(sample.publish_ns.saturating_sub(sample.stamp_ns) as u64);
                 } else {
                     self.series[ESTIMATOR].skip();
                 }
@@ -167,7 +160,7 @@ impl ListenTiming {
 
     /// The report section.
     pub fn section(&self) -> TimingSection {
-        let stats = |i: usize| SeriesStats::of(&self.series[i].summary(), measures(SERIES_NAMES[i]));
+        let stats = |i: usize| SeriesStats::of(&self.series[i].summary(), SERIES[i].1);
         let corrected = |i: usize| SeriesStats { note: Some(CO_NOTE.to_string()), ..stats(i) };
         let comparable = self.comparable > 0;
         let estimator = SeriesStats {

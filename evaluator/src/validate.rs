@@ -29,6 +29,23 @@ pub struct RejectCounts {
     pub sequence_repeated: u64,
 }
 
+/// The counts of both, reason by reason.
+impl std::ops::Add for RejectCounts {
+    type Output = Self;
+
+    fn add(self, o: Self) -> Self {
+        Self {
+            bad_header: self.bad_header + o.bad_header,
+            unknown_flags: self.unknown_flags + o.unknown_flags,
+            non_finite: self.non_finite + o.non_finite,
+            zero_quaternion: self.zero_quaternion + o.zero_quaternion,
+            absurd_magnitude: self.absurd_magnitude + o.absurd_magnitude,
+            stamp_decreasing: self.stamp_decreasing + o.stamp_decreasing,
+            sequence_repeated: self.sequence_repeated + o.sequence_repeated,
+        }
+    }
+}
+
 impl RejectCounts {
     /// All rejected samples.
     pub fn total(&self) -> u64 {

@@ -111,7 +111,10 @@ fn measure(opts: &EvalOptions) -> ([u64; 3], u64) {
     assert!(changes >= 10, "the health rules must have changed level ({changes} changes)");
     assert!(section.summary.changes >= changes);
     let report = engine.finish();
-    assert!(report.robustness.is_some_and(|r| r.matched_samples > 1000), "robustness must have run");
+    assert!(
+        report.robustness.as_ref().and_then(|r| r.section()).is_some_and(|r| r.matched_samples > 1000),
+        "robustness must have run"
+    );
     assert!(report.rpe.rotation_deg.is_some_and(|s| s.count > 1000), "RPE must have run");
     assert!(report.ape.rotation_deg.is_some_and(|s| s.count > 1000), "APE must have run");
     (counts, matched)

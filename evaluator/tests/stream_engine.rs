@@ -230,7 +230,7 @@ fn differences(name: &str, s: &Report, b: &Report) -> Vec<String> {
     }
     stats("rpe.translation_m", &s.rpe.translation_m, &b.rpe.translation_m, true, &mut out);
     stats("rpe.rotation_deg", &s.rpe.rotation_deg, &b.rpe.rotation_deg, true, &mut out);
-    match (&s.robustness, &b.robustness) {
+    match (s.robustness.as_ref().and_then(|r| r.section()), b.robustness.as_ref().and_then(|r| r.section())) {
         (Some(x), Some(y)) => {
             if (x.reference_samples, x.matched_samples, x.unverifiable_estimate_samples)
                 != (y.reference_samples, y.matched_samples, y.unverifiable_estimate_samples)

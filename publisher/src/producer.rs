@@ -370,7 +370,7 @@ impl Producer {
         if self.opts.delivery == Delivery::Lossless {
             let now = monotonic_now_ns();
             if now >= self.next_liveness_check_ns {
-                self.next_liveness_check_ns = now + LIVENESS_PERIOD_NS;
+                self.next_liveness_check_ns = now.saturating_add(LIVENESS_PERIOD_NS);
                 let _ = self.node.try_cleanup_dead_nodes();
                 if self.subscribers() == 0 && !self.opts.await_new_evaluator {
                     return Err(ProducerError::EvaluatorGone(self.service.clone()));

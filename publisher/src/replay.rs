@@ -22,7 +22,7 @@
 
 use crate::producer::{OutPose, Producer, ProducerError, ProducerOptions};
 use posegauge_shared::Trajectory;
-use posegauge_shared::clock::{Clock, monotonic_now_ns};
+use posegauge_shared::clock::{Clock, elapsed_ns, monotonic_now_ns};
 use posegauge_shared::pose::Pose;
 use posegauge_shared::timing::{IntervalLog, Series, SeriesSummary, TimingWriteError, write_hgrm};
 use posegauge_shared::wire::{Stream, WireError};
@@ -244,9 +244,9 @@ pub fn replay(
     let mut report = ReplayReport::default();
     if opts.delivery == Delivery::Lossless || opts.wait_for_evaluator {
         // Every stream has its evaluator before the first sample of any.
-        let deadline = clock.now_ns() + opts.connect_timeout_ns;
+        let deadline = clock.now_ns().saturating_add(opts.connect_timeout_ns);
         for p in producers.iter_mut() {
-            match p.wait_for_evaluator((deadline - clock.now_ns()).max(0)) {
+            match p.wait_for_evaluator(elapsed_ns(deadline, clock.now_ns()).max(0)) {
                 Ok(true) => {}
                 Ok(false) => return Err(ReplayError::NoEvaluator(p.service().to_string())),
                 Err(ProducerError::Interrupted) => {
@@ -278,11 +278,14 @@ pub fn replay(
         let mut now_ns = None;
         if let Pacing::Rate(rate) = opts.pacing {
             let t0 = *first_stamp.get_or_insert(item.stamp_ns);
-            let due = start_ns + ((item.stamp_ns - t0) as f64 / rate) as i64;
+            // Saturating: a reference at −2^62 ns and an estimate at 2^62 ns are 2^63 ns apart,
+            // one more than `i64` holds (the `f64` → `i64` cast saturates too).
+            let due = start_ns.saturating_add((elapsed_ns(item.stamp_ns, t0) as f64 / rate) as i64);
             clock.sleep_until_ns(due);
             let now = clock.now_ns();
-            report.max_pacing_error_ns = report.max_pacing_error_ns.max(now - due);
-            pacing[0].record((now - due).max(0) as u64);
+            let late = elapsed_ns(now, due);
+            report.max_pacing_error_ns = report.max_pacing_error_ns.max(late);
+            pacing[0].record(late.max(0).unsigned_abs());
             now_ns = Some(now);
         }
         if let Some(log) = &mut log
@@ -314,7 +317,7 @@ pub fn replay(
         }
     }
     let end_ns = clock.now_ns();
-    report.duration_ns = end_ns - start_ns;
+    report.duration_ns = elapsed_ns(end_ns, start_ns);
     report.delivered = producers.iter().map(Producer::delivered).sum();
     report.pacing_error = pacing[0].summary();
     // Written now, reported at the end: end of stream must still go out.

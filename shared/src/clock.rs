@@ -19,7 +19,16 @@ pub fn monotonic_now_ns() -> i64 {
     let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
     // SAFETY: `ts` is a valid, writable timespec; CLOCK_MONOTONIC is always available on Linux.
     unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
-    ts.tv_sec * 1_000_000_000 + ts.tv_nsec
+    // Saturating: a clock value never overflows into a wrapped (or, in debug, panicking) sum.
+    ts.tv_sec.saturating_mul(1_000_000_000).saturating_add(ts.tv_nsec)
+}
+
+/// `later_ns − earlier_ns`, saturated to the `i64` range: how this crate and the publisher
+/// subtract clock values and stamps. Two values within `±2^62` (the input bound, `wire::MAX_STAMP_NS`) can still
+/// be `2^63` apart, one more than `i64` holds; a plain `-` would panic in debug builds and wrap
+/// in release ones.
+pub fn elapsed_ns(later_ns: i64, earlier_ns: i64) -> i64 {
+    later_ns.saturating_sub(earlier_ns)
 }
 
 /// Below this much time left, waiting spins instead of sleeping (the scheduler's wake-up
@@ -33,7 +42,7 @@ impl Clock for MonotonicClock {
 
     fn sleep_until_ns(&self, deadline_ns: i64) {
         loop {
-            let left = deadline_ns - monotonic_now_ns();
+            let left = elapsed_ns(deadline_ns, monotonic_now_ns());
             if left <= 0 {
                 return;
             }
@@ -58,9 +67,9 @@ impl ManualClock {
         Self { now: std::cell::Cell::new(start_ns) }
     }
 
-    /// Moves the clock forward by `ns`.
+    /// Moves the clock forward by `ns` (saturating at the ends of `i64`).
     pub fn advance(&self, ns: i64) {
-        self.now.set(self.now.get() + ns);
+        self.now.set(self.now.get().saturating_add(ns));
     }
 }
 
@@ -98,5 +107,28 @@ mod tests {
         assert_eq!(c.now_ns(), 50);
         c.advance(5);
         assert_eq!(c.now_ns(), 55);
+        c.advance(i64::MAX);
+        assert_eq!(c.now_ns(), i64::MAX, "advancing saturates");
+    }
+
+    #[test]
+    fn clock_differences_saturate_instead_of_overflowing() {
+        assert_eq!(elapsed_ns(5, 3), 2);
+        assert_eq!(elapsed_ns(3, 5), -2);
+        assert_eq!(elapsed_ns(1 << 62, -(1 << 62)), i64::MAX);
+        // −2^63 is i64::MIN itself: exact, no saturation needed that way round.
+        assert_eq!(elapsed_ns(-(1 << 62), 1 << 62), i64::MIN);
+        assert_eq!(elapsed_ns(i64::MIN, i64::MAX), i64::MIN);
+        assert_eq!(elapsed_ns(i64::MAX, i64::MIN), i64::MAX);
+    }
+
+    #[test]
+    fn deadlines_at_the_ends_of_i64_do_not_overflow() {
+        // Long past: returns at once (`i64::MIN − now` would overflow).
+        MonotonicClock.sleep_until_ns(i64::MIN);
+        MonotonicClock.sleep_until_ns(-(1 << 62));
+        let c = ManualClock::new(i64::MIN);
+        c.sleep_until_ns(i64::MAX);
+        assert_eq!(c.now_ns(), i64::MAX);
     }
 }

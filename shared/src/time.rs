@@ -21,14 +21,25 @@ pub enum SecondsParseError {
     /// The token is not a decimal number.
     #[error("not a decimal number")]
     Invalid,
-    /// The value does not fit in ±292 years of nanoseconds.
-    #[error("out of range for integer nanoseconds (±9.2e9 s)")]
+    /// The value does not fit in `i64` nanoseconds (±292 years), the only bound this parser
+    /// enforces: stamps read from files are then held to the tighter `wire::MAX_STAMP_NS` (2^62 ns)
+    /// with their own error, which states that bound; command-line durations are held to the
+    /// limits of their options.
+    #[error("out of range for integer nanoseconds (expected {} s to {} s)", Seconds(i64::MIN), Seconds(i64::MAX))]
     OutOfRange,
 }
 
 /// Parses decimal seconds (`12`, `-0.5`, `1403638158.1950969696`, `1.4037e+09`) into integer
 /// nanoseconds, exactly, rounding digits past the ninth decimal half to even.
 pub fn parse_seconds_ns(token: &str) -> Result<i64, SecondsParseError> {
+    match plain_seconds_ns(token.as_bytes()) {
+        Some(ns) => Ok(ns),
+        None => general_seconds_ns(token),
+    }
+}
+
+/// [`parse_seconds_ns`] for every token: the digits in `i128`, any exponent, rounding.
+fn general_seconds_ns(token: &str) -> Result<i64, SecondsParseError> {
     let b = token.as_bytes();
     if b.is_empty() {
         return Err(SecondsParseError::Empty);
@@ -139,6 +150,67 @@ pub fn parse_seconds_ns(token: &str) -> Result<i64, SecondsParseError> {
     };
     let ns = if negative { -ns } else { ns };
     i64::try_from(ns).map_err(|_| SecondsParseError::OutOfRange)
+}
+
+/// The common case of [`parse_seconds_ns`] in `i64` arithmetic: `[+-]digits[.digits]` with at
+/// most nine decimals, where no rounding happens and the value is `int·10⁹ + frac·10^(9−decimals)`
+/// exactly (what the general path computes in `i128` for these tokens). `None` for anything else,
+/// and on overflow, so that the general path decides (and words) every other token.
+#[inline]
+fn plain_seconds_ns(b: &[u8]) -> Option<i64> {
+    scan_plain_seconds_ns(b, 0).and_then(|(ns, end)| (end == b.len()).then_some(ns))
+}
+
+/// [`plain_seconds_ns`] of the token that starts at `b[i]`: the nanoseconds and the index just
+/// past the token (the first byte that cannot continue `[+-]digits[.digits]`), or `None` when the
+/// bytes from `i` do not start such a token (at most 18 integer digits and 1 to 9 decimals) or
+/// it overflows. When the byte at the returned index ends the token for the caller (a separator,
+/// the end of the line), [`parse_seconds_ns`] of the token is exactly this value.
+#[inline]
+pub(crate) fn scan_plain_seconds_ns(b: &[u8], mut i: usize) -> Option<(i64, usize)> {
+    let negative = match b.get(i) {
+        Some(b'-') => {
+            i += 1;
+            true
+        }
+        Some(b'+') => {
+            i += 1;
+            false
+        }
+        _ => false,
+    };
+    let start = i;
+    let mut whole = 0i64;
+    while let Some(&c) = b.get(i).filter(|c| c.is_ascii_digit()) {
+        // 18 digits fit in i64 (< 10¹⁸); the checked product below catches the rest.
+        if i - start == 18 {
+            return None;
+        }
+        whole = whole * 10 + i64::from(c - b'0');
+        i += 1;
+    }
+    if i == start {
+        return None;
+    }
+    let mut frac = 0i64;
+    let mut scale = NANOS_PER_SEC;
+    if b.get(i) == Some(&b'.') {
+        i += 1;
+        let decimals = i;
+        while let Some(&c) = b.get(i).filter(|c| c.is_ascii_digit()) {
+            if i - decimals == 9 {
+                return None;
+            }
+            frac = frac * 10 + i64::from(c - b'0');
+            scale /= 10;
+            i += 1;
+        }
+        if i == decimals {
+            return None;
+        }
+    }
+    let ns = whole.checked_mul(NANOS_PER_SEC)?.checked_add(frac * scale)?;
+    Some((if negative { -ns } else { ns }, i))
 }
 
 /// `f64` seconds from a command-line option (`--max-dt 0.01`) as nanoseconds, rounded to nearest.
@@ -256,6 +328,63 @@ mod tests {
     use super::*;
 
     #[test]
+    fn the_plain_fast_path_agrees_with_the_general_parser() {
+        let mut rng = crate::rng::SplitMix64::new(15);
+        let mut tokens: Vec<String> = [
+            "0",
+            "-0",
+            "+0",
+            "1",
+            "-1",
+            "0.5",
+            "-0.000000001",
+            "1.",
+            ".5",
+            "1.0000000000",
+            "12345678901234567",
+            "123456789012345678",
+            "1234567890123456789",
+            "9223372036.854775807",
+            "9223372036.854775808",
+            "-9223372036.854775808",
+            "-9223372036.854775809",
+            "9223372037",
+            "1.5e9",
+            "1..5",
+            "1.2.3",
+            "-",
+            "+",
+            "1 ",
+            "1a",
+            "0x10",
+            "--1",
+            "1.-5",
+            "4611686018.427387904",
+        ]
+        .map(String::from)
+        .to_vec();
+        for _ in 0..20_000 {
+            let r = rng.next_u64();
+            let whole = r % 10u64.pow((r >> 60) as u32 % 12);
+            let decimals = (r >> 40) as usize % 12;
+            let frac = rng.next_u64() % 10u64.pow(decimals as u32);
+            let sign = ["", "-", "+"][(r >> 20) as usize % 3];
+            tokens.push(if decimals == 0 {
+                format!("{sign}{whole}")
+            } else {
+                format!("{sign}{whole}.{frac:0decimals$}")
+            });
+        }
+        for token in &tokens {
+            let general = general_seconds_ns(token);
+            if let Some(fast) = plain_seconds_ns(token.as_bytes()) {
+                assert_eq!(Ok(fast), general, "{token}");
+            }
+            assert_eq!(parse_seconds_ns(token), general, "{token}");
+        }
+    }
+
+    #[test]
     fn decimal_seconds_parse_exactly_into_nanoseconds() {
         assert_eq!(parse_seconds_ns("1403638158.1950969696"), Ok(1_403_638_158_195_096_970));
         assert_eq!(parse_seconds_ns("1.403715529112143517e+09"), Ok(1_403_715_529_112_143_517));
@@ -291,6 +420,20 @@ mod tests {
         }
         assert_eq!(parse_seconds_ns("1e30"), Err(SecondsParseError::OutOfRange));
         assert_eq!(parse_seconds_ns("9300000000"), Err(SecondsParseError::OutOfRange));
+    }
+
+    #[test]
+    fn the_out_of_range_message_states_the_range_the_parser_enforces() {
+        let message = SecondsParseError::OutOfRange.to_string();
+        assert_eq!(
+            message,
+            "out of range for integer nanoseconds (expected -9223372036.854775808 s to 9223372036.854775807 s)"
+        );
+        // Both ends of the message are accepted, a nanosecond beyond either is not.
+        assert_eq!(parse_seconds_ns("9223372036.854775807"), Ok(i64::MAX));
+        assert_eq!(parse_seconds_ns("-9223372036.854775808"), Ok(i64::MIN));
+        assert_eq!(parse_seconds_ns("9223372036.854775808"), Err(SecondsParseError::OutOfRange));
+        assert_eq!(parse_seconds_ns("-9223372036.854775809"), Err(SecondsParseError::OutOfRange));
     }
 
     #[test]

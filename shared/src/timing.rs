@@ -26,6 +26,8 @@ use std::io::Write as _;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, SystemTime};
 
+use crate::clock::elapsed_ns;
+
 /// Lowest value told apart from zero, nanoseconds.
 pub const LOWEST_NS: u64 = 1;
 /// Highest value recorded as itself, nanoseconds (60 s); larger values saturate to it.
@@ -379,7 +381,8 @@ impl IntervalLog {
     /// histograms of `series` (the same series, in the same order, as at creation) to the writer
     /// and continues with cleared ones. Allocation-free and without I/O. Returns whether it did.
     pub fn rotate(&mut self, series: &mut [Series], now_ns: i64) -> bool {
-        if now_ns - self.interval_start_ns < LOG_INTERVAL_NS {
+        // Saturating: the clock is the caller's, and a difference of two values must not overflow.
+        if elapsed_ns(now_ns, self.interval_start_ns) < LOG_INTERVAL_NS {
             return false;
         }
         self.swap_out(series, now_ns, false)
@@ -448,8 +451,9 @@ struct LogHeader {
     comment: String,
 }
 
-fn since(ns: i64) -> Duration {
-    Duration::from_nanos(ns.max(0) as u64)
+/// The time from `earlier_ns` to `later_ns` (zero when it is negative), without overflow.
+fn span(earlier_ns: i64, later_ns: i64) -> Duration {
+    Duration::from_nanos(elapsed_ns(later_ns, earlier_ns).max(0).unsigned_abs())
 }
 
 /// The writer thread: one tagged histogram per series per batch, then the batch back as spares.
@@ -478,8 +482,8 @@ fn write_log(
             for (name, h) in names.iter().zip(&batch.histograms) {
                 log.write_histogram(
                     h,
-                    since(batch.start_ns - header.start_ns),
-                    since(batch.end_ns - batch.start_ns),
+                    span(header.start_ns, batch.start_ns),
+                    span(batch.start_ns, batch.end_ns),
                     Tag::new(name),
                 )
                 .map_err(|e| TimingWriteError::Encode { path: path.to_path_buf(), detail: e.to_string() })?;
@@ -530,6 +534,29 @@ mod tests {
         s.record_correct(HIGHEST_NS, 1);
         assert!(s.synthetic() <= MAX_SYNTHETIC_PER_SAMPLE, "{}", s.synthetic());
         assert!(s.synthetic() > MAX_SYNTHETIC_PER_SAMPLE / 2);
+    }
+
+    #[test]
+    fn spans_between_clock_values_saturate_and_never_go_negative() {
+        assert_eq!(span(1, 3), Duration::from_nanos(2));
+        assert_eq!(span(3, 1), Duration::ZERO);
+        assert_eq!(span(i64::MIN, i64::MAX), Duration::from_nanos(i64::MAX as u64));
+        assert_eq!(span(i64::MAX, i64::MIN), Duration::ZERO);
+    }
+
+    #[test]
+    fn rotating_with_clock_values_at_the_ends_of_i64_does_not_overflow() {
+        let path = std::env::temp_dir().join(format!("posegauge-timing-ends-{}.hlog", std::process::id()));
+        let mut series = [Series::new("x")];
+        let mut log = IntervalLog::create(&path, &mut series, i64::MIN, "test").expect("create the log");
+        series[0].record(5);
+        assert!(log.rotate(&mut series, i64::MAX), "the interval is over");
+        // A clock that went back (or a stamp from far away): the interval simply goes on.
+        assert!(!log.rotate(&mut series, i64::MIN));
+        log.finish(&mut series, i64::MIN).expect("finish the log");
+        let text = std::fs::read_to_string(&path).expect("read the log");
+        let _ = std::fs::remove_file(&path);
+        assert!(text.contains("[Histogram log format version 1.3]"), "{text}");
     }
 
     #[test]

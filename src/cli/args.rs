@@ -7,12 +7,14 @@
 //! nanoseconds, knot spacing, threshold sweeps, topics, factors, plot scale).
 
 use super::failure::{Failure, bad_input, other};
+use crate::plot::{ImageFormat, PlotOptions};
 use clap::{Args, ValueEnum};
 use posegauge_evaluator::align::AlignMethod;
 use posegauge_evaluator::associate::{AssociationMethod, AssociationOptions};
 use posegauge_evaluator::eval::{EvalOptions, RobustnessAlign};
 use posegauge_evaluator::options::THRESHOLD_CAPACITY;
 use posegauge_evaluator::relative::{DeltaUnit, PairOptions};
+use posegauge_evaluator::report::WaitMode;
 use posegauge_evaluator::robustness::{AngularFrame, RobustnessOptions, Thresholds};
 use posegauge_publisher::scenario::ScenarioName;
 use posegauge_shared::Trajectory;
@@ -41,53 +43,47 @@ impl FormatArg {
     }
 }
 
-#[derive(ValueEnum, Clone, Copy, Debug)]
-enum AssociateArg {
-    Nearest,
-    Interpolate,
+/// A command-line mirror of a library enum, with the same variants (clap names them in
+/// kebab-case) and its conversion to the library's value.
+macro_rules! value_enum {
+    ($vis:vis $arg:ident => $lib:ident { $($variant:ident),+ }) => {
+        #[derive(ValueEnum, Clone, Copy, Debug)]
+        $vis enum $arg {
+            $($variant),+
+        }
+
+        impl From<$arg> for $lib {
+            fn from(arg: $arg) -> Self {
+                match arg {
+                    $($arg::$variant => $lib::$variant),+
+                }
+            }
+        }
+    };
 }
 
-#[derive(ValueEnum, Clone, Copy, Debug)]
-enum AlignArg {
-    None,
-    Origin,
-    Se3,
-    Sim3,
-    Scale,
-    Posyaw,
-}
-
-#[derive(ValueEnum, Clone, Copy, Debug)]
-enum DeltaUnitArg {
-    Frames,
-    Meters,
-    Degrees,
-    Radians,
-    Seconds,
-}
-
-#[derive(ValueEnum, Clone, Copy, Debug)]
-enum SplineArg {
-    Se3,
-    Split,
-}
-
-#[derive(ValueEnum, Clone, Copy, Debug)]
-enum FrameArg {
-    World,
-    Body,
-}
-
-#[derive(ValueEnum, Clone, Copy, Debug)]
-enum RobustnessAlignArg {
-    None,
-    Origin,
-    Se3,
-}
+value_enum!(AssociateArg => AssociationMethod { Nearest, Interpolate });
+value_enum!(AlignArg => AlignMethod { None, Origin, Se3, Sim3, Scale, Posyaw });
+value_enum!(DeltaUnitArg => DeltaUnit { Frames, Meters, Degrees, Radians, Seconds });
+value_enum!(SplineArg => SplineKind { Se3, Split });
+value_enum!(FrameArg => AngularFrame { World, Body });
+value_enum!(RobustnessAlignArg => RobustnessAlign { None, Origin, Se3 });
+value_enum!(pub(super) WaitArg => WaitMode { Event, Spin });
 
 /// Seconds as given on the command line, parsed exactly into nanoseconds.
 pub(super) fn seconds(s: &str) -> Result<i64, String> {
     parse_seconds_ns(s).map_err(|e| format!("{e}: expected seconds such as 0.01"))
+}
+
+/// `--t-offset`: seconds, or `auto`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum TOffset {
+    Seconds(i64),
+    Auto,
+}
+
+fn t_offset(s: &str) -> Result<TOffset, String> {
+    if s == "auto" { Ok(TOffset::Auto) } else { seconds(s).map(TOffset::Seconds) }
 }
 
 pub(super) fn positive_seconds(s: &str) -> Result<i64, String> {
@@ -160,15 +156,19 @@ pub(crate) struct InputArgs {
 }
 
 impl InputArgs {
-    fn read(&self, path: &Path, format: Option<FormatArg>, topic: Option<&String>) -> Result<Trajectory, Failure> {
-        let opts = ReadOptions {
+    /// The reader's options, with `format` (default `--format`) and `topic`.
+    pub(crate) fn read_options(&self, format: Option<FormatArg>, topic: Option<&String>) -> ReadOptions {
+        ReadOptions {
             format: format.unwrap_or(self.format).format(),
             kitti_times: self.kitti_times.clone(),
             sort: self.sort,
             topic: topic.cloned(),
             bag_stamps: self.bag_stamps,
-        };
-        read_trajectory(path, &opts).map_err(bad_input)
+        }
+    }
+
+    fn read(&self, path: &Path, format: Option<FormatArg>, topic: Option<&String>) -> Result<Trajectory, Failure> {
+        read_trajectory(path, &self.read_options(format, topic)).map_err(bad_input)
     }
 
     /// Reads a reference with its format and topic options.
@@ -209,9 +209,17 @@ pub(super) struct MetricArgs {
     /// in a reference gap (the report's reasons; no pair depends on it), seconds.
     #[arg(long, value_name = "S", default_value = "0.1", value_parser = positive_seconds, allow_hyphen_values = true)]
     max_gap: i64,
-    /// Offset added to the estimate stamps, seconds.
-    #[arg(long, value_name = "S", default_value = "0", value_parser = seconds, allow_hyphen_values = true)]
-    pub(super) t_offset: i64,
+    /// Offset added to the estimate stamps, seconds; `auto`: estimated from the data (the
+    /// angular rates of the two trajectories correlated, within --t-offset-search; batch only).
+    #[arg(long, value_name = "S|auto", default_value = "0", value_parser = t_offset, allow_hyphen_values = true)]
+    t_offset: TOffset,
+    /// With --t-offset auto: offsets searched, ± this many seconds.
+    #[arg(long, value_name = "S", default_value = "1", value_parser = positive_seconds)]
+    t_offset_search: i64,
+    /// Also run the SubT-MRS released scorer (its per-frame RPE F-score areas, METRICS.md 5b) into
+    /// the report's `subt_scorer` section.
+    #[arg(long)]
+    subt_scorer: bool,
     /// Alignment of the estimate for APE/RPE.
     #[arg(long, value_enum, default_value = "se3")]
     align: AlignArg,
@@ -257,59 +265,42 @@ pub(super) struct MetricArgs {
 }
 
 impl MetricArgs {
+    /// The `--t-offset` given, ns (0 with `auto`: the report holds the one estimated).
+    pub(super) fn t_offset_ns(&self) -> i64 {
+        match self.t_offset {
+            TOffset::Seconds(ns) => ns,
+            TOffset::Auto => 0,
+        }
+    }
+
     /// The options of the flags, checked once by [`EvalOptions::validate`] (the same limits the
     /// library and the streaming engine apply): a bad combination is bad input.
     pub(super) fn options(&self) -> Result<EvalOptions, Failure> {
-        let unit = match self.delta_unit {
-            DeltaUnitArg::Frames => DeltaUnit::Frames,
-            DeltaUnitArg::Meters => DeltaUnit::Meters,
-            DeltaUnitArg::Degrees => DeltaUnit::Degrees,
-            DeltaUnitArg::Radians => DeltaUnit::Radians,
-            DeltaUnitArg::Seconds => DeltaUnit::Seconds,
-        };
         let opts = EvalOptions {
             association: AssociationOptions {
-                method: match self.associate {
-                    AssociateArg::Nearest => AssociationMethod::Nearest,
-                    AssociateArg::Interpolate => AssociationMethod::Interpolate,
-                },
+                method: self.associate.into(),
                 max_dt_ns: self.max_dt,
                 max_gap_ns: self.max_gap,
-                t_offset_ns: self.t_offset,
+                t_offset_ns: self.t_offset_ns(),
             },
-            align: match self.align {
-                AlignArg::None => AlignMethod::None,
-                AlignArg::Origin => AlignMethod::Origin,
-                AlignArg::Se3 => AlignMethod::Se3,
-                AlignArg::Sim3 => AlignMethod::Sim3,
-                AlignArg::Scale => AlignMethod::Scale,
-                AlignArg::Posyaw => AlignMethod::Posyaw,
-            },
+            align: self.align.into(),
             n_to_align: self.n_to_align.map(|n| n as usize),
-            rpe: PairOptions::new(self.delta, unit, self.all_pairs).map_err(bad_input)?,
+            rpe: PairOptions::new(self.delta, self.delta_unit.into(), self.all_pairs).map_err(bad_input)?,
             pairs_from_reference: self.pairs_from_reference,
             robustness: RobustnessOptions {
                 knot_spacing_ns: self.knot_spacing,
                 knot_max_gap_ns: self.knot_max_gap,
-                spline: match self.spline {
-                    SplineArg::Se3 => SplineKind::Se3,
-                    SplineArg::Split => SplineKind::Split,
-                },
-                angular_frame: match self.angular_frame {
-                    FrameArg::World => AngularFrame::World,
-                    FrameArg::Body => AngularFrame::Body,
-                },
+                spline: self.spline.into(),
+                angular_frame: self.angular_frame.into(),
                 ..RobustnessOptions::default()
             },
-            robustness_align: match self.robustness_align {
-                RobustnessAlignArg::None => RobustnessAlign::None,
-                RobustnessAlignArg::Origin => RobustnessAlign::Origin,
-                RobustnessAlignArg::Se3 => RobustnessAlign::Se3,
-            },
+            robustness_align: self.robustness_align.into(),
             thresholds: self.thresholds,
             kitti: self.kitti,
             rpg: self.rpg,
             require_pairs: true,
+            t_offset_search_ns: (self.t_offset == TOffset::Auto).then_some(self.t_offset_search),
+            subt_scorer: self.subt_scorer,
         };
         opts.validate().map_err(bad_input)?;
         Ok(opts)
@@ -434,17 +425,14 @@ pub(super) enum PlotFormatArg {
 }
 
 impl PlotFormatArg {
-    fn formats(self) -> Vec<crate::plot::ImageFormat> {
-        match self {
-            PlotFormatArg::Png => vec![crate::plot::ImageFormat::Png],
-            PlotFormatArg::Svg => vec![crate::plot::ImageFormat::Svg],
-            PlotFormatArg::Both => vec![crate::plot::ImageFormat::Png, crate::plot::ImageFormat::Svg],
-        }
-    }
-
     /// These formats at `scale` (`--plot-scale`).
-    pub(super) fn options(self, scale: f64) -> crate::plot::PlotOptions {
-        crate::plot::PlotOptions { formats: self.formats(), scale }
+    pub(super) fn options(self, scale: f64) -> PlotOptions {
+        let formats = match self {
+            PlotFormatArg::Png => vec![ImageFormat::Png],
+            PlotFormatArg::Svg => vec![ImageFormat::Svg],
+            PlotFormatArg::Both => vec![ImageFormat::Png, ImageFormat::Svg],
+        };
+        PlotOptions { formats, scale }
     }
 }
 

@@ -6,7 +6,7 @@
 //! `--t-start`/`--t-end` by [`CropArgs`]) is shared with `posegauge plot`.
 
 use super::args::{InputArgs, MetricArgs, PlotFormatArg, RunNameArgs, plot_scale, seconds};
-use super::failure::{Failure, bad_input, other, plot_failure, write_json};
+use super::failure::{Failure, bad_input, is_stdout, other, plot_failure, write_json};
 use crate::{out, plot, runs, save};
 use anyhow::Context as _;
 use clap::Args;
@@ -16,7 +16,6 @@ use posegauge_evaluator::series::PlotSeries;
 use posegauge_shared::Trajectory;
 use posegauge_shared::formats::Format;
 use posegauge_shared::time::ns_to_s;
-use std::io::Write as _;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
@@ -67,7 +66,7 @@ pub(crate) struct EvalArgs {
 }
 
 /// evo's `--t_start`/`--t_end` (shared by `eval` and `plot`).
-#[derive(Args, Debug, Clone, Default)]
+#[derive(Args, Debug, Clone)]
 pub(super) struct CropArgs {
     /// Evaluate only the poses from S seconds after the reference's first stamp on (evo's
     /// --t_start); estimate stamps count with --t-offset added.
@@ -76,55 +75,6 @@ pub(super) struct CropArgs {
     /// Evaluate only the poses up to S seconds after the reference's first stamp (evo's --t_end).
     #[arg(long, value_name = "S", value_parser = seconds, allow_hyphen_values = true)]
     t_end: Option<i64>,
-}
-
-impl CropArgs {
-    /// Both trajectories cut to the window, or `None` when no window was asked for.
-    fn apply(
-        &self,
-        reference: &Trajectory,
-        estimate: &Trajectory,
-        t_offset_ns: i64,
-        estimate_path: &Path,
-        reference_path: &Path,
-    ) -> anyhow::Result<Option<(Trajectory, Trajectory)>> {
-        if self.t_start.is_none() && self.t_end.is_none() {
-            return Ok(None);
-        }
-        let s = |ns: Option<i64>| ns.map_or("-".to_string(), |ns| ns_to_s(ns).to_string());
-        if let (Some(a), Some(b)) = (self.t_start, self.t_end)
-            && b <= a
-        {
-            anyhow::bail!("--t-end {} s is not after --t-start {} s", s(Some(b)), s(Some(a)));
-        }
-        let no_stamps = |path: &Path| {
-            anyhow::anyhow!(
-                "--t-start/--t-end need stamps, and {} has none (a KITTI file: give --kitti-times)",
-                path.display()
-            )
-        };
-        let stamps = reference.stamps_ns.as_deref().ok_or_else(|| no_stamps(reference_path))?;
-        let (Some(&first), Some(&last)) = (stamps.first(), stamps.last()) else {
-            anyhow::bail!("the reference {} has no pose", reference_path.display());
-        };
-        let from = self.t_start.map(|t| first.saturating_add(t));
-        let to = self.t_end.map(|t| first.saturating_add(t));
-        let window = match (self.t_start, self.t_end) {
-            (Some(_), Some(_)) => format!("between {} s and {} s", s(self.t_start), s(self.t_end)),
-            (Some(_), None) => format!("from {} s on", s(self.t_start)),
-            _ => format!("up to {} s", s(self.t_end)),
-        } + " after the reference's first stamp";
-        let cut_reference = reference.within(from, to).ok_or_else(|| no_stamps(reference_path))?;
-        if cut_reference.is_empty() {
-            anyhow::bail!("no reference pose {window}: the reference spans {} s", ns_to_s(last.saturating_sub(first)));
-        }
-        let shift = |t: Option<i64>| t.map(|t| t.saturating_sub(t_offset_ns));
-        let cut_estimate = estimate.within(shift(from), shift(to)).ok_or_else(|| no_stamps(estimate_path))?;
-        if cut_estimate.is_empty() {
-            anyhow::bail!("no pose of the estimate {} {window}", estimate_path.display());
-        }
-        Ok(Some((cut_reference, cut_estimate)))
-    }
 }
 
 /// One estimate's evaluation: its report, and the per-sample series when figures are wanted.
@@ -139,25 +89,22 @@ pub(super) struct Evaluator<'a> {
     names: &'a RunNameArgs,
     sequence: String,
     series: bool,
-    crop: CropArgs,
+    crop: &'a CropArgs,
 }
 
 impl<'a> Evaluator<'a> {
+    /// Evaluates only the poses in the `crop` window, with the per-sample series when `series`.
     pub(super) fn new(
         reference_path: &'a Path,
         given: &'a [PathBuf],
         metrics: &MetricArgs,
         names: &'a RunNameArgs,
+        crop: &'a CropArgs,
         series: bool,
     ) -> Result<Self, Failure> {
         let sequence = names.sequence.clone().unwrap_or_else(|| runs::default_sequence(reference_path));
         let opts = metrics.options()?;
-        Ok(Self { reference_path, given, opts, names, sequence, series, crop: CropArgs::default() })
-    }
-
-    /// Evaluates only the poses in the `--t-start`/`--t-end` window.
-    pub(super) fn cropped(self, crop: &CropArgs) -> Self {
-        Self { crop: crop.clone(), ..self }
+        Ok(Self { reference_path, given, opts, names, sequence, series, crop })
     }
 
     fn run_of(&self, estimate: &Path) -> RunSection {
@@ -169,9 +116,50 @@ impl<'a> Evaluator<'a> {
         }
     }
 
+    /// Both trajectories cut to the `--t-start`/`--t-end` window, or `None` when no window was
+    /// asked for.
+    fn crop(
+        &self,
+        reference: &Trajectory,
+        estimate: &Trajectory,
+        path: &Path,
+    ) -> anyhow::Result<Option<(Trajectory, Trajectory)>> {
+        let CropArgs { t_start, t_end } = *self.crop;
+        let s = |ns: i64| ns_to_s(ns).to_string();
+        let window = match (t_start, t_end) {
+            (None, None) => return Ok(None),
+            (Some(a), Some(b)) if b <= a => anyhow::bail!("--t-end {} s is not after --t-start {} s", s(b), s(a)),
+            (Some(a), Some(b)) => format!("between {} s and {} s", s(a), s(b)),
+            (Some(a), None) => format!("from {} s on", s(a)),
+            (None, Some(b)) => format!("up to {} s", s(b)),
+        } + " after the reference's first stamp";
+        let no_stamps = |path: &Path| {
+            anyhow::anyhow!(
+                "--t-start/--t-end need stamps, and {} has none (a KITTI file: give --kitti-times)",
+                path.display()
+            )
+        };
+        let stamps = reference.stamps_ns.as_deref().ok_or_else(|| no_stamps(self.reference_path))?;
+        let (Some(&first), Some(&last)) = (stamps.first(), stamps.last()) else {
+            anyhow::bail!("the reference {} has no pose", self.reference_path.display());
+        };
+        let from = t_start.map(|t| first.saturating_add(t));
+        let to = t_end.map(|t| first.saturating_add(t));
+        let cut_reference = reference.within(from, to).ok_or_else(|| no_stamps(self.reference_path))?;
+        if cut_reference.is_empty() {
+            anyhow::bail!("no reference pose {window}: the reference spans {} s", ns_to_s(last.saturating_sub(first)));
+        }
+        let shift = |t: Option<i64>| t.map(|t| t.saturating_sub(self.opts.association.t_offset_ns));
+        let cut_estimate = estimate.within(shift(from), shift(to)).ok_or_else(|| no_stamps(path))?;
+        if cut_estimate.is_empty() {
+            anyhow::bail!("no pose of the estimate {} {window}", path.display());
+        }
+        Ok(Some((cut_reference, cut_estimate)))
+    }
+
     fn evaluate(&self, reference: &Trajectory, estimate: &Trajectory, path: &Path) -> Evaluated {
         let context = || format!("evaluating {} against {}", path.display(), self.reference_path.display());
-        let cut = self.crop.apply(reference, estimate, self.opts.association.t_offset_ns, path, self.reference_path)?;
+        let cut = self.crop(reference, estimate, path)?;
         let (reference, estimate) = cut.as_ref().map_or((reference, estimate), |(r, e)| (r, e));
         let (mut report, series) = if self.series {
             let (report, series) = evaluate_with_series(reference, estimate, &self.opts).with_context(context)?;
@@ -242,21 +230,12 @@ impl<'a> Evaluator<'a> {
 pub(super) type AfterRun<'a> =
     dyn Fn(usize, &Path, &Trajectory, &Report, Option<&PlotSeries>) -> Result<(), Failure> + Sync + 'a;
 
-/// Writes the run figures of `runs` to `dir`, and says which files.
-fn write_run_figures(
-    dir: &Path,
-    opts: &plot::PlotOptions,
-    runs: &[plot::RunData<'_>],
-    quiet: bool,
-) -> Result<(), Failure> {
-    let written = plot::run_figures(dir, runs, opts).map_err(plot_failure)?;
-    if !quiet {
-        let mut out = std::io::stdout().lock();
-        for path in &written {
-            writeln!(out, "wrote {}", path.display()).map_err(other)?;
-        }
-    }
-    Ok(())
+/// `--plot`: the figures of `runs` (when there are any), and which files they went to (unless
+/// stdout has the JSON).
+fn write_run_figures(args: &EvalArgs, runs: &[plot::RunData<'_>]) -> Result<(), Failure> {
+    let (Some(dir), false) = (&args.plot, runs.is_empty()) else { return Ok(()) };
+    let written = plot::run_figures(dir, runs, &args.plot_format.options(args.plot_scale)).map_err(plot_failure)?;
+    if is_stdout(args.json.as_deref()) { Ok(()) } else { out::wrote(&written).map_err(other) }
 }
 
 /// `--save-errors` and `--save-aligned` of one run: FILE for a single estimate (`label` `None`),
@@ -286,7 +265,7 @@ fn save_run(
             save::per_run_path(target, label, &format!("aligned.{ext}")).map_err(other)?
         }
     };
-    let offset = args.metrics.t_offset;
+    let offset = report.association.t_offset_estimate.map_or(args.metrics.t_offset_ns(), |e| e.offset_ns);
     let written = save::write_aligned(&file, estimate, &report.alignment, offset, format).map_err(other)?;
     if let Some(times) = &written.times_file {
         eprintln!("posegauge: the aligned estimate's stamps went to {} (KITTI rows have none)", times.display());
@@ -297,15 +276,9 @@ fn save_run(
 /// Runs `posegauge eval`: one pair, or every estimate on the worker threads (exit 2 when any run failed).
 pub(crate) fn run(args: &EvalArgs) -> Result<ExitCode, Failure> {
     let estimates = runs::expand_estimates(&args.estimates, &args.reference).map_err(bad_input)?;
-    let evaluator = Evaluator::new(
-        &args.reference,
-        &args.estimates,
-        &args.metrics,
-        &args.names,
-        args.plot.is_some() || args.save_errors.is_some(),
-    )?
-    .cropped(&args.crop);
-    let json_to_stdout = args.json.as_deref().is_some_and(|p| p.as_os_str() == "-");
+    let series = args.plot.is_some() || args.save_errors.is_some();
+    let evaluator = Evaluator::new(&args.reference, &args.estimates, &args.metrics, &args.names, &args.crop, series)?;
+    let json_to_stdout = is_stdout(args.json.as_deref());
     let several = estimates.len() > 1 || args.estimates.iter().any(|e| e.is_dir() && estimates.first() != Some(e));
     let labels = runs::labels(&estimates);
     if !several {
@@ -315,9 +288,7 @@ pub(crate) fn run(args: &EvalArgs) -> Result<ExitCode, Failure> {
             return Err(other(anyhow::anyhow!("both files were read but one is missing")));
         };
         let (report, series) = evaluator.evaluate(&reference, &estimate, &estimates[0]).map_err(bad_input)?;
-        for w in &report.warnings {
-            eprintln!("posegauge: warning: {}", w.message);
-        }
+        report.warnings.iter().for_each(|w| out::warn(&w.message));
         if !json_to_stdout {
             out::print(&report.summary()).map_err(other)?;
         }
@@ -325,9 +296,8 @@ pub(crate) fn run(args: &EvalArgs) -> Result<ExitCode, Failure> {
             write_json(&report, path)?;
         }
         save_run(args, None, &estimates[0], &estimate, &report, series.as_ref())?;
-        if let (Some(dir), Some(series)) = (&args.plot, &series) {
-            let run = plot::RunData { label: &labels[0], report: &report, series };
-            write_run_figures(dir, &args.plot_format.options(args.plot_scale), &[run], json_to_stdout)?;
+        if let Some(series) = &series {
+            write_run_figures(args, &[plot::RunData { label: &labels[0], report: &report, series }])?;
         }
         return Ok(ExitCode::SUCCESS);
     }
@@ -337,14 +307,14 @@ pub(crate) fn run(args: &EvalArgs) -> Result<ExitCode, Failure> {
         save_run(args, Some(&labels[k]), path, estimate, report, series)
     };
     let results = evaluator.evaluate_all(&args.input, &reference, &estimates, args.jobs, &save)?;
-    let mut reports = Vec::new();
-    let mut kept = Vec::new();
-    let mut failed = Vec::new();
-    for ((path, label), result) in estimates.iter().zip(labels.iter().cloned()).zip(results) {
+    let (mut kept, mut reports, mut series, mut failed) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    for ((path, label), result) in estimates.iter().zip(&labels).zip(results) {
         match result {
-            Ok(run) => {
-                reports.push(run);
-                kept.push(label);
+            Ok((report, run_series)) => {
+                report.warnings.iter().for_each(|w| out::warn(format_args!("{label}: {}", w.message)));
+                kept.push(label.clone());
+                reports.push(report);
+                series.push(run_series);
             }
             Err(error) => {
                 let run = evaluator.run_of(path);
@@ -357,12 +327,6 @@ pub(crate) fn run(args: &EvalArgs) -> Result<ExitCode, Failure> {
             }
         }
     }
-    let (reports, series): (Vec<Report>, Vec<Option<PlotSeries>>) = reports.into_iter().unzip();
-    for (label, report) in kept.iter().zip(&reports) {
-        for w in &report.warnings {
-            eprintln!("posegauge: warning: {label}: {}", w.message);
-        }
-    }
     let aggregate = runs::Aggregate::of(&reports, &failed);
     if !json_to_stdout {
         out::print(&aggregate.summary(&kept, &reports, &failed)).map_err(other)?;
@@ -372,17 +336,13 @@ pub(crate) fn run(args: &EvalArgs) -> Result<ExitCode, Failure> {
             runs::RunsDocument { schema: runs::RUNS_SCHEMA, aggregate: &aggregate, runs: &reports, failed: &failed };
         write_json(&doc, path)?;
     }
-    if let Some(dir) = &args.plot {
-        let runs: Vec<plot::RunData<'_>> = kept
-            .iter()
-            .zip(&reports)
-            .zip(&series)
-            .filter_map(|((label, report), series)| Some(plot::RunData { label, report, series: series.as_ref()? }))
-            .collect();
-        if !runs.is_empty() {
-            write_run_figures(dir, &args.plot_format.options(args.plot_scale), &runs, json_to_stdout)?;
-        }
-    }
+    let runs: Vec<plot::RunData<'_>> = kept
+        .iter()
+        .zip(&reports)
+        .zip(&series)
+        .filter_map(|((label, report), series)| Some(plot::RunData { label, report, series: series.as_ref()? }))
+        .collect();
+    write_run_figures(args, &runs)?;
     if !failed.is_empty() {
         let first = &failed[0];
         return Err(bad_input(anyhow::anyhow!(

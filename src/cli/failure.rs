@@ -24,10 +24,15 @@ pub(crate) fn other(error: impl Into<anyhow::Error>) -> Failure {
     Failure { status: 1, error: error.into() }
 }
 
+/// Whether `--json PATH` is `-`: the report goes to stdout, which then gets nothing else.
+pub(super) fn is_stdout(path: Option<&Path>) -> bool {
+    path.is_some_and(|p| p.as_os_str() == "-")
+}
+
 /// Writes `report` as pretty JSON to `path` (`-`: stdout).
 pub(super) fn write_json(report: &impl serde::Serialize, path: &Path) -> Result<(), Failure> {
     let text = serde_json::to_string_pretty(report).map_err(other)?;
-    if path.as_os_str() == "-" {
+    if is_stdout(Some(path)) {
         writeln!(std::io::stdout().lock(), "{text}").map_err(other)
     } else {
         std::fs::write(path, text + "\n")

@@ -5,23 +5,17 @@
 //! scored was complete.
 
 use super::args::{
-    HealthArgs, MetricArgs, PlotFormatArg, RunNameArgs, TimingArgs, plot_scale, positive_seconds, topic,
+    HealthArgs, MetricArgs, PlotFormatArg, RunNameArgs, TimingArgs, WaitArg, plot_scale, positive_seconds, topic,
 };
-use super::failure::{Failure, bad_input, other, plot_failure};
+use super::failure::{Failure, bad_input, is_stdout, other, plot_failure};
 use super::plot::hgrm_files;
 use crate::{out, plot};
-use clap::{Args, ValueEnum};
+use clap::Args;
 use posegauge_evaluator::live::{ListenError, ListenOptions, listen};
-use posegauge_evaluator::report::{EndReason, WaitMode};
+use posegauge_evaluator::report::{EndReason, Robustness};
 use posegauge_shared::time::ns_to_s;
 use std::path::PathBuf;
 use std::process::ExitCode;
-
-#[derive(ValueEnum, Clone, Copy, Debug)]
-enum WaitArg {
-    Event,
-    Spin,
-}
 
 #[derive(Args, Debug)]
 #[command(
@@ -69,20 +63,13 @@ pub(crate) struct ListenArgs {
 /// Runs `posegauge listen`: 0 a complete stream, 3 an incomplete one, 130 interrupted.
 pub(crate) fn run(args: &ListenArgs) -> Result<ExitCode, Failure> {
     let mut opts = ListenOptions::new(args.topic.clone(), args.metrics.options()?);
-    opts.wait = match args.wait {
-        WaitArg::Event => WaitMode::Event,
-        WaitArg::Spin => WaitMode::Spin,
-    };
+    opts.wait = args.wait.into();
     opts.status = !args.quiet;
     opts.idle_timeout_ns = args.idle_timeout;
     opts.simulate_load_ns = i64::from(args.simulate_load_us) * 1000;
     opts.json = args.json.clone();
-    if let Some(method) = &args.names.method {
-        opts.run.method = method.clone();
-    }
-    if let Some(sequence) = &args.names.sequence {
-        opts.run.sequence = sequence.clone();
-    }
+    opts.run.method = args.names.method.clone().unwrap_or_else(|| opts.run.method.clone());
+    opts.run.sequence = args.names.sequence.clone().unwrap_or_else(|| opts.run.sequence.clone());
     opts.hgrm = args.timing.hgrm.clone();
     opts.hlog = args.timing.hlog.clone();
     opts.health = args.health.config()?;
@@ -93,10 +80,8 @@ pub(crate) fn run(args: &ListenArgs) -> Result<ExitCode, Failure> {
         ListenError::Config(_) | ListenError::Health(_) => bad_input(e),
         other_error => other(other_error),
     })?;
-    let json_to_stdout = args.json.as_deref().is_some_and(|p| p.as_os_str() == "-");
-    for w in &outcome.report.warnings {
-        eprintln!("posegauge: warning: {}", w.message);
-    }
+    let json_to_stdout = is_stdout(args.json.as_deref());
+    outcome.report.warnings.iter().for_each(|w| out::warn(&w.message));
     let t = &outcome.transport;
     let nothing = t.reference.received == 0 && t.estimate.received == 0 && !t.reference.ended && !t.estimate.ended;
     if nothing {
@@ -121,18 +106,19 @@ pub(crate) fn run(args: &ListenArgs) -> Result<ExitCode, Failure> {
     if let (Some(dir), Some(hgrm)) = (&args.plot, &opts.hgrm) {
         let formats = args.plot_format.options(args.plot_scale);
         let mut written = Vec::new();
-        if outcome.report.robustness.is_some() {
-            let report = serde_json::to_value(&outcome.report).map_err(other)?;
-            written.extend(plot::curve_figures(dir, &[(args.topic.clone(), report)], &formats).map_err(plot_failure)?);
+        if outcome.report.robustness.as_ref().is_some_and(|r| r.section().is_some()) {
+            let report = [(args.topic.clone(), outcome.report.clone())];
+            written.extend(plot::curve_figures(dir, &report, &formats).map_err(plot_failure)?);
         } else {
-            let why = outcome.report.robustness_not_computed.as_ref().map_or("", |n| n.reason.as_str());
+            let why = match &outcome.report.robustness {
+                Some(Robustness::NotComputed(n)) => n.reason.as_str(),
+                _ => "",
+            };
             eprintln!("posegauge: no robustness curve to plot: robustness was not computed: {why}");
         }
         written.extend(plot::latency_figures(dir, &hgrm_files(hgrm)?, &formats).map_err(plot_failure)?);
         if !json_to_stdout {
-            for path in &written {
-                out::outln!("wrote {}", path.display()).map_err(other)?;
-            }
+            out::wrote(&written).map_err(other)?;
         }
     }
     // 130 only when this process was interrupted; any other incomplete stream is 3.

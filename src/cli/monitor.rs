@@ -30,12 +30,9 @@ pub(crate) struct MonitorArgs {
 
 /// Runs `posegauge monitor` on the topics given (each once); the outcome is the exit status.
 pub(crate) fn run(args: &MonitorArgs) -> Result<ExitCode, Failure> {
-    let mut topics: Vec<String> = Vec::with_capacity(args.topics.len());
-    for t in &args.topics {
-        if !topics.contains(t) {
-            topics.push(t.clone());
-        }
-    }
+    let mut topics = args.topics.clone();
+    let mut seen = std::collections::HashSet::new();
+    topics.retain(|t| seen.insert(t.clone()));
     let opts = monitor::MonitorOptions {
         topics,
         json_lines: args.json_lines.clone(),

@@ -8,7 +8,6 @@ use super::failure::{Failure, bad_input, other, plot_failure};
 use crate::{plot, runs};
 use anyhow::Context as _;
 use clap::Args;
-use std::io::Write as _;
 use std::path::{Path, PathBuf};
 
 #[derive(Args, Debug)]
@@ -82,8 +81,7 @@ pub(crate) fn run(args: &PlotArgs) -> Result<(), Failure> {
     if let (Some(reference_path), false) = (&args.reference, args.estimate.is_empty()) {
         let estimates = runs::expand_estimates(&args.estimate, reference_path).map_err(bad_input)?;
         let reference = args.input.read_reference(reference_path)?;
-        let evaluator =
-            Evaluator::new(reference_path, &args.estimate, &args.metrics, &args.names, true)?.cropped(&args.crop);
+        let evaluator = Evaluator::new(reference_path, &args.estimate, &args.metrics, &args.names, &args.crop, true)?;
         let mut evaluated = Vec::new();
         for result in evaluator.evaluate_all(&args.input, &reference, &estimates, args.jobs, &|_, _, _, _, _| Ok(()))? {
             match result {
@@ -100,9 +98,7 @@ pub(crate) fn run(args: &PlotArgs) -> Result<(), Failure> {
             .collect();
         written.extend(plot::run_figures(&args.out, &runs, &formats).map_err(plot_failure)?);
         if !args.reports.is_empty() {
-            for (label, (report, _)) in labels.iter().zip(&evaluated) {
-                run_reports.push((label.clone(), serde_json::to_value(report).map_err(other)?));
-            }
+            run_reports.extend(labels.into_iter().zip(evaluated.into_iter().map(|(report, _)| report)));
         }
     }
     if !args.hgrm.is_empty() {
@@ -114,6 +110,7 @@ pub(crate) fn run(args: &PlotArgs) -> Result<(), Failure> {
     }
     if !args.reports.is_empty() {
         // With --est as well, one robustness figure holds the evaluated runs and the reports.
+        let mut documents = Vec::new();
         for (label, path) in runs::labels(&args.reports).into_iter().zip(&args.reports) {
             let text = std::fs::read_to_string(path)
                 .with_context(|| format!("reading the report {}", path.display()))
@@ -121,15 +118,15 @@ pub(crate) fn run(args: &PlotArgs) -> Result<(), Failure> {
             let value: serde_json::Value = serde_json::from_str(&text)
                 .with_context(|| format!("{} is not a JSON report", path.display()))
                 .map_err(bad_input)?;
-            run_reports.extend(plot::reports_of_document(&label, value));
+            documents.push((label, value));
+        }
+        // Every file is read before any is checked to be a report.
+        for (label, value) in documents {
+            run_reports.extend(plot::reports_of_document(&label, value).map_err(plot_failure)?);
         }
         written.extend(plot::curve_figures(&args.out, &run_reports, &formats).map_err(plot_failure)?);
     }
     let mut seen = std::collections::HashSet::new();
     written.retain(|p| seen.insert(p.clone()));
-    let mut out = std::io::stdout().lock();
-    for path in &written {
-        writeln!(out, "wrote {}", path.display()).map_err(other)?;
-    }
-    Ok(())
+    crate::out::wrote(&written).map_err(other)
 }

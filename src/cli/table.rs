@@ -49,9 +49,7 @@ pub(crate) fn run(args: &TableArgs) -> Result<(), Failure> {
         mixed_options: args.mixed_options,
     };
     let text = table::table(&paths, opts, &mut warnings).map_err(bad_input)?;
-    for warning in &warnings {
-        eprintln!("posegauge: warning: {warning}");
-    }
+    warnings.iter().for_each(crate::out::warn);
     match &args.output {
         Some(path) => std::fs::write(path, &text)
             .with_context(|| format!("writing the table to {}", path.display()))

@@ -32,86 +32,63 @@ impl JsonLine {
     }
 }
 
+/// `line` with `"FIELD":value` for every field of the struct `value`, in order. Destructured
+/// without `..`: a new wire field fails to compile here until it is listed.
+macro_rules! with_fields {
+    ($line:expr, $value:expr, $ty:ident { $($field:ident),+ $(,)? }) => {{
+        let $ty { $($field),+ } = $value;
+        $line$(.raw(stringify!($field), $field))+
+    }};
+}
+
 /// `{"type":"snapshot",...}`: every field of the snapshot by name, plus the level's and the
 /// active rules' names and whether it is the final one.
 pub(super) fn snapshot_line(topic: &str, s: &MetricsSnapshot) -> String {
-    // Destructured without `..`: a new wire field fails to compile here until it is written.
-    let MetricsSnapshot {
-        magic,
-        version,
-        flags,
-        reserved,
-        sequence,
-        estimate_received,
-        reference_received,
-        estimate_lost,
-        reference_lost,
-        rejected,
-        matched,
-        reference_knots,
-        matched_knots,
-        last_estimate_stamp_ns,
-        ate_rmse_m,
-        rpe_translation_rmse_m,
-        rpe_rotation_rmse_deg,
-        r_p,
-        r_r,
-        latency_p50_ns,
-        latency_p99_ns,
-        window_ns,
-        win_drift_translation_m_per_s,
-        win_drift_rotation_deg_per_s,
-        win_velocity_error_median_m_per_s,
-        win_angular_velocity_error_median_deg_per_s,
-        win_r_p,
-        win_r_r,
-        win_estimate_rate_hz,
-        win_longest_estimate_gap_s,
-        win_latency_p99_ns,
-        confidence_last,
-        win_confidence_min,
-        health_level,
-        health_active,
-    } = *s;
-    JsonLine::new("snapshot", Some(topic), health_level)
-        .raw("active_rules", active_names(health_active))
-        .raw("final", flags & metrics_flags::FINAL != 0)
-        .raw("magic", magic)
-        .raw("version", version)
-        .raw("flags", flags)
-        .raw("reserved", reserved)
-        .raw("sequence", sequence)
-        .raw("estimate_received", estimate_received)
-        .raw("reference_received", reference_received)
-        .raw("estimate_lost", estimate_lost)
-        .raw("reference_lost", reference_lost)
-        .raw("rejected", rejected)
-        .raw("matched", matched)
-        .raw("reference_knots", reference_knots)
-        .raw("matched_knots", matched_knots)
-        .raw("last_estimate_stamp_ns", last_estimate_stamp_ns)
-        .raw("ate_rmse_m", ate_rmse_m)
-        .raw("rpe_translation_rmse_m", rpe_translation_rmse_m)
-        .raw("rpe_rotation_rmse_deg", rpe_rotation_rmse_deg)
-        .raw("r_p", r_p)
-        .raw("r_r", r_r)
-        .raw("latency_p50_ns", latency_p50_ns)
-        .raw("latency_p99_ns", latency_p99_ns)
-        .raw("window_ns", window_ns)
-        .raw("win_drift_translation_m_per_s", win_drift_translation_m_per_s)
-        .raw("win_drift_rotation_deg_per_s", win_drift_rotation_deg_per_s)
-        .raw("win_velocity_error_median_m_per_s", win_velocity_error_median_m_per_s)
-        .raw("win_angular_velocity_error_median_deg_per_s", win_angular_velocity_error_median_deg_per_s)
-        .raw("win_r_p", win_r_p)
-        .raw("win_r_r", win_r_r)
-        .raw("win_estimate_rate_hz", win_estimate_rate_hz)
-        .raw("win_longest_estimate_gap_s", win_longest_estimate_gap_s)
-        .raw("win_latency_p99_ns", win_latency_p99_ns)
-        .raw("confidence_last", confidence_last)
-        .raw("win_confidence_min", win_confidence_min)
-        .raw("health_level", health_level)
-        .raw("health_active", health_active)
-        .finish()
+    let line = JsonLine::new("snapshot", Some(topic), s.health_level)
+        .raw("active_rules", active_names(s.health_active))
+        .raw("final", s.flags & metrics_flags::FINAL != 0);
+    with_fields!(
+        line,
+        *s,
+        MetricsSnapshot {
+            magic,
+            version,
+            flags,
+            reserved,
+            sequence,
+            estimate_received,
+            reference_received,
+            estimate_lost,
+            reference_lost,
+            rejected,
+            matched,
+            reference_knots,
+            matched_knots,
+            last_estimate_stamp_ns,
+            ate_rmse_m,
+            rpe_translation_rmse_m,
+            rpe_rotation_rmse_deg,
+            r_p,
+            r_r,
+            latency_p50_ns,
+            latency_p99_ns,
+            window_ns,
+            win_drift_translation_m_per_s,
+            win_drift_rotation_deg_per_s,
+            win_velocity_error_median_m_per_s,
+            win_angular_velocity_error_median_deg_per_s,
+            win_r_p,
+            win_r_r,
+            win_estimate_rate_hz,
+            win_longest_estimate_gap_s,
+            win_latency_p99_ns,
+            confidence_last,
+            win_confidence_min,
+            health_level,
+            health_active,
+        }
+    )
+    .finish()
 }
 
 /// `{"type":"health",...}`: one change of one rule.

@@ -56,9 +56,8 @@ fn subscribe<T: core::fmt::Debug + ZeroCopySend + 'static>(
     channel: &Channel<T>,
 ) -> anyhow::Result<Subscriber<ipc::Service, T, ()>> {
     let create = || channel.pubsub.subscriber_builder().create();
-    let first = create();
     // A monitor or producer that died keeps its slot until its node is cleaned up.
-    let result = match first {
+    let result = match create() {
         Err(SubscriberCreateError::ExceedsMaxSupportedSubscribers) => {
             let _ = node.try_cleanup_dead_nodes();
             create()
@@ -122,94 +121,79 @@ fn drain(
     exit_on: Option<u32>,
     now: i64,
 ) -> anyhow::Result<Option<Outcome>> {
+    let drain_health = |t: &mut TopicState, out: &mut Output| {
+        let receive = || ports.health.receive().map(|sample| sample.map(|e| *e));
+        drain_service(t, out, ("health", "a health event"), receive, check_health, now, |e, t, out| {
+            let gap = t.apply_health(e, now);
+            out.health(t, e, gap.as_ref())?;
+            Ok(exit_on.filter(|&level| e.level >= level).map(|_| {
+                format!(
+                    "rule {} reached {} (value {}, threshold {})",
+                    health_rules::name(e.rule),
+                    health_levels::name(e.level),
+                    num(e.value, 6),
+                    num(e.threshold, 6)
+                )
+            }))
+        })
+    };
     // Health events first, then snapshots: the evaluator publishes a change before the snapshot
     // that shows it, so the JSON lines keep that order and the final snapshot comes last.
-    if let Some(outcome) = drain_health(ports, t, out, exit_on, now)? {
+    if let Some(outcome) = drain_health(t, out)? {
         return Ok(Some(outcome));
     }
     let was_finished = t.finished;
-    if let Some(outcome) = drain_metrics(ports, t, out, exit_on, now)? {
-        return Ok(Some(outcome));
-    }
-    if t.finished && !was_finished {
-        // A change published between the health drain and the final snapshot.
-        return drain_health(ports, t, out, exit_on, now);
-    }
-    Ok(None)
-}
-
-fn drain_metrics(
-    ports: &Ports,
-    t: &mut TopicState,
-    out: &mut Output,
-    exit_on: Option<u32>,
-    now: i64,
-) -> anyhow::Result<Option<Outcome>> {
-    for _ in 0..DRAIN_LIMIT {
-        let s = match ports.metrics.receive() {
-            Ok(Some(sample)) => *sample,
-            Ok(None) => break,
-            Err(e) => {
-                t.receive_errors += 1;
-                out.warn(&format!("topic {}: receiving a snapshot: {e:?}", t.name));
-                break;
-            }
-        };
-        if let Err(reason) = check_snapshot(&s) {
-            out.rejected(t, "metrics", reason, now)?;
-            continue;
+    let receive = || ports.metrics.receive().map(|sample| sample.map(|s| *s));
+    let metrics = drain_service(t, out, ("metrics", "a snapshot"), receive, check_snapshot, now, |s, t, out| {
+        if !t.apply_snapshot(s, now) {
+            return Ok(None);
         }
-        if !t.apply_snapshot(&s, now) {
-            continue;
-        }
-        out.snapshot(t, &s, now)?;
-        if let Some(level) = exit_on
-            && s.health_level >= level
-        {
-            let what = format!(
+        out.snapshot(t, s, now)?;
+        Ok(exit_on.filter(|&level| s.health_level >= level).map(|_| {
+            format!(
                 "health level {} (active rules: {})",
                 health_levels::name(s.health_level),
                 active_names(s.health_active).join(", ")
-            );
-            return Ok(Some(Outcome::ExitOn { topic: t.name.clone(), what }));
-        }
+            )
+        }))
+    })?;
+    if metrics.is_some() {
+        return Ok(metrics);
+    }
+    if t.finished && !was_finished {
+        // A change published between the health drain and the final snapshot.
+        return drain_health(t, out);
     }
     Ok(None)
 }
 
-fn drain_health(
-    ports: &Ports,
+/// Reads at most [`DRAIN_LIMIT`] samples of one service (`service`, a sample of it being `what`):
+/// a sample that fails `check` is counted and skipped, any other is `take`n, which says what
+/// reached the `--exit-on` level when one did.
+fn drain_service<T, E: core::fmt::Debug>(
     t: &mut TopicState,
     out: &mut Output,
-    exit_on: Option<u32>,
+    (service, what): (&'static str, &str),
+    mut receive: impl FnMut() -> Result<Option<T>, E>,
+    check: fn(&T) -> Result<(), String>,
     now: i64,
+    mut take: impl FnMut(&T, &mut TopicState, &mut Output) -> anyhow::Result<Option<String>>,
 ) -> anyhow::Result<Option<Outcome>> {
     for _ in 0..DRAIN_LIMIT {
-        let e = match ports.health.receive() {
-            Ok(Some(sample)) => *sample,
+        let sample = match receive() {
+            Ok(Some(sample)) => sample,
             Ok(None) => break,
             Err(e) => {
                 t.receive_errors += 1;
-                out.warn(&format!("topic {}: receiving a health event: {e:?}", t.name));
+                out.warn(&format!("topic {}: receiving {what}: {e:?}", t.name));
                 break;
             }
         };
-        if let Err(reason) = check_health(&e) {
-            out.rejected(t, "health", reason, now)?;
+        if let Err(reason) = check(&sample) {
+            out.rejected(t, service, reason, now)?;
             continue;
         }
-        let gap = t.apply_health(&e, now);
-        out.health(t, &e, gap.as_ref())?;
-        if let Some(level) = exit_on
-            && e.level >= level
-        {
-            let what = format!(
-                "rule {} reached {} (value {}, threshold {})",
-                health_rules::name(e.rule),
-                health_levels::name(e.level),
-                num(e.value, 6),
-                num(e.threshold, 6)
-            );
+        if let Some(what) = take(&sample, t, out)? {
             return Ok(Some(Outcome::ExitOn { topic: t.name.clone(), what }));
         }
     }
@@ -242,10 +226,8 @@ pub fn run(opts: &MonitorOptions) -> anyhow::Result<Outcome> {
         .signal_handling_mode(SignalHandlingMode::HandleTerminationRequests)
         .create::<ipc::Service>()
         .map_err(|e| anyhow::anyhow!("cannot create the waitset: {e:?}"))?;
-    let mut guards = Vec::with_capacity(listeners.len());
-    for listener in &listeners {
-        guards.push(waitset.attach_notification(listener).map_err(|e| anyhow::anyhow!("attaching a listener: {e:?}"))?);
-    }
+    let attach = |l| waitset.attach_notification(l).map_err(|e| anyhow::anyhow!("attaching a listener: {e:?}"));
+    let _guards = listeners.iter().map(attach).collect::<anyhow::Result<Vec<_>>>()?;
     let _tick = waitset.attach_interval(TICK).map_err(|e| anyhow::anyhow!("attaching the interval: {e:?}"))?;
     let exit_on = opts.exit_on.map(ExitOn::level);
     let mut last_liveness_ns = i64::MIN / 2;

@@ -40,7 +40,7 @@ pub(super) struct Rejects {
 }
 
 /// What the monitor knows about one topic.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, Default)]
 pub(super) struct TopicState {
     pub(super) name: String,
     pub(super) last: Option<MetricsSnapshot>,
@@ -67,25 +67,10 @@ pub(super) struct TopicState {
 }
 
 impl TopicState {
+    /// Nothing known yet (every level the default, [`health_levels::OK`]), active since `now`.
     pub(super) fn new(name: &str, now: i64) -> Self {
-        TopicState {
-            name: name.to_string(),
-            last: None,
-            last_snapshot_ns: None,
-            last_activity_ns: now,
-            finished: false,
-            rule_levels: [health_levels::OK; RULES],
-            level: health_levels::OK,
-            active: 0,
-            recent: VecDeque::with_capacity(RECENT_CHANGES),
-            next_health_sequence: None,
-            health_lost: 0,
-            rejected_metrics: Rejects::default(),
-            rejected_health: Rejects::default(),
-            receive_errors: 0,
-            last_plain_ns: None,
-            publishers: None,
-        }
+        const _: () = assert!(health_levels::OK == 0, "the levels' default");
+        TopicState { name: name.to_string(), last_activity_ns: now, ..TopicState::default() }
     }
 
     pub(super) fn rejected(&self) -> u64 {

@@ -71,13 +71,11 @@ fn change_text(e: &HealthEvent) -> String {
 
 fn gap_text(topic: &str, g: &Gap) -> String {
     match g.reason {
-        "before_join" => {
-            format!(
-                "{topic} health: {} event(s) sent before this monitor subscribed (sequence 0..{})",
-                g.lost(),
-                g.received
-            )
-        }
+        "before_join" => format!(
+            "{topic} health: {} event(s) sent before this monitor subscribed (sequence 0..{})",
+            g.lost(),
+            g.received
+        ),
         _ => format!(
             "{topic} health: {} event(s) lost (sequence {}..{}): this monitor read too slowly",
             g.lost(),

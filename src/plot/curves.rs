@@ -1,6 +1,7 @@
 //! The robustness curves (the seed's Figures 11–13): the F-score of the linear (`R_p`) and angular
 //! (`R_r`) velocity errors against `x = exp(−κτ)`, several runs in one figure, each run's area
-//! under the curve in the legend.
+//! under the curve in the legend; and the same figure for the SubT-MRS released scorer's ten
+//! bands (`--subt-scorer`: per-frame RPE F-scores at `h = exp(−10τ)`).
 
 use super::style;
 use super::{DrawResult, Figure};
@@ -8,7 +9,7 @@ use anyhow::Context as _;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
-use posegauge_evaluator::report::Report;
+use posegauge_evaluator::report::{Report, Robustness};
 
 /// One run's curve.
 pub(crate) struct CurveRun {
@@ -24,7 +25,7 @@ pub(crate) struct CurveRun {
 impl CurveRun {
     /// From a report; `None` when it has no robustness section (no stamps).
     pub(crate) fn of_report(label: &str, report: &Report) -> Option<Self> {
-        let r = report.robustness.as_ref()?;
+        let r = report.robustness.as_ref()?.section()?;
         Some(Self {
             label: label.to_string(),
             kappa: r.kappa,
@@ -36,36 +37,61 @@ impl CurveRun {
         })
     }
 
+    /// The released scorer's bands of a report (`None` without `--subt-scorer`): its F-scores at
+    /// `h = exp(−10τ)`, the same axis as the robustness curve with κ = 10.
+    pub(crate) fn of_subt(label: &str, report: &Report) -> Option<Self> {
+        let s = report.subt_scorer.as_ref()?;
+        let bands = |f: fn(&posegauge_evaluator::report::SubtThreshold) -> f64| s.thresholds.iter().map(f).collect();
+        Some(Self {
+            label: label.to_string(),
+            kappa: 10.0,
+            x: bands(|b| b.h),
+            f_p: bands(|b| b.f_t),
+            f_r: bands(|b| b.f_r),
+            r_p: s.r_p,
+            r_r: s.r_r,
+        })
+    }
+
     /// From a saved report: its `robustness` section (`kappa`, `r_p`, `r_r`, `curve.{x, f_p, f_r}`);
     /// an error naming `label` when the report has none or its curve is unusable.
     pub(crate) fn of_saved(label: &str, report: &Report) -> anyhow::Result<Self> {
-        if let Some(why) = &report.robustness_not_computed {
+        if let Some(Robustness::NotComputed(why)) = &report.robustness {
             anyhow::bail!("{label}: robustness was not computed ({}): the report has no robustness curve", why.reason);
         }
         let r = report
             .robustness
             .as_ref()
+            .and_then(Robustness::section)
             .with_context(|| format!("{label}: the report has no robustness section (the files had no stamps)"))?;
         let c = &r.curve;
         anyhow::ensure!(
             !c.x.is_empty() && c.x.len() == c.f_p.len() && c.x.len() == c.f_r.len(),
             "{label}: robustness.curve.x, f_p and f_r differ in length or are empty"
         );
-        let finite = |key: &str, v: &[f64]| {
+        let scalars = [r.kappa, r.r_p, r.r_r];
+        for (key, v) in
+            [("curve.x", &c.x[..]), ("curve.f_p", &c.f_p), ("curve.f_r", &c.f_r), ("kappa, r_p and r_r", &scalars)]
+        {
             anyhow::ensure!(v.iter().all(|x| x.is_finite()), "{label}: robustness.{key} holds a non-finite number");
-            Ok(())
-        };
-        finite("curve.x", &c.x)?;
-        finite("curve.f_p", &c.f_p)?;
-        finite("curve.f_r", &c.f_r)?;
-        finite("kappa, r_p and r_r", &[r.kappa, r.r_p, r.r_r])?;
+        }
         Ok(Self::of_report(label, report).expect("a robustness section"))
     }
+}
+
+/// Which curves a figure shows.
+#[derive(Clone, Copy, PartialEq, Eq)]
+pub(crate) enum CurveKind {
+    /// The seed's robustness metric (spline velocities).
+    Robustness,
+    /// The SubT-MRS released scorer (per-frame RPE).
+    SubtScorer,
 }
 
 /// All runs' curves: two panels (`R_p`, `R_r`) and one legend beside them.
 pub(crate) struct RobustnessFigure {
     pub(crate) runs: Vec<CurveRun>,
+    pub(crate) kind: CurveKind,
 }
 
 const LEGEND_WIDTH: u32 = 330;
@@ -82,7 +108,14 @@ impl Figure for RobustnessFigure {
     }
 
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>, vector: bool) -> DrawResult<DB> {
-        let title = "Robustness: F-score of the spline velocity errors against exp(−κτ); area under the curve (AUC) in the legend";
+        let title = match self.kind {
+            CurveKind::Robustness => {
+                "Robustness: F-score of the spline velocity errors against exp(−κτ); area under the curve (AUC) in the legend"
+            }
+            CurveKind::SubtScorer => {
+                "SubT-MRS released scorer: F-score of the per-frame RPE at its ten thresholds exp(−10τ); band areas in the legend"
+            }
+        };
         let area = root.titled(title, style::title_font_for(title, root.dim_in_pixel().0))?;
         let (w, _) = area.dim_in_pixel();
         // As wide as the longest label needs, within a third of the figure.
@@ -95,12 +128,18 @@ impl Figure for RobustnessFigure {
         let cells = panels.split_evenly((1, 2));
         let kappa = self.runs[0].kappa;
         let same_kappa = self.runs.iter().all(|r| r.kappa == kappa);
+        let (names, units) = match self.kind {
+            CurveKind::Robustness => (["R_p: linear velocity", "R_r: angular velocity"], ["m/s", "rad/s"]),
+            CurveKind::SubtScorer => (["R_p: RPE translation", "R_r: RPE rotation"], ["m", "rad"]),
+        };
         let sides = [
-            ("R_p: linear velocity", "m/s", (|r: &CurveRun| &r.f_p) as fn(&CurveRun) -> &Vec<f64>),
-            ("R_r: angular velocity", "rad/s", |r: &CurveRun| &r.f_r),
+            (names[0], units[0], (|r: &CurveRun| &r.f_p) as fn(&CurveRun) -> &Vec<f64>),
+            (names[1], units[1], |r: &CurveRun| &r.f_r),
         ];
         for (cell, (name, unit, f)) in cells.iter().zip(sides) {
-            let x_desc = if same_kappa {
+            let x_desc = if self.kind == CurveKind::SubtScorer {
+                format!("error threshold h = exp(−10·τ) ({unit}), the scorer's τ on top")
+            } else if same_kappa {
                 format!(
                     "exp(−{}·τ), error threshold τ ({unit}) on top",
                     style::sig(kappa).trim_end_matches('0').trim_end_matches('.')
@@ -155,23 +194,10 @@ impl Figure for RobustnessFigure {
                 style::polyline(chart.plotting_area(), &points, style::run_color(k), 3, vector)?;
             }
         }
-        draw_legend(&legend, &self.runs)
+        let aucs = self
+            .runs
+            .iter()
+            .map(|r| (r.label.clone(), format!("R_p {}   R_r {}", style::sig(r.r_p), style::sig(r.r_r))));
+        style::side_legend(&legend, "run: AUC", aucs)
     }
-}
-
-fn draw_legend<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, runs: &[CurveRun]) -> DrawResult<DB> {
-    let px = style::pxi;
-    area.draw(&Text::new("run: AUC", (px(10), px(30)), style::heading_font()))?;
-    for (k, run) in runs.iter().enumerate() {
-        let y = px(70) + px(56) * k as i32;
-        let color = style::run_color(k);
-        area.draw(&PathElement::new(
-            vec![(px(10), y + px(11)), (px(40), y + px(11))],
-            color.stroke_width(style::lw(4)),
-        ))?;
-        area.draw(&Text::new(run.label.clone(), (px(48), y), style::tick_font()))?;
-        let auc = format!("R_p {}   R_r {}", style::sig(run.r_p), style::sig(run.r_r));
-        area.draw(&Text::new(auc, (px(48), y + px(25)), style::tick_font()))?;
-    }
-    Ok(())
 }

@@ -72,11 +72,6 @@ pub(crate) struct LatencyFigure {
     series: Vec<Distribution>,
 }
 
-/// Whether a series (named after its `.hgrm` file) is an inter-arrival period, not a latency.
-fn is_inter_arrival(name: &str) -> bool {
-    name.starts_with("inter_arrival")
-}
-
 impl LatencyFigure {
     /// Reads every file; at least one must hold samples. Returns `latency` (the latency series)
     /// and `inter_arrival` (the `inter_arrival*` series), each only when one of its series has
@@ -90,7 +85,7 @@ impl LatencyFigure {
             files.iter().map(|f| f.display().to_string()).collect::<Vec<_>>().join(", ")
         );
         let (periods, latencies): (Vec<Distribution>, Vec<Distribution>) =
-            series.into_iter().partition(|s| is_inter_arrival(&s.name));
+            series.into_iter().partition(|s| s.name.starts_with("inter_arrival"));
         let figures = [
             ("latency", "Latency percentiles (HdrHistogram)", "latency (µs)", latencies),
             (
@@ -167,22 +162,14 @@ impl Figure for LatencyFigure {
                 style::polyline(chart.plotting_area(), &points, style::run_color(k), 3, vector)?;
             }
         }
-        let px = style::pxi;
-        legend.draw(&Text::new("series: samples, median, max", (px(10), px(30)), style::heading_font()))?;
-        for (k, s) in self.series.iter().enumerate() {
-            let y = px(70) + px(56) * k as i32;
-            let line = vec![(px(10), y + px(11)), (px(40), y + px(11))];
-            legend.draw(&PathElement::new(line, style::run_color(k).stroke_width(style::lw(4))))?;
-            legend.draw(&Text::new(s.name.clone(), (px(48), y), style::tick_font()))?;
-            let about = match s.median_us {
-                Some(m) if s.count > 0 => {
-                    format!("n {}, p50 {} µs, max {} µs", s.count, style::sig(m), style::sig(s.max_us))
-                }
-                _ => "no samples".to_string(),
-            };
-            legend.draw(&Text::new(about, (px(48), y + px(25)), style::tick_font()))?;
-        }
-        Ok(())
+        let about = |s: &Distribution| match s.median_us {
+            Some(m) if s.count > 0 => {
+                format!("n {}, p50 {} µs, max {} µs", s.count, style::sig(m), style::sig(s.max_us))
+            }
+            _ => "no samples".to_string(),
+        };
+        let series = self.series.iter().map(|s| (s.name.clone(), about(s)));
+        style::side_legend(&legend, "series: samples, median, max", series)
     }
 }
 

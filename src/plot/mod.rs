@@ -11,8 +11,9 @@
 //!   `SEQ_motion_band` and `SEQ_overlay_top` (every aligned estimate over the reference).
 //! * [`latency_figures`]: `latency` (the latency series of the `.hgrm` files) and
 //!   `inter_arrival` (the `inter_arrival*` series: periods between samples, not latencies).
-//! * [`curve_figures`]: `SEQ_robustness` from saved JSON reports (`posegauge.report/1` or every
-//!   run of a `posegauge.runs/1` document), one figure per sequence.
+//! * [`curve_figures`]: `SEQ_robustness` from reports (saved ones read by
+//!   [`reports_of_document`]: `posegauge.report/1` or every run of a `posegauge.runs/1`
+//!   document), one figure per sequence.
 //!
 //! File names ([`run_stem`], [`group_stem`]): RUN is `METHOD_LABEL_SEQUENCE` with a part left out
 //! when another one already holds it (`fr2_desk_ORB_evo`: the method is the label), SEQ is
@@ -112,8 +113,14 @@ pub fn run_figures(dir: &Path, runs: &[RunData<'_>], opts: &PlotOptions) -> anyh
         let curves: Vec<curves::CurveRun> =
             group.iter().filter_map(|r| curves::CurveRun::of_report(r.label, r.report)).collect();
         if !curves.is_empty() {
-            let fig = curves::RobustnessFigure { runs: curves };
+            let fig = curves::RobustnessFigure { runs: curves, kind: curves::CurveKind::Robustness };
             out.extend(write_figure(dir, &format!("{stem}_robustness"), &fig, opts)?);
+        }
+        let subt: Vec<curves::CurveRun> =
+            group.iter().filter_map(|r| curves::CurveRun::of_subt(r.label, r.report)).collect();
+        if !subt.is_empty() {
+            let fig = curves::RobustnessFigure { runs: subt, kind: curves::CurveKind::SubtScorer };
+            out.extend(write_figure(dir, &format!("{stem}_subt_scorer"), &fig, opts)?);
         }
         if group.len() >= 2 {
             if let Some(fig) = timeseries::motion_band(&group) {
@@ -170,6 +177,14 @@ fn by_sequence<'a>(runs: impl Iterator<Item = (&'a str, &'a str)>) -> Vec<(Strin
     groups.into_iter().map(|(sequence, methods, members)| (group_stem(methods, sequence), members)).collect()
 }
 
+/// The smallest and largest finite value, `None` without any.
+fn extent(values: impl Iterator<Item = f64>) -> Option<(f64, f64)> {
+    values.filter(|v| v.is_finite()).fold(None, |acc, v| match acc {
+        None => Some((v, v)),
+        Some((lo, hi)) => Some((lo.min(v), hi.max(v))),
+    })
+}
+
 /// Every value of a run's figures is at most [`LARGEST_PLOTTED`] in magnitude.
 fn plottable(run: &RunData<'_>) -> anyhow::Result<()> {
     let s = run.series;
@@ -206,35 +221,11 @@ pub fn latency_figures(dir: &Path, hgrm_files: &[PathBuf], opts: &PlotOptions) -
     Ok(out)
 }
 
-/// The robustness curves of saved JSON reports (`robustness.curve`: `tau`, `x`, `f_p`, `f_r`;
-/// with `r_p`, `r_r` and `kappa`): one curve per report with its label, one figure per
-/// `run.sequence`, `SEQ_robustness` ([`group_stem`]). Each JSON value is read as a typed
-/// [`Report`] first; one that is not a report, or has no robustness curve, is an error naming its
-/// label.
-pub fn curve_figures(
-    dir: &Path,
-    reports: &[(String, serde_json::Value)],
-    opts: &PlotOptions,
-) -> anyhow::Result<Vec<PathBuf>> {
-    let typed = reports
-        .iter()
-        .map(|(label, v)| {
-            use serde::Deserialize as _;
-            Report::deserialize(v)
-                .map(|r| (label.clone(), r))
-                .map_err(|e| anyhow::anyhow!("{label}: not a {} report: {e}", posegauge_evaluator::report::SCHEMA))
-        })
-        .collect::<anyhow::Result<Vec<_>>>()
-        .map_err(input_error)?;
-    report_curve_figures(dir, &typed, opts)
-}
-
-/// [`curve_figures`] of reports already read.
-pub fn report_curve_figures(
-    dir: &Path,
-    reports: &[(String, Report)],
-    opts: &PlotOptions,
-) -> anyhow::Result<Vec<PathBuf>> {
+/// The robustness curves of reports (`robustness.curve`: `tau`, `x`, `f_p`, `f_r`; with `r_p`,
+/// `r_r` and `kappa`): one curve per report with its label, one figure per `run.sequence`,
+/// `SEQ_robustness` ([`group_stem`]). A report without a usable robustness curve is an error
+/// naming its label.
+pub fn curve_figures(dir: &Path, reports: &[(String, Report)], opts: &PlotOptions) -> anyhow::Result<Vec<PathBuf>> {
     anyhow::ensure!(!reports.is_empty(), "no report to plot");
     let runs = reports
         .iter()
@@ -247,25 +238,31 @@ pub fn report_curve_figures(
     let mut out = Vec::new();
     for ((_, members), stem) in groups.iter().zip(&stems) {
         let group: Vec<curves::CurveRun> = members.iter().filter_map(|&k| runs[k].take()).collect();
-        let fig = curves::RobustnessFigure { runs: group };
+        let fig = curves::RobustnessFigure { runs: group, kind: curves::CurveKind::Robustness };
         out.extend(write_figure(dir, &format!("{stem}_robustness"), &fig, opts)?);
+        let subt: Vec<curves::CurveRun> =
+            members.iter().filter_map(|&k| curves::CurveRun::of_subt(&reports[k].0, &reports[k].1)).collect();
+        if !subt.is_empty() {
+            let fig = curves::RobustnessFigure { runs: subt, kind: curves::CurveKind::SubtScorer };
+            out.extend(write_figure(dir, &format!("{stem}_subt_scorer"), &fig, opts)?);
+        }
     }
     Ok(out)
 }
 
-/// The runs of a `posegauge.runs/1` document (`eval --est FOLDER --json`) as single reports,
-/// each labelled `METHOD/SEQUENCE` (then by its estimate's file stem, then `#k`, where labels
-/// repeat); any other JSON is one report, labelled `label` ([`curve_figures`] then says what is
-/// wrong with it).
-pub fn reports_of_document(label: &str, doc: serde_json::Value) -> Vec<(String, serde_json::Value)> {
+/// The reports of a saved JSON document: the runs of a `posegauge.runs/1` document (`eval --est
+/// FOLDER --json`), each labelled `METHOD/SEQUENCE` (then by its estimate's file stem, then `#k`,
+/// where labels repeat), or the one report of any other, labelled `label`; an error naming
+/// `label` when it is not a report.
+pub fn reports_of_document(label: &str, doc: serde_json::Value) -> anyhow::Result<Vec<(String, Report)>> {
     use serde::Deserialize as _;
     let is_runs = doc.get("schema").and_then(serde_json::Value::as_str) == Some(crate::runs::RUNS_SCHEMA);
-    let runs = match crate::runs::SavedRuns::deserialize(&doc) {
-        Ok(runs) if is_runs => runs.runs,
-        _ => return vec![(label.to_string(), doc)],
-    };
-    let labelled = run_labels(&runs).into_iter().zip(runs.iter().map(serde_json::to_value));
-    labelled.map(|(l, v)| (l, v.unwrap_or(serde_json::Value::Null))).collect()
+    match crate::runs::SavedRuns::deserialize(&doc) {
+        Ok(saved) if is_runs => Ok(run_labels(&saved.runs).into_iter().zip(saved.runs).collect()),
+        _ => Report::deserialize(&doc).map(|r| vec![(label.to_string(), r)]).map_err(|e| {
+            input_error(anyhow::anyhow!("{label}: not a {} report: {e}", posegauge_evaluator::report::SCHEMA))
+        }),
+    }
 }
 
 /// Labels of the runs of one document: `METHOD/SEQUENCE`, then `: STEM` of the estimate, then
@@ -290,16 +287,9 @@ pub fn run_labels(runs: &[Report]) -> Vec<String> {
 
 /// The input of a figure is unusable (an unreadable or malformed `.hgrm` file, a report without
 /// a robustness curve): the message names the file or label. `posegauge plot` exits 2 on it.
-#[derive(Debug)]
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
 pub struct PlotInputError(pub String);
-
-impl std::fmt::Display for PlotInputError {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(&self.0)
-    }
-}
-
-impl std::error::Error for PlotInputError {}
 
 /// Wraps an input error so that callers can tell it from a failure to write ([`PlotInputError`]).
 fn input_error(e: anyhow::Error) -> anyhow::Error {
@@ -323,29 +313,27 @@ fn write_figure(dir: &Path, stem: &str, fig: &impl Figure, opts: &PlotOptions) -
     // Fonts and lines grow with the figure's width (its width never depends on the scale).
     let (width, _) = style::with_scale(opts.scale, || fig.size());
     let k = opts.scale * width as f64 / style::BASE_WIDTH;
-    style::with_scale(k, || write_paths(&dir.join(stem), fig, &opts.formats))
-}
-
-fn write_paths(path_stem: &Path, fig: &impl Figure, formats: &[ImageFormat]) -> anyhow::Result<Vec<PathBuf>> {
-    style::register_fonts();
-    let mut written = Vec::new();
-    for &format in formats {
-        // Appended, not `with_extension`: a label may hold a `.` (`run.v1`).
-        let mut name = path_stem.as_os_str().to_owned();
-        name.push(".");
-        name.push(format.extension());
-        let path = PathBuf::from(name);
-        let size = fig.size();
-        let drawn = match format {
-            ImageFormat::Png => draw_on(BitMapBackend::new(&path, size).into_drawing_area(), fig, false),
-            ImageFormat::Svg => draw_on(SVGBackend::new(&path, size).into_drawing_area(), fig, true),
-        };
-        drawn.with_context(|| format!("drawing {}", path.display()))?;
-        if !written.contains(&path) {
-            written.push(path);
+    style::with_scale(k, || {
+        style::register_fonts();
+        let mut written = Vec::new();
+        for &format in &opts.formats {
+            // Appended, not `with_extension`: a label may hold a `.` (`run.v1`).
+            let mut name = dir.join(stem).into_os_string();
+            name.push(".");
+            name.push(format.extension());
+            let path = PathBuf::from(name);
+            let size = fig.size();
+            let drawn = match format {
+                ImageFormat::Png => draw_on(BitMapBackend::new(&path, size).into_drawing_area(), fig, false),
+                ImageFormat::Svg => draw_on(SVGBackend::new(&path, size).into_drawing_area(), fig, true),
+            };
+            drawn.with_context(|| format!("drawing {}", path.display()))?;
+            if !written.contains(&path) {
+                written.push(path);
+            }
         }
-    }
-    Ok(written)
+        Ok(written)
+    })
 }
 
 fn draw_on<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, fig: &impl Figure, vector: bool) -> anyhow::Result<()>
@@ -363,13 +351,15 @@ where
 pub(crate) fn file_stems<'a>(labels: impl IntoIterator<Item = &'a str>) -> Vec<String> {
     let mut stems: Vec<String> = Vec::new();
     for label in labels {
-        let mut stem: String = label
+        let safe: String = label
             .chars()
             .map(|c| if c.is_ascii_alphanumeric() || matches!(c, '.' | '-' | '_') { c } else { '_' })
             .collect();
-        let stem_trimmed = stem.trim_matches('.').to_string();
-        stem = if stem_trimmed.is_empty() { "run".to_string() } else { stem_trimmed };
-        let base = stem.clone();
+        let base = match safe.trim_matches('.') {
+            "" => "run".to_string(),
+            trimmed => trimmed.to_string(),
+        };
+        let mut stem = base.clone();
         let mut k = 2;
         while stems.contains(&stem) {
             stem = format!("{base}_{k}");

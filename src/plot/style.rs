@@ -42,7 +42,7 @@ pub(crate) fn scale() -> f64 {
     SCALE.with(std::cell::Cell::get)
 }
 
-/// `v` pixels at the current scale (text space, margins, legend spacing).
+/// `v` pixels at the current scale, at least 1 (text space, margins, legend spacing, line widths).
 pub(crate) fn px(v: u32) -> u32 {
     (v as f64 * scale()).round().max(1.0) as u32
 }
@@ -50,11 +50,6 @@ pub(crate) fn px(v: u32) -> u32 {
 /// `v` pixels at the current scale, signed (positions).
 pub(crate) fn pxi(v: i32) -> i32 {
     (v as f64 * scale()).round() as i32
-}
-
-/// A line `w` pixels wide at the current scale (at least 1).
-pub(crate) fn lw(w: u32) -> u32 {
-    (w as f64 * scale()).round().max(1.0) as u32
 }
 
 fn font_px(base: f64) -> f64 {
@@ -198,12 +193,13 @@ pub(crate) struct LegendEntry {
 }
 
 /// Height of one legend row.
-pub(crate) fn legend_row_height() -> u32 {
+fn legend_row_height() -> u32 {
     px(34)
 }
 
-/// Rows the legend `entries` need in `width` pixels (at least 1), as [`legend_rows`] wraps them.
-pub(crate) fn legend_rows_needed(entries: &[LegendEntry], width: u32) -> u32 {
+/// Height of the legend `entries` in `width` pixels: its rows (at least 1), as [`legend_strip`]
+/// wraps them.
+pub(crate) fn legend_height(entries: &[LegendEntry], width: u32) -> u32 {
     let mut rows = 1;
     let mut x = pxi(80);
     for e in entries {
@@ -214,40 +210,60 @@ pub(crate) fn legend_rows_needed(entries: &[LegendEntry], width: u32) -> u32 {
         }
         x += w;
     }
-    rows
+    rows * legend_row_height()
 }
 
 /// Draws `entries` left to right in rows of [`legend_row_height`], wrapping at the area's
-/// width, vertically centred in `area` (a strip above a panel, so the legend never hides data).
-pub(crate) fn legend_rows<DB: DrawingBackend>(
+/// width, in a strip at the top of `area` (above a panel, so the legend never hides data);
+/// returns the area below the strip.
+pub(crate) fn legend_strip<DB: DrawingBackend>(
     area: &DrawingArea<DB, Shift>,
     entries: &[LegendEntry],
-) -> DrawResult<DB> {
-    let (w, h) = area.dim_in_pixel();
+) -> Result<DrawingArea<DB, Shift>, DrawingAreaErrorKind<DB::ErrorType>> {
+    let (strip, rest) = area.split_vertically(legend_height(entries, area.dim_in_pixel().0));
+    let (w, h) = strip.dim_in_pixel();
     let row_h = legend_row_height() as i32;
-    let rows = legend_rows_needed(entries, w) as i32;
-    let top = (h as i32 - rows * row_h).max(0) / 2;
+    // Vertically centred in the strip.
+    let top = (h as i32 - legend_height(entries, w) as i32).max(0) / 2;
     let font = tick_font();
     let (mark_w, half) = (pxi(26), pxi(7));
     let mut x = pxi(80);
     let mut y = top + row_h / 2;
     for e in entries {
-        let (tw, th) = area.estimate_text_size(&e.label, &font)?;
+        let (tw, th) = strip.estimate_text_size(&e.label, &font)?;
         let width = pxi(32) + tw as i32 + pxi(28);
         if x + width > w as i32 && x > pxi(80) {
             x = pxi(80);
             y += row_h;
         }
         match e.mark {
-            Mark::Line => area.draw(&PathElement::new(vec![(x, y), (x + mark_w, y)], e.color.stroke_width(lw(3))))?,
+            Mark::Line => strip.draw(&PathElement::new(vec![(x, y), (x + mark_w, y)], e.color.stroke_width(px(3))))?,
             Mark::Box => {
-                area.draw(&Rectangle::new([(x, y - half), (x + mark_w, y + half)], e.color.mix(0.35).filled()))?
+                strip.draw(&Rectangle::new([(x, y - half), (x + mark_w, y + half)], e.color.mix(0.35).filled()))?
             }
-            Mark::Dot => area.draw(&Circle::new((x + mark_w / 2, y), px(6), e.color.filled()))?,
+            Mark::Dot => strip.draw(&Circle::new((x + mark_w / 2, y), px(6), e.color.filled()))?,
         }
         let text_x = x + pxi(32);
-        area.draw(&Text::new(e.label.clone(), (text_x, y - th as i32 / 2), font.clone()))?;
+        strip.draw(&Text::new(e.label.clone(), (text_x, y - th as i32 / 2), font.clone()))?;
         x += width;
+    }
+    Ok(rest)
+}
+
+/// A legend beside the panels: `heading`, then per run (`name`, `about`) a line sample in its
+/// [`run_color`], its name and a second line about it.
+pub(crate) fn side_legend<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    heading: &str,
+    runs: impl Iterator<Item = (String, String)>,
+) -> DrawResult<DB> {
+    area.draw(&Text::new(heading, (pxi(10), pxi(30)), heading_font()))?;
+    for (k, (name, about)) in runs.enumerate() {
+        let y = pxi(70) + pxi(56) * k as i32;
+        let line = vec![(pxi(10), y + pxi(11)), (pxi(40), y + pxi(11))];
+        area.draw(&PathElement::new(line, run_color(k).stroke_width(px(4))))?;
+        area.draw(&Text::new(name, (pxi(48), y), tick_font()))?;
+        area.draw(&Text::new(about, (pxi(48), y + pxi(25)), tick_font()))?;
     }
     Ok(())
 }
@@ -263,7 +279,7 @@ pub(crate) fn polyline<DB: DrawingBackend, CT: CoordTranslate<From = (f64, f64)>
     width: u32,
     vector: bool,
 ) -> DrawResult<DB> {
-    let width = lw(width);
+    let width = px(width);
     if points.len() == 1 {
         return area.draw(&Circle::new(points[0], (width / 2).max(2), color.filled()));
     }

@@ -3,10 +3,11 @@
 
 use super::decimate::{decimate, gap_limit, split_at_gaps};
 use super::style::{self, LegendEntry, Mark};
-use super::{DrawResult, Figure, MAX_POINTS, RunData};
+use super::{DrawResult, Figure, MAX_POINTS, RunData, extent};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use posegauge_evaluator::series::{Abscissa, MotionSample, PlotSeries};
+use posegauge_evaluator::stats::ErrorStats;
 use std::collections::BTreeMap;
 
 /// A polyline series (split at gaps) with its legend.
@@ -88,13 +89,6 @@ impl Panel {
     }
 }
 
-fn extent(values: impl Iterator<Item = f64>) -> Option<(f64, f64)> {
-    values.filter(|v| v.is_finite()).fold(None, |acc, v| match acc {
-        None => Some((v, v)),
-        Some((lo, hi)) => Some((lo.min(v), hi.max(v))),
-    })
-}
-
 /// Stacked panels over one time axis.
 pub(crate) struct PanelFigure {
     title: String,
@@ -112,9 +106,8 @@ const TITLE_HEIGHT: u32 = 50;
 impl Figure for PanelFigure {
     fn size(&self) -> (u32, u32) {
         // Panels keep their plotting height; the text around them grows with the scale.
-        let legend_rows: u32 = self.panels.iter().map(|p| style::legend_rows_needed(&p.legend(), WIDTH)).sum();
+        let legends: u32 = self.panels.iter().map(|p| style::legend_height(&p.legend(), WIDTH)).sum();
         let text = style::px(TITLE_HEIGHT) + style::px(PANEL_TEXT) * self.panels.len() as u32;
-        let legends = style::legend_row_height() * legend_rows;
         (WIDTH, text + legends + PANEL_PLOT * self.panels.len() as u32 + 20)
     }
 
@@ -128,11 +121,7 @@ impl Figure for PanelFigure {
         let heights: Vec<u32> = self
             .panels
             .iter()
-            .map(|p| {
-                style::legend_row_height() * style::legend_rows_needed(&p.legend(), w)
-                    + style::px(PANEL_TEXT)
-                    + PANEL_PLOT
-            })
+            .map(|p| style::legend_height(&p.legend(), w) + style::px(PANEL_TEXT) + PANEL_PLOT)
             .collect();
         let mut rest = area;
         for (k, panel) in self.panels.iter().enumerate() {
@@ -152,11 +141,7 @@ fn draw_panel<DB: DrawingBackend>(
     x_desc: Option<&str>,
     vector: bool,
 ) -> DrawResult<DB> {
-    let (w, _) = cell.dim_in_pixel();
-    let legend = panel.legend();
-    let (legend_area, plot_area) =
-        cell.split_vertically(style::legend_row_height() * style::legend_rows_needed(&legend, w));
-    style::legend_rows(&legend_area, &legend)?;
+    let plot_area = style::legend_strip(cell, &panel.legend())?;
     let (y0, y1) = panel.y_extent();
     let mut chart = ChartBuilder::on(&plot_area)
         .margin_left(style::px(12))
@@ -228,62 +213,27 @@ pub(crate) fn run_figures(run: &RunData<'_>) -> Vec<(&'static str, PanelFigure)>
     let (x, x_desc) = time_axis(s);
     let mut out = Vec::new();
 
-    let at: Vec<i64> = s.ape.iter().map(|p| p.at).collect();
-    let gap = gap_limit(&at);
-    let (t, r): (Vec<f64>, Vec<f64>) = s.ape.iter().map(|p| (p.translation_m, p.rotation_deg)).unzip();
-    let mut pt = Panel::new("APE translation (m)");
-    pt.lines.push(line("estimate".into(), style::ESTIMATE, &at, &t, x, gap));
-    if let Some(st) = &report.ape.translation_m {
-        pt.hlines.push((format!("RMSE {} m", style::sig(st.rmse)), style::SUMMARY, st.rmse));
-    }
-    let mut pr = Panel::new("APE rotation (deg)");
-    pr.lines.push(line("estimate".into(), style::ESTIMATE, &at, &r, x, gap));
-    if let Some(st) = &report.ape.rotation_deg {
-        pr.hlines.push((format!("RMSE {} deg", style::sig(st.rmse)), style::SUMMARY, st.rmse));
-    }
-    out.push((
-        "ape",
-        PanelFigure {
-            title: format!(
-                "{}: absolute pose error, {} alignment, {} pairs",
-                run.label,
-                report.alignment.method.name(),
-                s.ape.len()
-            ),
-            x_desc: x_desc.into(),
-            panels: vec![pt, pr],
-        },
-    ));
-
-    let at: Vec<i64> = s.rpe.iter().map(|p| p.at).collect();
-    let gap = gap_limit(&at);
-    let (t, r): (Vec<f64>, Vec<f64>) = s.rpe.iter().map(|p| (p.translation_m, p.rotation_deg)).unzip();
-    let mut pt = Panel::new("RPE translation (m)");
-    pt.lines.push(line("pair, at its end".into(), style::ESTIMATE, &at, &t, x, gap));
-    if let Some(st) = &report.rpe.translation_m {
-        pt.hlines.push((format!("RMSE {} m", style::sig(st.rmse)), style::SUMMARY, st.rmse));
-    }
-    let mut pr = Panel::new("RPE rotation (deg)");
-    pr.lines.push(line("pair, at its end".into(), style::ESTIMATE, &at, &r, x, gap));
-    if let Some(st) = &report.rpe.rotation_deg {
-        pr.hlines.push((format!("RMSE {} deg", style::sig(st.rmse)), style::SUMMARY, st.rmse));
-    }
+    let title = format!(
+        "{}: absolute pose error, {} alignment, {} pairs",
+        run.label,
+        report.alignment.method.name(),
+        s.ape.len()
+    );
+    let ape = s.ape.iter().map(|p| (p.at, p.translation_m, p.rotation_deg));
+    let stats = [&report.ape.translation_m, &report.ape.rotation_deg];
+    out.push(("ape", error_figure(title, "APE", "estimate", ape, stats, (x, x_desc))));
     let rpe = &report.rpe;
-    out.push((
-        "rpe",
-        PanelFigure {
-            title: format!(
-                "{}: relative pose error, delta {} {} ({} pairs{})",
-                run.label,
-                rpe.delta,
-                rpe.delta_unit.name(),
-                s.rpe.len(),
-                if rpe.all_pairs { ", all pairs" } else { "" }
-            ),
-            x_desc: x_desc.into(),
-            panels: vec![pt, pr],
-        },
-    ));
+    let title = format!(
+        "{}: relative pose error, delta {} {} ({} pairs{})",
+        run.label,
+        rpe.delta,
+        rpe.delta_unit.name(),
+        s.rpe.len(),
+        if rpe.all_pairs { ", all pairs" } else { "" }
+    );
+    let pairs = s.rpe.iter().map(|p| (p.at, p.translation_m, p.rotation_deg));
+    let stats = [&rpe.translation_m, &rpe.rotation_deg];
+    out.push(("rpe", error_figure(title, "RPE", "pair, at its end", pairs, stats, (x, x_desc))));
 
     if s.abscissa == Abscissa::StampNs && !(s.velocity_error.is_empty() && s.dropouts_ns.is_empty()) {
         let dt = s.knot_spacing_ns.max(1);
@@ -303,25 +253,23 @@ pub(crate) fn run_figures(run: &RunData<'_>) -> Vec<(&'static str, PanelFigure)>
             color: style::NOT_SCORED,
             spans: gap_spans(&scored, dt, x),
         };
-        let marks = || [dropouts.clone(), gaps.clone()].into_iter().filter(|m| !m.spans.is_empty()).collect();
-        let mut pl = Panel::new("linear velocity error (m/s)");
-        pl.lines.push(line("‖v_est − v_ref‖ at a knot".into(), style::ESTIMATE, &at, &lin, x, dt));
-        pl.spans = marks();
-        let mut pa = Panel::new("angular velocity error (rad/s)");
-        pa.lines.push(line("‖ω_est − ω_ref‖ at a knot".into(), style::ESTIMATE, &at, &ang, x, dt));
-        pa.spans = marks();
+        let panels = [
+            ("linear velocity error (m/s)", "‖v_est − v_ref‖ at a knot", lin),
+            ("angular velocity error (rad/s)", "‖ω_est − ω_ref‖ at a knot", ang),
+        ];
+        let panels = panels.map(|(y_desc, label, y)| {
+            let mut panel = Panel::new(y_desc);
+            panel.lines.push(line(label.into(), style::ESTIMATE, &at, &y, x, dt));
+            panel.spans = [dropouts.clone(), gaps.clone()].into_iter().filter(|m| !m.spans.is_empty()).collect();
+            panel
+        });
         let robustness = report
             .robustness
             .as_ref()
+            .and_then(|r| r.section())
             .map_or(String::new(), |r| format!(", R_p {} R_r {}", style::sig(r.r_p), style::sig(r.r_r)));
-        out.push((
-            "velocity_error",
-            PanelFigure {
-                title: format!("{}: spline velocity errors, knots every {} s{robustness}", run.label, dt as f64 * 1e-9),
-                x_desc: x_desc.into(),
-                panels: vec![pl, pa],
-            },
-        ));
+        let title = format!("{}: spline velocity errors, knots every {} s{robustness}", run.label, dt as f64 * 1e-9);
+        out.push(("velocity_error", PanelFigure { title, x_desc: x_desc.into(), panels: panels.into() }));
     }
 
     if s.abscissa == Abscissa::StampNs && !(s.motion_reference.is_empty() && s.motion_estimate.is_empty()) {
@@ -341,17 +289,35 @@ pub(crate) fn run_figures(run: &RunData<'_>) -> Vec<(&'static str, PanelFigure)>
                 panel.lines.push(l);
             }
         }
-        out.push((
-            "motion",
-            PanelFigure {
-                title: format!("{}: motion profile (spline at the knots, every {} s)", run.label, dt as f64 * 1e-9),
-                x_desc: x_desc.into(),
-                panels,
-            },
-        ));
+        let title = format!("{}: motion profile (spline at the knots, every {} s)", run.label, dt as f64 * 1e-9);
+        out.push(("motion", PanelFigure { title, x_desc: x_desc.into(), panels }));
     }
     out.retain(|(_, f)| f.panels.iter().any(|p| !p.is_empty()));
     out
+}
+
+/// The translation and rotation panels of APE or RPE (`metric`): the `(at, translation,
+/// rotation)` samples in one line each (`label`), with the RMSE of `stats`.
+fn error_figure(
+    title: String,
+    metric: &str,
+    label: &str,
+    samples: impl Iterator<Item = (i64, f64, f64)>,
+    stats: [&Option<ErrorStats>; 2],
+    (x, x_desc): (impl Fn(i64) -> f64 + Copy, &str),
+) -> PanelFigure {
+    let (at, (t, r)): (Vec<i64>, (Vec<f64>, Vec<f64>)) = samples.map(|(at, t, r)| (at, (t, r))).unzip();
+    let gap = gap_limit(&at);
+    let panels = [("translation (m)", "m", t, stats[0]), ("rotation (deg)", "deg", r, stats[1])];
+    let panels = panels.map(|(quantity, unit, y, stats)| {
+        let mut panel = Panel::new(&format!("{metric} {quantity}"));
+        panel.lines.push(line(label.into(), style::ESTIMATE, &at, &y, x, gap));
+        if let Some(st) = stats {
+            panel.hlines.push((format!("RMSE {} {unit}", style::sig(st.rmse)), style::SUMMARY, st.rmse));
+        }
+        panel
+    });
+    PanelFigure { title, x_desc: x_desc.into(), panels: panels.into() }
 }
 
 type Quantity = (&'static str, fn(&MotionSample) -> f64);
@@ -389,67 +355,65 @@ fn gap_spans(sorted_ns: &[i64], dt: i64, x: impl Fn(i64) -> f64) -> Vec<(f64, f6
 /// two runs have a value: estimates in colour, references in grey; `None` when no knot time has
 /// two runs.
 pub(crate) fn motion_band(runs: &[RunData<'_>]) -> Option<PanelFigure> {
-    {
-        let stamped: Vec<&RunData<'_>> = runs.iter().filter(|r| r.series.abscissa == Abscissa::StampNs).collect();
-        let t0 = stamped.iter().filter_map(|r| r.series.reference.first().map(|p| p.at)).min()?;
-        let dt = stamped.iter().map(|r| r.series.knot_spacing_ns).min()?.max(1);
-        let x = move |t: i64| t.saturating_sub(t0) as f64 * 1e-9;
-        let mut panels = motion_panels();
-        let mut any = false;
-        for (name, color, pick) in [
-            ("references", style::REFERENCE, (|s: &PlotSeries| &s.motion_reference) as fn(&PlotSeries) -> &Vec<_>),
-            ("estimates", style::ESTIMATE, |s: &PlotSeries| &s.motion_estimate),
-        ] {
-            for (panel, quantity) in panels.iter_mut().zip(MOTION) {
-                let mut by_knot: BTreeMap<i64, Vec<f64>> = BTreeMap::new();
-                for r in &stamped {
-                    for m in pick(r.series) {
-                        by_knot.entry(m.t_ns).or_default().push(quantity.1(m));
-                    }
+    let stamped: Vec<&RunData<'_>> = runs.iter().filter(|r| r.series.abscissa == Abscissa::StampNs).collect();
+    let t0 = stamped.iter().filter_map(|r| r.series.reference.first().map(|p| p.at)).min()?;
+    let dt = stamped.iter().map(|r| r.series.knot_spacing_ns).min()?.max(1);
+    let x = move |t: i64| t.saturating_sub(t0) as f64 * 1e-9;
+    let mut panels = motion_panels();
+    let mut any = false;
+    for (name, color, pick) in [
+        ("references", style::REFERENCE, (|s: &PlotSeries| &s.motion_reference) as fn(&PlotSeries) -> &Vec<_>),
+        ("estimates", style::ESTIMATE, |s: &PlotSeries| &s.motion_estimate),
+    ] {
+        for (panel, quantity) in panels.iter_mut().zip(MOTION) {
+            let mut by_knot: BTreeMap<i64, Vec<f64>> = BTreeMap::new();
+            for r in &stamped {
+                for m in pick(r.series) {
+                    by_knot.entry(m.t_ns).or_default().push(quantity.1(m));
                 }
-                let stats: Vec<(i64, f64, f64, usize)> = by_knot
-                    .into_iter()
-                    .filter(|(_, v)| v.len() >= 2)
-                    .map(|(t, v)| {
-                        let (mean, std) = mean_std(&v);
-                        (t, mean, std, v.len())
-                    })
-                    .collect();
-                if stats.is_empty() {
-                    continue;
-                }
-                any = true;
-                let at: Vec<i64> = stats.iter().map(|s| s.0).collect();
-                let mean: Vec<f64> = stats.iter().map(|s| s.1).collect();
-                // Clipped at 0: every quantity here is a magnitude.
-                let (lo, hi): (Vec<f64>, Vec<f64>) = stats.iter().map(|s| ((s.1 - s.2).max(0.0), s.1 + s.2)).unzip();
-                let most = stats.iter().map(|s| s.3).max().unwrap_or(0);
-                let kept = decimate(at.len(), &[&|i| lo[i], &|i| hi[i]], MAX_POINTS);
-                let polygons = split_at_gaps(&at, &kept, dt)
-                    .into_iter()
-                    .map(|run| {
-                        let upper = run.iter().map(|&i| (x(at[i]), hi[i]));
-                        upper.chain(run.iter().rev().map(|&i| (x(at[i]), lo[i]))).collect::<Vec<_>>()
-                    })
-                    .collect();
-                let extent = extent(lo.iter().chain(&hi).copied()).unwrap_or((0.0, 1.0));
-                panel.bands.push(Band { label: format!("{name}: ± 1 std"), color, polygons, extent });
-                let mut mean_line = line(format!("{name}: mean of up to {most} runs"), color, &at, &mean, x, dt);
-                if name == "references" {
-                    mean_line.width = 3;
-                }
-                panel.lines.push(mean_line);
             }
+            let stats: Vec<(i64, f64, f64, usize)> = by_knot
+                .into_iter()
+                .filter(|(_, v)| v.len() >= 2)
+                .map(|(t, v)| {
+                    let (mean, std) = mean_std(&v);
+                    (t, mean, std, v.len())
+                })
+                .collect();
+            if stats.is_empty() {
+                continue;
+            }
+            any = true;
+            let at: Vec<i64> = stats.iter().map(|s| s.0).collect();
+            let mean: Vec<f64> = stats.iter().map(|s| s.1).collect();
+            // Clipped at 0: every quantity here is a magnitude.
+            let (lo, hi): (Vec<f64>, Vec<f64>) = stats.iter().map(|s| ((s.1 - s.2).max(0.0), s.1 + s.2)).unzip();
+            let most = stats.iter().map(|s| s.3).max().unwrap_or(0);
+            let kept = decimate(at.len(), &[&|i| lo[i], &|i| hi[i]], MAX_POINTS);
+            let polygons = split_at_gaps(&at, &kept, dt)
+                .into_iter()
+                .map(|run| {
+                    let upper = run.iter().map(|&i| (x(at[i]), hi[i]));
+                    upper.chain(run.iter().rev().map(|&i| (x(at[i]), lo[i]))).collect::<Vec<_>>()
+                })
+                .collect();
+            let extent = extent(lo.iter().chain(&hi).copied()).unwrap_or((0.0, 1.0));
+            panel.bands.push(Band { label: format!("{name}: ± 1 std"), color, polygons, extent });
+            let mut mean_line = line(format!("{name}: mean of up to {most} runs"), color, &at, &mean, x, dt);
+            if name == "references" {
+                mean_line.width = 3;
+            }
+            panel.lines.push(mean_line);
         }
-        any.then(|| PanelFigure {
-            title: format!(
-                "Motion of {} runs: mean ± standard deviation per knot (knots where ≥ 2 runs have one)",
-                stamped.len()
-            ),
-            x_desc: "time since the earliest reference pose (s)".into(),
-            panels,
-        })
     }
+    any.then(|| PanelFigure {
+        title: format!(
+            "Motion of {} runs: mean ± standard deviation per knot (knots where ≥ 2 runs have one)",
+            stamped.len()
+        ),
+        x_desc: "time since the earliest reference pose (s)".into(),
+        panels,
+    })
 }
 
 /// Mean and sample standard deviation (n − 1) of at least two values.

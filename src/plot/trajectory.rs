@@ -9,7 +9,7 @@
 
 use super::decimate::{decimate, gap_limit, split_at_gaps};
 use super::style::{self, LegendEntry, Mark};
-use super::{DrawResult, Figure, MAX_POINTS, RunData};
+use super::{DrawResult, Figure, MAX_POINTS, RunData, extent};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
@@ -122,22 +122,13 @@ impl TrajectoryView {
     fn new(title: String, run: &RunData<'_>, (a, b): (usize, usize)) -> Self {
         let s = run.series;
         let at: Vec<i64> = s.reference.iter().map(|p| p.at).collect();
-        let pos = |i: usize| (s.reference[i].position_m[a], s.reference[i].position_m[b]);
-        let kept = decimate(s.reference.len(), &[&|i| pos(i).0, &|i| pos(i).1], MAX_POINTS);
-        let reference: Vec<Vec<(f64, f64)>> = split_at_gaps(&at, &kept, gap_limit(&at))
-            .into_iter()
-            .map(|run| run.into_iter().map(pos).filter(|p| p.0.is_finite() && p.1.is_finite()).collect())
-            .collect();
+        let reference = polylines(&at, &|i| (s.reference[i].position_m[a], s.reference[i].position_m[b]));
 
         let ape: Vec<f64> = s.ape.iter().map(|p| p.translation_m).collect();
-        let lo = ape.iter().copied().filter(|v| v.is_finite()).fold(f64::INFINITY, f64::min);
-        let hi = ape.iter().copied().filter(|v| v.is_finite()).fold(f64::NEG_INFINITY, f64::max);
-        let (lo, hi) = if lo.is_finite() && hi > lo {
-            (lo, hi)
-        } else if lo.is_finite() {
-            (lo, lo + 1e-6)
-        } else {
-            (0.0, 1.0)
+        let (lo, hi) = match extent(ape.iter().copied()) {
+            Some((lo, hi)) if hi > lo => (lo, hi),
+            Some((lo, _)) => (lo, lo + 1e-6),
+            None => (0.0, 1.0),
         };
         let bin =
             |e: f64| (((e - lo) / (hi - lo)) * COLOR_BINS as f64).floor().clamp(0.0, (COLOR_BINS - 1) as f64) as usize;
@@ -168,16 +159,9 @@ impl TrajectoryView {
         }
         estimate.iter_mut().for_each(|(_, l)| l.retain(|p| p.0.is_finite() && p.1.is_finite()));
 
-        let all = reference.iter().flatten().chain(estimate.iter().flat_map(|e| e.1.iter()));
-        let (mut u0, mut u1, mut v0, mut v1) = (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
-        for &(x, y) in all {
-            (u0, u1, v0, v1) = (u0.min(x), u1.max(x), v0.min(y), v1.max(y));
-        }
-        if !(u1 >= u0 && v1 >= v0) {
-            (u0, u1, v0, v1) = (0.0, 1.0, 0.0, 1.0);
-        }
+        let bounds = bounds(reference.iter().flatten().chain(estimate.iter().flat_map(|e| e.1.iter())));
         let start = reference.first().and_then(|l| l.first()).copied();
-        Self { title, axes: (a, b), reference, estimate, ape_range: (lo, hi), bounds: (u0, u1, v0, v1), start }
+        Self { title, axes: (a, b), reference, estimate, ape_range: (lo, hi), bounds, start }
     }
 
     fn plot_width(&self) -> u32 {
@@ -208,11 +192,9 @@ impl Figure for TrajectoryView {
 
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>, vector: bool) -> DrawResult<DB> {
         let area = root.titled(&self.title, style::title_font_for(&self.title, root.dim_in_pixel().0))?;
-        let entries = self.legend();
+        let area = style::legend_strip(&area, &self.legend())?;
         let (w, _) = area.dim_in_pixel();
-        let (legend, area) = area.split_vertically(style::legend_row_height() * style::legend_rows_needed(&entries, w));
         let (main, bar) = area.split_horizontally(w - style::px(COLORBAR_WIDTH).min(w / 3));
-        style::legend_rows(&legend, &entries)?;
         let mut chart = equal_aspect_chart(&main, self.bounds, self.axes)?;
         // The reference wide and light under the estimate, so it shows on both sides of it.
         for line in &self.reference {
@@ -245,7 +227,7 @@ fn draw_colorbar<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, (lo, hi): (f
     for v in nice_ticks(lo, hi, 7) {
         let y = y_of(v);
         let mark = vec![(right, y), (right + style::pxi(5), y)];
-        area.draw(&PathElement::new(mark, RGBColor(80, 80, 80).stroke_width(style::lw(1))))?;
+        area.draw(&PathElement::new(mark, RGBColor(80, 80, 80).stroke_width(style::px(1))))?;
         area.draw(&Text::new(style::tick(v, span), (right + style::pxi(8), y), font.clone()))?;
     }
     let desc = style::label_font().transform(FontTransform::Rotate270).pos(Pos::new(HPos::Center, VPos::Center));
@@ -259,7 +241,7 @@ fn equal_aspect_size(bounds: (f64, f64, f64, f64), plot_width: u32, entries: &[L
     let (u0, u1, v0, v1) = bounds;
     let (du, dv) = ((u1 - u0).max(1e-9), (v1 - v0).max(1e-9));
     let ph = (plot_width as f64 * dv / du).clamp(320.0, 820.0).round() as u32;
-    let legend = style::legend_row_height() * style::legend_rows_needed(entries, WIDTH);
+    let legend = style::legend_height(entries, WIDTH);
     (WIDTH, style::px(TITLE) + legend + ph + 2 * style::px(MARGIN) + style::px(X_LABELS))
 }
 
@@ -269,6 +251,25 @@ type MetreChart<'a, DB> =
 
 /// Polylines of one trajectory in the figure's plane: one per stretch between sample gaps.
 type Polylines = Vec<Vec<(f64, f64)>>;
+
+/// The positions `pos(i)` of the samples stamped `at`, decimated, as [`Polylines`] (non-finite
+/// points left out).
+fn polylines(at: &[i64], pos: &dyn Fn(usize) -> (f64, f64)) -> Polylines {
+    let kept = decimate(at.len(), &[&|i| pos(i).0, &|i| pos(i).1], MAX_POINTS);
+    split_at_gaps(at, &kept, gap_limit(at))
+        .into_iter()
+        .map(|run| run.into_iter().map(pos).filter(|p| p.0.is_finite() && p.1.is_finite()).collect())
+        .collect()
+}
+
+/// The extent `(u0, u1, v0, v1)` of `points`, `(0, 1, 0, 1)` without any.
+fn bounds<'a>(points: impl Iterator<Item = &'a (f64, f64)>) -> (f64, f64, f64, f64) {
+    let (mut u0, mut u1, mut v0, mut v1) = (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
+    for &(x, y) in points {
+        (u0, u1, v0, v1) = (u0.min(x), u1.max(x), v0.min(y), v1.max(y));
+    }
+    if u1 >= u0 && v1 >= v0 { (u0, u1, v0, v1) } else { (0.0, 1.0, 0.0, 1.0) }
+}
 
 /// A chart on `main` whose two axes have the same metres per pixel, showing `bounds`, with its
 /// mesh, ticks and axis descriptions drawn.
@@ -323,12 +324,7 @@ impl OverlayView {
         let s = runs[0].series;
         let (a, b, _) = plane_axes(extents(&s.reference));
         let polylines = |at: &[i64], pos: &dyn Fn(usize) -> (f64, f64)| -> Polylines {
-            let kept = decimate(at.len(), &[&|i| pos(i).0, &|i| pos(i).1], MAX_POINTS);
-            split_at_gaps(at, &kept, gap_limit(at))
-                .into_iter()
-                .map(|run| run.into_iter().map(pos).filter(|p| p.0.is_finite() && p.1.is_finite()).collect::<Vec<_>>())
-                .filter(|l| !l.is_empty())
-                .collect()
+            polylines(at, pos).into_iter().filter(|l| !l.is_empty()).collect()
         };
         let ref_at: Vec<i64> = s.reference.iter().map(|p| p.at).collect();
         let reference = polylines(&ref_at, &|i| (s.reference[i].position_m[a], s.reference[i].position_m[b]));
@@ -342,14 +338,7 @@ impl OverlayView {
                 (format!("{} ({align})", r.label), lines)
             })
             .collect();
-        let all = reference.iter().flatten().chain(estimates.iter().flat_map(|e| e.1.iter().flatten()));
-        let (mut u0, mut u1, mut v0, mut v1) = (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
-        for &(x, y) in all {
-            (u0, u1, v0, v1) = (u0.min(x), u1.max(x), v0.min(y), v1.max(y));
-        }
-        if !(u1 >= u0 && v1 >= v0) {
-            (u0, u1, v0, v1) = (0.0, 1.0, 0.0, 1.0);
-        }
+        let bounds = bounds(reference.iter().flatten().chain(estimates.iter().flat_map(|e| e.1.iter().flatten())));
         let sequence = &runs[0].report.run.sequence;
         let title = format!(
             "{}: {} estimates over the reference, top view ({}–{}), each aligned as in its report",
@@ -358,7 +347,7 @@ impl OverlayView {
             AXIS[a],
             AXIS[b]
         );
-        Self { title, axes: (a, b), reference, estimates, bounds: (u0, u1, v0, v1) }
+        Self { title, axes: (a, b), reference, estimates, bounds }
     }
 
     fn legend(&self) -> Vec<LegendEntry> {
@@ -379,10 +368,7 @@ impl Figure for OverlayView {
 
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>, vector: bool) -> DrawResult<DB> {
         let area = root.titled(&self.title, style::title_font_for(&self.title, root.dim_in_pixel().0))?;
-        let entries = self.legend();
-        let (w, _) = area.dim_in_pixel();
-        let (legend, main) = area.split_vertically(style::legend_row_height() * style::legend_rows_needed(&entries, w));
-        style::legend_rows(&legend, &entries)?;
+        let main = style::legend_strip(&area, &self.legend())?;
         let chart = equal_aspect_chart(&main, self.bounds, self.axes)?;
         for line in &self.reference {
             style::polyline(chart.plotting_area(), line, style::REFERENCE_LIGHT, 5, vector)?;

@@ -7,15 +7,35 @@ use serde::Deserialize as _;
 use serde_json::Value;
 use std::path::Path;
 
-/// A JSON report read from `path`; a `posegauge.report/1` one is also checked to read back as a
-/// typed [`Report`] that writes the same JSON ([`assert_round_trip`]).
+/// A JSON report read from `path`, checked as [`parse`] checks it.
 pub fn json(path: &Path) -> Value {
     let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-    let v: Value = serde_json::from_str(&text).expect("report JSON");
-    if v.get("schema").and_then(Value::as_str) == Some(SCHEMA) {
-        assert_round_trip(&v, &path.display().to_string());
-    }
+    parse(&text, &path.display().to_string())
+}
+
+/// A JSON report as written (a file's text, or `--json -` on stdout; `what` names it in a
+/// failure). A `posegauge.report/1` or `posegauge.runs/1` document is validated against its
+/// published schema in `schema/` ([`super::schema::assert_valid`]: a violation fails the test
+/// with the key's JSON pointer and the message), and every report in it is checked to read back
+/// as a typed [`Report`] that writes the same JSON ([`assert_round_trip`]).
+pub fn parse(text: &str, what: &str) -> Value {
+    let v: Value = serde_json::from_str(text).unwrap_or_else(|e| panic!("{what}: the report is not JSON ({e})"));
+    checked(&v, what);
     v
+}
+
+/// [`parse`]'s checks of a document already parsed.
+pub fn checked(v: &Value, what: &str) {
+    super::schema::assert_valid(v, what);
+    match v.get("schema").and_then(Value::as_str) {
+        Some(SCHEMA) => assert_round_trip(v, what),
+        Some(super::schema::RUNS) => {
+            for (i, run) in v["runs"].as_array().into_iter().flatten().enumerate() {
+                assert_round_trip(run, &format!("{what}: runs[{i}]"));
+            }
+        }
+        _ => {}
+    }
 }
 
 /// `v` (a report as written) reads as a [`Report`] that serializes to exactly `v` again.

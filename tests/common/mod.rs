@@ -2,6 +2,7 @@
 #![allow(dead_code)]
 
 pub mod compare;
+pub mod schema;
 
 use std::path::PathBuf;
 
@@ -99,4 +100,24 @@ impl Drop for Scratch {
     fn drop(&mut self) {
         let _ = std::fs::remove_dir_all(&self.0);
     }
+}
+
+/// Appends a TUM line to `out`: the stamp exact to the ns, the position, and the quaternion
+/// `x y z w` of intrinsic yaw, pitch, roll angles `ypr` (radians).
+pub fn tum_line(out: &mut String, t_ns: i64, p: [f64; 3], ypr: [f64; 3]) {
+    use std::fmt::Write as _;
+    let (y, pi, r) = (ypr[0] / 2.0, ypr[1] / 2.0, ypr[2] / 2.0);
+    let (cy, sy, cp, sp, cr, sr) = (y.cos(), y.sin(), pi.cos(), pi.sin(), r.cos(), r.sin());
+    let q = [
+        sr * cp * cy - cr * sp * sy,
+        cr * sp * cy + sr * cp * sy,
+        cr * cp * sy - sr * sp * cy,
+        cr * cp * cy + sr * sp * sy,
+    ];
+    let (s, ns) = (t_ns.div_euclid(1_000_000_000), t_ns.rem_euclid(1_000_000_000));
+    let _ = writeln!(
+        out,
+        "{s}.{ns:09} {:.9} {:.9} {:.9} {:.12} {:.12} {:.12} {:.12}",
+        p[0], p[1], p[2], q[0], q[1], q[2], q[3]
+    );
 }

@@ -144,17 +144,30 @@ pub enum HealthConfigError {
     },
 }
 
-const TOP_KEYS: [&str; 10] = [
-    "window_s",
-    "max_speed",
-    "max_angular_rate",
-    "max_acceleration",
-    "expected_rate_hz",
-    "motion_baseline_s",
-    "drift_delta_s",
-    "drift_window_s",
-    "velocity_window_s",
-    "rate_window_s",
+/// A top-level setting: its key, its value (`None`: unset), and how `set` writes it.
+type TopKey = (&'static str, fn(&HealthConfig) -> Option<f64>, fn(&mut HealthConfig, f64));
+
+/// The top-level settings, in the order an unknown key's hint lists them. The three `max_*`
+/// limits also set their rule's `warn` (the limit) and `error` (1.5× the limit).
+const TOP_KEYS: [TopKey; 10] = [
+    ("window_s", |c| Some(c.window_s), |c, v| c.window_s = v),
+    ("max_speed", |c| Some(c.max_speed), |c, v| c.max_speed = c.limit(health_rules::SPEED, v)),
+    (
+        "max_angular_rate",
+        |c| Some(c.max_angular_rate),
+        |c, v| c.max_angular_rate = c.limit(health_rules::ANGULAR_RATE, v),
+    ),
+    (
+        "max_acceleration",
+        |c| Some(c.max_acceleration),
+        |c, v| c.max_acceleration = c.limit(health_rules::ACCELERATION, v),
+    ),
+    ("expected_rate_hz", |c| c.expected_rate_hz, |c, v| c.expected_rate_hz = Some(v)),
+    ("motion_baseline_s", |c| Some(c.motion_baseline_s), |c, v| c.motion_baseline_s = v),
+    ("drift_delta_s", |c| Some(c.drift_delta_s), |c, v| c.drift_delta_s = v),
+    ("drift_window_s", |c| Some(c.drift_window_s), |c, v| c.drift_window_s = v),
+    ("velocity_window_s", |c| Some(c.velocity_window_s), |c, v| c.velocity_window_s = v),
+    ("rate_window_s", |c| Some(c.rate_window_s), |c, v| c.rate_window_s = v),
 ];
 const RULE_FIELDS: [&str; 5] = ["enabled", "warn", "error", "hold_s", "clear_s"];
 
@@ -165,14 +178,14 @@ fn bad(key: &str, value: &str, why: impl Into<String>) -> HealthConfigError {
 fn unknown(key: &str) -> HealthConfigError {
     let close = TOP_KEYS
         .iter()
-        .map(|k| k.to_string())
+        .map(|(k, ..)| k.to_string())
         .chain(health_rules::NAMES.iter().flat_map(|r| RULE_FIELDS.iter().map(move |f| format!("{r}.{f}"))))
         .find(|k| k.contains(key) || key.contains(k.as_str()) || k.split('.').next() == key.split('.').next());
     let hint = match close {
         Some(k) => format!(", did you mean {k}?"),
         None => format!(
             "; settings: {}, and RULE.{{{}}} for RULE in {}",
-            TOP_KEYS.join(", "),
+            TOP_KEYS.map(|(k, ..)| k).join(", "),
             RULE_FIELDS.join(","),
             health_rules::NAMES.join(", ")
         ),
@@ -214,33 +227,16 @@ impl HealthConfig {
             }
             return Ok(());
         }
-        let limit = |rules: &mut [RuleConfig], id: u32, v: f64| {
-            rules[id as usize].warn = v;
-            rules[id as usize].error = 1.5 * v;
-        };
-        match key {
-            "window_s" => self.window_s = number(key, value)?,
-            "max_speed" => {
-                self.max_speed = number(key, value)?;
-                limit(&mut self.rules, health_rules::SPEED, self.max_speed);
-            }
-            "max_angular_rate" => {
-                self.max_angular_rate = number(key, value)?;
-                limit(&mut self.rules, health_rules::ANGULAR_RATE, self.max_angular_rate);
-            }
-            "max_acceleration" => {
-                self.max_acceleration = number(key, value)?;
-                limit(&mut self.rules, health_rules::ACCELERATION, self.max_acceleration);
-            }
-            "expected_rate_hz" => self.expected_rate_hz = Some(number(key, value)?),
-            "motion_baseline_s" => self.motion_baseline_s = number(key, value)?,
-            "drift_delta_s" => self.drift_delta_s = number(key, value)?,
-            "drift_window_s" => self.drift_window_s = number(key, value)?,
-            "velocity_window_s" => self.velocity_window_s = number(key, value)?,
-            "rate_window_s" => self.rate_window_s = number(key, value)?,
-            _ => return Err(unknown(key)),
-        }
+        let Some((_, _, write)) = TOP_KEYS.iter().find(|(k, ..)| *k == key) else { return Err(unknown(key)) };
+        write(self, number(key, value)?);
         Ok(())
+    }
+
+    /// Sets rule `id`'s `warn` to the limit `v` and its `error` to 1.5 `v`; returns `v`.
+    fn limit(&mut self, id: u32, v: f64) -> f64 {
+        self.rules[id as usize].warn = v;
+        self.rules[id as usize].error = 1.5 * v;
+        v
     }
 
     /// Applies `KEY=VALUE`.
@@ -282,29 +278,15 @@ impl HealthConfig {
     /// Every setting in range: windows and limits positive, thresholds ordered (ERROR beyond
     /// WARN in the rule's bad direction), hold and clear times non-negative.
     pub fn validate(&self) -> Result<(), HealthConfigError> {
-        let positive = [
-            ("window_s", self.window_s),
-            ("max_speed", self.max_speed),
-            ("max_angular_rate", self.max_angular_rate),
-            ("max_acceleration", self.max_acceleration),
-            ("motion_baseline_s", self.motion_baseline_s),
-            ("drift_delta_s", self.drift_delta_s),
-            ("drift_window_s", self.drift_window_s),
-            ("velocity_window_s", self.velocity_window_s),
-            ("rate_window_s", self.rate_window_s),
-        ];
-        for (key, v) in positive {
-            if !(v.is_finite() && v > 0.0) {
+        for (key, read, _) in TOP_KEYS {
+            if let Some(v) = read(self)
+                && !(v.is_finite() && v > 0.0)
+            {
                 return Err(bad(key, &v.to_string(), "must be a positive number"));
             }
         }
         if self.window_s > 3600.0 {
             return Err(bad("window_s", &self.window_s.to_string(), "at most 3600 s"));
-        }
-        if let Some(hz) = self.expected_rate_hz
-            && !(hz.is_finite() && hz > 0.0)
-        {
-            return Err(bad("expected_rate_hz", &hz.to_string(), "must be a positive number"));
         }
         for (id, r) in self.rules.iter().enumerate() {
             let name = health_rules::NAMES[id];

@@ -26,8 +26,9 @@ mod rules;
 mod section;
 mod window;
 
+use crate::drift::kitti_rotation_error;
 use crate::ring::Ring;
-use crate::stream::{Decided, StreamEngine};
+use crate::stream::{Decided, Matched, StreamEngine};
 pub use config::{HealthConfig, HealthConfigError, LOW_IS_BAD, RuleConfig};
 use nalgebra::{Matrix3, Vector3};
 use posegauge_shared::Pose;
@@ -89,13 +90,6 @@ struct EstPoint {
 }
 
 #[derive(Debug, Clone, Copy)]
-struct PairPoint {
-    stamp_ns: i64,
-    est: Pose,
-    reference: Pose,
-}
-
-#[derive(Debug, Clone, Copy)]
 struct DriftPoint {
     stamp_ns: i64,
     translation: f64,
@@ -145,7 +139,7 @@ pub struct HealthMonitor {
     kappa: f64,
     rules: [RuleState; RULES],
     estimates: Ring<EstPoint, ESTIMATES>,
-    pairs: Ring<PairPoint, PAIRS>,
+    pairs: Ring<Matched, PAIRS>,
     drifts: Ring<DriftPoint, DRIFTS>,
     knots: Ring<KnotPoint, KNOTS>,
     latencies: Ring<(i64, i64), LATENCIES>,
@@ -199,11 +193,6 @@ impl std::fmt::Debug for HealthMonitor {
     }
 }
 
-fn angle_deg(r: &Matrix3<f64>) -> f64 {
-    // Rotation angle from the trace, clamped for rounding.
-    (((r.trace() - 1.0) / 2.0).clamp(-1.0, 1.0)).acos().to_degrees()
-}
-
 /// The rotation of `a⁻¹ b`, and its translation.
 fn relative(a: &Pose, b: &Pose) -> (Matrix3<f64>, Vector3<f64>) {
     let rt = a.rotation.transpose();
@@ -214,7 +203,7 @@ impl HealthMonitor {
     /// A monitor for `cfg` (validated by the caller); `kappa` is the robustness metric's κ.
     pub fn new(cfg: &HealthConfig, kappa: f64) -> Self {
         let est = EstPoint { stamp_ns: 0, p: Vector3::zeros(), r: Matrix3::identity(), v: None, confidence: f64::NAN };
-        let pair = PairPoint { stamp_ns: 0, est: Pose::IDENTITY, reference: Pose::IDENTITY };
+        let pair = Matched { stamp_ns: 0, est: Pose::IDENTITY, reference: Pose::IDENTITY };
         // Written once now (and emptied), so that listing episodes later touches no new page:
         // the evaluator's resident memory stays what it was after set-up.
         let placeholder =
@@ -305,7 +294,7 @@ impl HealthMonitor {
         let (rotation, scale, fitted) = engine.running_alignment();
         self.set_alignment(rotation, scale, fitted);
         engine.drain_decided(|d| match d {
-            Decided::Pair { stamp_ns, est, reference } => self.on_pair(stamp_ns, &est, &reference, mono_ns),
+            Decided::Pair(m) => self.on_pair(m.stamp_ns, &m.est, &m.reference, mono_ns),
             Decided::Knot { knot_ns, errors } => self.on_knot(knot_ns, errors, mono_ns),
         });
     }

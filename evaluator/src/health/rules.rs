@@ -41,7 +41,7 @@ impl HealthMonitor {
             s.candidate_since_ns = now;
         }
         let wait = if target > s.level { c.hold_s } else { c.clear_s };
-        if now - s.candidate_since_ns < ns(wait) {
+        if now.saturating_sub(s.candidate_since_ns) < ns(wait) {
             return;
         }
         let previous = s.level;
@@ -107,11 +107,9 @@ impl HealthMonitor {
         event.raised_ns = raised_ns;
         event.value = value;
         event.threshold = threshold;
-        if self.events.is_full() {
-            self.events.pop_front();
+        if self.events.push_evicting(event).is_some() {
             self.unpublished += 1;
         }
-        let _ = self.events.push_back(event);
     }
 
     /// Failure-awareness bookkeeping of a change.
@@ -164,10 +162,7 @@ impl HealthMonitor {
             } else if level == health_levels::OK
                 && let Some(start) = self.confidence_drop_open.take()
             {
-                if self.confidence_drops.is_full() {
-                    self.confidence_drops.pop_front();
-                }
-                let _ = self.confidence_drops.push_back((start, now));
+                self.confidence_drops.push_evicting((start, now));
             }
         }
     }

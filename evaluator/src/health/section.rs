@@ -29,10 +29,7 @@ impl HealthMonitor {
             });
         }
         if let Some(start) = self.confidence_drop_open.take() {
-            if self.confidence_drops.is_full() {
-                self.confidence_drops.pop_front();
-            }
-            let _ = self.confidence_drops.push_back((start, i64::MAX));
+            self.confidence_drops.push_evicting((start, i64::MAX));
         }
         let awareness = (self.confidence_samples > 0 && self.last_reference_ns.is_some()).then(|| {
             let margin = 1_000_000_000;
@@ -44,7 +41,7 @@ impl HealthMonitor {
                     drops.iter().find(|(s, _)| *s >= d.onset_ns.saturating_sub(margin) && *s <= end)
                 {
                     d.detected = true;
-                    d.detection_delay_s = Some((start - d.onset_ns) as f64 * 1e-9);
+                    d.detection_delay_s = Some(start.saturating_sub(d.onset_ns) as f64 * 1e-9);
                 }
             }
             let delays: Vec<f64> = degradations.iter().filter_map(|d| d.detection_delay_s).collect();

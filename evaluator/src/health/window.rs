@@ -42,19 +42,13 @@ impl HealthMonitor {
 
     /// An estimate sample the evaluator rejected for a decreasing stamp.
     pub fn on_backwards_stamp(&mut self, mono_ns: i64) {
-        if self.backwards.is_full() {
-            self.backwards.pop_front();
-        }
-        let _ = self.backwards.push_back(mono_ns);
+        self.backwards.push_evicting(mono_ns);
         self.check_time(mono_ns);
     }
 
     /// A received sample's transport latency (either stream).
     pub fn on_latency(&mut self, received_mono_ns: i64, latency_ns: i64) {
-        if self.latencies.is_full() {
-            self.latencies.pop_front();
-        }
-        let _ = self.latencies.push_back((received_mono_ns, latency_ns));
+        self.latencies.push_evicting((received_mono_ns, latency_ns));
     }
 
     /// An accepted estimate sample. `monotonic_stamp`: its stamp is this host's `CLOCK_MONOTONIC`.
@@ -71,7 +65,7 @@ impl HealthMonitor {
             && self.learned_len < LEARN_INTERVALS
             && self.cfg.expected_rate_hz.is_none()
         {
-            self.learned[self.learned_len] = stamp_ns - last;
+            self.learned[self.learned_len] = stamp_ns.saturating_sub(last);
             self.learned_len += 1;
             if self.learned_len == LEARN_INTERVALS {
                 let mut sorted = self.learned;
@@ -91,15 +85,19 @@ impl HealthMonitor {
         let baseline = ns(self.cfg.motion_baseline_s);
         let (p, r) = (pose.translation, pose.rotation);
         let mut v = None;
-        let back = self.estimates.iter().rev().find(|e| stamp_ns - e.stamp_ns >= baseline).copied();
+        let back = self.estimates.iter().rev().find(|e| stamp_ns.saturating_sub(e.stamp_ns) >= baseline).copied();
         if let Some(b) = back
-            && stamp_ns - b.stamp_ns <= 2 * baseline
+            && stamp_ns.saturating_sub(b.stamp_ns) <= baseline.saturating_mul(2)
         {
-            let dt = (stamp_ns - b.stamp_ns) as f64 * 1e-9;
+            let dt = stamp_ns.saturating_sub(b.stamp_ns) as f64 * 1e-9;
             let velocity = (p - b.p) / dt;
             v = Some(velocity);
             self.update(health_rules::SPEED, velocity.norm(), now);
-            self.update(health_rules::ANGULAR_RATE, angle_deg(&(b.r.transpose() * r)) / dt, now);
+            self.update(
+                health_rules::ANGULAR_RATE,
+                kitti_rotation_error(&(b.r.transpose() * r)).to_degrees() / dt,
+                now,
+            );
             if let Some(vb) = b.v {
                 self.update(health_rules::ACCELERATION, (velocity - vb).norm() / dt, now);
             }
@@ -109,9 +107,9 @@ impl HealthMonitor {
             && !self.reference_present(mono_ns)
             && stamp_ns > prev.stamp_ns
         {
-            let dt = (stamp_ns - prev.stamp_ns) as f64 * 1e-9;
+            let dt = stamp_ns.saturating_sub(prev.stamp_ns) as f64 * 1e-9;
             let jump = (p - prev.p).norm() - self.cfg.max_speed * dt;
-            let turn = angle_deg(&(prev.r.transpose() * r)) - self.cfg.max_angular_rate * dt;
+            let turn = kitti_rotation_error(&(prev.r.transpose() * r)).to_degrees() - self.cfg.max_angular_rate * dt;
             self.update(health_rules::POSITION_JUMP, jump.max(0.0), now);
             self.update(health_rules::ATTITUDE_JUMP, turn.max(0.0), now);
         }
@@ -119,23 +117,17 @@ impl HealthMonitor {
             self.confidence_last = c;
             self.confidence_samples += 1;
             self.update(health_rules::CONFIDENCE, c, now);
-            if self.confidences_by_stamp.is_full() {
-                self.confidences_by_stamp.pop_front();
-            }
-            let _ = self.confidences_by_stamp.push_back((stamp_ns, c));
+            self.confidences_by_stamp.push_evicting((stamp_ns, c));
         }
         // Ahead of stream time: of the reference's stamps, or of this host's clock.
         if monotonic_stamp {
-            self.update(health_rules::STAMP_FUTURE, (stamp_ns - mono_ns) as f64 * 1e-9, now);
+            self.update(health_rules::STAMP_FUTURE, stamp_ns.saturating_sub(mono_ns) as f64 * 1e-9, now);
         } else if self.reference_present(mono_ns)
             && let Some(r) = self.last_reference_ns
         {
-            self.update(health_rules::STAMP_FUTURE, (stamp_ns - r) as f64 * 1e-9, now);
+            self.update(health_rules::STAMP_FUTURE, stamp_ns.saturating_sub(r) as f64 * 1e-9, now);
         }
-        if self.estimates.is_full() {
-            self.estimates.pop_front();
-        }
-        let _ = self.estimates.push_back(EstPoint { stamp_ns, p, r, v, confidence: confidence.unwrap_or(f64::NAN) });
+        self.estimates.push_evicting(EstPoint { stamp_ns, p, r, v, confidence: confidence.unwrap_or(f64::NAN) });
         self.check_time(mono_ns);
     }
 
@@ -147,7 +139,7 @@ impl HealthMonitor {
         let (start, first) = self.drift_run_start?;
         let peak = self.drift_run_peak.max(first);
         let back = ns(self.cfg.drift_delta_s) as f64 * (first / peak);
-        Some(start - back as i64)
+        Some(start.saturating_sub(back as i64))
     }
 
     /// RMS distance of the paired reference positions from their centroid, m.
@@ -169,12 +161,12 @@ impl HealthMonitor {
         let (scale, g) = (self.scale, self.align_rotation);
         // Translation: world-frame displacements under the running alignment; rotation: the
         // relative rotations (frame-invariant).
-        let error = |a: &PairPoint, est: &Pose, reference: &Pose| {
+        let error = |a: &Matched, est: &Pose, reference: &Pose| {
             let de = g * (est.translation - a.est.translation) * scale;
             let dr = reference.translation - a.reference.translation;
             let (re, _) = relative(&a.est, est);
             let (rr, _) = relative(&a.reference, reference);
-            ((de - dr).norm(), angle_deg(&(rr.transpose() * re)))
+            ((de - dr).norm(), kitti_rotation_error(&(rr.transpose() * re)).to_degrees())
         };
         if let Some(prev) = self.pairs.back().copied()
             && stamp_ns > prev.stamp_ns
@@ -186,28 +178,25 @@ impl HealthMonitor {
         }
         // The drift pair: the newest pair at least the drift delta back (at most twice it).
         let delta = ns(self.cfg.drift_delta_s);
-        let back = self.pairs.iter().rev().find(|a| stamp_ns - a.stamp_ns >= delta).copied();
+        let back = self.pairs.iter().rev().find(|a| stamp_ns.saturating_sub(a.stamp_ns) >= delta).copied();
         if let Some(a) = back
-            && stamp_ns - a.stamp_ns <= 2 * delta
+            && stamp_ns.saturating_sub(a.stamp_ns) <= delta.saturating_mul(2)
             && judged
         {
-            let dt = (stamp_ns - a.stamp_ns) as f64 * 1e-9;
+            let dt = stamp_ns.saturating_sub(a.stamp_ns) as f64 * 1e-9;
             let (t, r) = error(&a, est, reference);
             let drift = DriftPoint { stamp_ns, translation: t / dt, rotation_deg: r / dt };
-            if self.drifts.is_full() {
-                self.drifts.pop_front();
-            }
-            let _ = self.drifts.push_back(drift);
+            self.drifts.push_evicting(drift);
             let half_warn = 0.5 * self.cfg.rules[health_rules::DRIFT_TRANSLATION as usize].warn;
             if drift.translation > half_warn {
                 let (start, _) = *self.drift_run_start.get_or_insert((stamp_ns, drift.translation));
-                if stamp_ns - start <= delta {
+                if stamp_ns.saturating_sub(start) <= delta {
                     self.drift_run_peak = self.drift_run_peak.max(drift.translation);
                 }
                 // Refine the open degradation's onset while the run's rate still grows.
                 if let Some(onset) = self.onset_estimate()
                     && let Some(d) = self.degradations.last_mut().filter(|d| d.cleared_ns.is_none())
-                    && stamp_ns - start <= delta
+                    && stamp_ns.saturating_sub(start) <= delta
                     && start <= d.raised_ns
                 {
                     d.onset_ns = onset.min(d.raised_ns);
@@ -217,15 +206,9 @@ impl HealthMonitor {
                 self.drift_run_peak = 0.0;
             }
             let window = ns(self.cfg.drift_window_s);
-            let (mut n, mut st, mut sr) = (0usize, 0.0, 0.0);
-            for d in self.drifts.iter().rev().take_while(|d| stamp_ns - d.stamp_ns < window) {
-                n += 1;
-                st += d.translation * d.translation;
-                sr += d.rotation_deg * d.rotation_deg;
-            }
-            if n > 0 {
-                self.update(health_rules::DRIFT_TRANSLATION, (st / n as f64).sqrt(), now);
-                self.update(health_rules::DRIFT_ROTATION, (sr / n as f64).sqrt(), now);
+            if let Some((t, r)) = self.drift_rms(stamp_ns, window) {
+                self.update(health_rules::DRIFT_TRANSLATION, t, now);
+                self.update(health_rules::DRIFT_ROTATION, r, now);
             }
             // The confidence this estimate carried, against its drift.
             while self.confidences_by_stamp.front().is_some_and(|(s, _)| *s < stamp_ns) {
@@ -237,37 +220,47 @@ impl HealthMonitor {
                 self.correlation.push(c, drift.translation);
             }
         }
-        if self.pairs.is_full() {
-            self.pairs.pop_front();
-        }
-        let _ = self.pairs.push_back(PairPoint { stamp_ns, est: *est, reference: *reference });
+        self.pairs.push_evicting(Matched { stamp_ns, est: *est, reference: *reference });
     }
 
     /// A knot the engine decided: `errors` = `(d_v, d_ω)` when both streams have it, `None` for
     /// a reference-only knot (it counts in the windowed `|G|`).
     pub fn on_knot(&mut self, knot_ns: i64, errors: Option<(f64, f64)>, mono_ns: i64) {
-        if self.knots.is_full() {
-            self.knots.pop_front();
-        }
-        let _ = self.knots.push_back(KnotPoint { ns: knot_ns, errors });
+        self.knots.push_evicting(KnotPoint { ns: knot_ns, errors });
         if errors.is_none() {
             return;
         }
-        let window = ns(self.cfg.velocity_window_s);
-        let mut n = 0;
-        for k in self.knots.iter().rev().take_while(|k| knot_ns - k.ns < window) {
-            if let Some((dv, _)) = k.errors
-                && n < self.scratch.len()
-            {
-                self.scratch[n] = dv;
-                n += 1;
-            }
-        }
-        if n > 0 {
-            let median = median_of(&mut self.scratch[..n]);
+        if let Some(median) = self.knot_median(knot_ns, ns(self.cfg.velocity_window_s), |dv, _| dv) {
             let now = self.stream_now(mono_ns).unwrap_or(knot_ns);
             self.update(health_rules::VELOCITY_ERROR, median, now);
         }
+    }
+
+    /// The RMS translation and rotation drift rates of the drift pairs less than `window` before
+    /// `now`.
+    fn drift_rms(&self, now: i64, window: i64) -> Option<(f64, f64)> {
+        let (mut n, mut st, mut sr) = (0usize, 0.0, 0.0);
+        for d in self.drifts.iter().rev().take_while(|d| now.saturating_sub(d.stamp_ns) < window) {
+            n += 1;
+            st += d.translation * d.translation;
+            sr += d.rotation_deg * d.rotation_deg;
+        }
+        (n > 0).then(|| ((st / n as f64).sqrt(), (sr / n as f64).sqrt()))
+    }
+
+    /// The median of `pick(d_v, d_ω)` over the matched knots less than `window` before
+    /// `newest_ns` (as many as the scratch holds, newest first).
+    fn knot_median(&mut self, newest_ns: i64, window: i64, pick: fn(f64, f64) -> f64) -> Option<f64> {
+        let mut n = 0;
+        for k in self.knots.iter().rev().take_while(|k| newest_ns.saturating_sub(k.ns) < window) {
+            if let Some((dv, dw)) = k.errors
+                && n < self.scratch.len()
+            {
+                self.scratch[n] = pick(dv, dw);
+                n += 1;
+            }
+        }
+        (n > 0).then(|| median_of(&mut self.scratch[..n]))
     }
 
     /// Time goes on (a sample arrived, or the evaluator's tick): the rules that depend on time
@@ -277,11 +270,11 @@ impl HealthMonitor {
         if let Some(last) = self.last_estimate_ns
             && !self.estimate_ended
         {
-            self.update(health_rules::ESTIMATE_DROPOUT, (now - last).max(0) as f64 * 1e-9, now);
+            self.update(health_rules::ESTIMATE_DROPOUT, now.saturating_sub(last).max(0) as f64 * 1e-9, now);
             let window = ns(self.cfg.rate_window_s);
-            let started = self.first_estimate_ns.is_some_and(|f| now - f >= window);
+            let started = self.first_estimate_ns.is_some_and(|f| now.saturating_sub(f) >= window);
             if started && self.expected_rate_hz.is_some() {
-                let count = self.estimates.iter().rev().take_while(|e| now - e.stamp_ns < window).count();
+                let count = self.estimates.iter().rev().take_while(|e| now.saturating_sub(e.stamp_ns) < window).count();
                 self.update(health_rules::ESTIMATE_RATE, count as f64 / self.cfg.rate_window_s, now);
             }
         }
@@ -323,54 +316,36 @@ impl HealthMonitor {
         s.confidence_last = self.confidence_last;
         s.win_latency_p99_ns = self.latency_p99(mono_ns, window).unwrap_or(-1);
         let Some(now) = self.stream_now(mono_ns) else { return };
-        let (mut n, mut st, mut sr) = (0usize, 0.0, 0.0);
-        for d in self.drifts.iter().rev().take_while(|d| now - d.stamp_ns < window) {
-            n += 1;
-            st += d.translation * d.translation;
-            sr += d.rotation_deg * d.rotation_deg;
-        }
-        if n > 0 {
-            s.win_drift_translation_m_per_s = (st / n as f64).sqrt();
-            s.win_drift_rotation_deg_per_s = (sr / n as f64).sqrt();
+        if let Some((t, r)) = self.drift_rms(now, window) {
+            (s.win_drift_translation_m_per_s, s.win_drift_rotation_deg_per_s) = (t, r);
         }
         // Knots: medians of both errors, and R_p, R_r over the window's knots.
-        let (mut g, mut e, mut sum_v, mut sum_w, mut m) = (0u64, 0u64, 0.0, 0.0, 0usize);
+        let (mut g, mut e, mut sum_v, mut sum_w) = (0u64, 0u64, 0.0, 0.0);
         let newest_knot = self.knots.back().map_or(now, |k| k.ns);
-        for k in self.knots.iter().rev().take_while(|k| newest_knot - k.ns < window) {
+        for k in self.knots.iter().rev().take_while(|k| newest_knot.saturating_sub(k.ns) < window) {
             g += 1;
             if let Some((dv, dw)) = k.errors {
                 e += 1;
                 sum_v += (-self.kappa * dv).exp();
                 sum_w += (-self.kappa * dw).exp();
-                if m < self.scratch.len() {
-                    self.scratch[m] = dv;
-                    m += 1;
-                }
             }
         }
         if g > 0 {
             s.win_r_p = 2.0 * sum_v / (g + e) as f64;
             s.win_r_r = 2.0 * sum_w / (g + e) as f64;
         }
-        if m > 0 {
-            s.win_velocity_error_median_m_per_s = median_of(&mut self.scratch[..m]);
-            let mut m = 0;
-            for k in self.knots.iter().rev().take_while(|k| newest_knot - k.ns < window) {
-                if let Some((_, dw)) = k.errors
-                    && m < self.scratch.len()
-                {
-                    self.scratch[m] = dw.to_degrees();
-                    m += 1;
-                }
-            }
-            s.win_angular_velocity_error_median_deg_per_s = median_of(&mut self.scratch[..m]);
+        if let Some(m) = self.knot_median(newest_knot, window, |dv, _| dv) {
+            s.win_velocity_error_median_m_per_s = m;
+        }
+        if let Some(m) = self.knot_median(newest_knot, window, |_, dw| dw.to_degrees()) {
+            s.win_angular_velocity_error_median_deg_per_s = m;
         }
         // Estimates: rate, longest gap and lowest confidence over the window.
         let (mut count, mut longest, mut newer, mut min_conf) = (0u64, 0i64, None::<i64>, f64::NAN);
-        for p in self.estimates.iter().rev().take_while(|p| now - p.stamp_ns < window) {
+        for p in self.estimates.iter().rev().take_while(|p| now.saturating_sub(p.stamp_ns) < window) {
             count += 1;
             if let Some(n) = newer {
-                longest = longest.max(n - p.stamp_ns);
+                longest = longest.max(n.saturating_sub(p.stamp_ns));
             }
             newer = Some(p.stamp_ns);
             if p.confidence.is_finite() && (min_conf.is_nan() || p.confidence < min_conf) {
@@ -378,9 +353,9 @@ impl HealthMonitor {
             }
         }
         if let Some(last) = self.last_estimate_ns {
-            longest = longest.max(now - last);
+            longest = longest.max(now.saturating_sub(last));
         }
-        let span = self.first_estimate_ns.map_or(0, |f| (now - f).min(window));
+        let span = self.first_estimate_ns.map_or(0, |f| now.saturating_sub(f).min(window));
         if span > 0 {
             s.win_estimate_rate_hz = count as f64 / (span as f64 * 1e-9);
         }

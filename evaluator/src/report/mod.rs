@@ -18,7 +18,7 @@ pub use crate::names::Name;
 pub use health::{Degradation, Episode, FailureAwareness, HealthSection, HealthSummary, RuleSummary, RuleThresholds};
 pub use sections::{
     ApeSection, AssociationSection, Curve, FrameWarning, InputCounts, InputSection, Motion, MotionSection,
-    RobustnessNotComputed, RobustnessSection, RpeSection, RunSection, SplineName,
+    RobustnessNotComputed, RobustnessSection, RpeSection, RunSection, SplineName, SubtScorerSection, SubtThreshold,
 };
 pub use stream::{
     Coverage, EndReason, LatencySummary, PerStream, StreamCapacities, StreamCoverage, StreamOverflow, StreamSection,
@@ -56,17 +56,17 @@ pub struct Report {
     pub kitti: Option<KittiDrift>,
     /// rpg sub-trajectory relative errors (`null` unless asked for).
     pub rpg: Option<Vec<RpgLength>>,
-    /// SubT-MRS robustness (`null` without stamps).
-    pub robustness: Option<RobustnessSection>,
+    /// SubT-MRS robustness, or why it could not be computed (`null` only in a report read back
+    /// that has it so).
+    pub robustness: Option<Robustness>,
+    /// The SubT-MRS released scorer (`--subt-scorer`, METRICS.md 5b; `null` unless asked for).
+    pub subt_scorer: Option<SubtScorerSection>,
     /// Motion statistics (`null` without stamps).
     pub motion: Option<MotionSection>,
     /// What the readers counted.
     pub input: InputSection,
     /// Streaming bookkeeping and which statistics are exact (`null` for `posegauge eval`).
     pub stream: Option<StreamSection>,
-    /// Why `robustness` is `None`, and the flag that fixes it; serialized in place of the
-    /// section as `robustness: {"computed": false, "reason": …, "fix": …}`.
-    pub robustness_not_computed: Option<RobustnessNotComputed>,
     /// Likely mistakes in the input (the readers' hints, prefixed with the file, and the
     /// evaluation's own checks, [`crate::eval`]); never a change of any number. Top-level
     /// `warnings: [{"code": …, "message": …}]`, serialized after `failure_awareness`.
@@ -107,13 +107,13 @@ impl Serialize for Report {
             kitti,
             rpg,
             robustness,
+            subt_scorer,
             motion,
             input,
             stream,
-            robustness_not_computed,
             warnings,
         } = self;
-        let mut out = serializer.serialize_struct("Report", 16)?;
+        let mut out = serializer.serialize_struct("Report", 17)?;
         out.serialize_field("schema", schema)?;
         out.serialize_field("run", run)?;
         out.serialize_field("association", association)?;
@@ -122,11 +122,8 @@ impl Serialize for Report {
         out.serialize_field("rpe", rpe)?;
         out.serialize_field("kitti", kitti)?;
         out.serialize_field("rpg", rpg)?;
-        match (robustness, robustness_not_computed) {
-            (Some(section), _) => out.serialize_field("robustness", &ComputedRobustness { computed: true, section })?,
-            (None, Some(why)) => out.serialize_field("robustness", why)?,
-            (None, None) => out.serialize_field("robustness", &None::<()>)?,
-        }
+        out.serialize_field("robustness", robustness)?;
+        out.serialize_field("subt_scorer", subt_scorer)?;
         out.serialize_field("motion", motion)?;
         out.serialize_field("input", input)?;
         out.serialize_field("stream", stream)?;
@@ -140,14 +137,6 @@ impl Serialize for Report {
     }
 }
 
-/// A computed robustness section in JSON: `"computed": true` first, then the section.
-#[derive(Serialize)]
-struct ComputedRobustness<'a> {
-    computed: bool,
-    #[serde(flatten)]
-    section: &'a RobustnessSection,
-}
-
 /// One `warnings[]` entry.
 #[derive(Serialize)]
 struct WarningJson<'a> {
@@ -155,23 +144,58 @@ struct WarningJson<'a> {
     message: &'a str,
 }
 
-/// `robustness` as read: the section (`"computed": true`) or why not (`"computed": false`).
-enum RobustnessJson {
+/// SubT-MRS robustness: the section, written with `"computed": true` first, or why it could not
+/// be computed, `{"computed": false, "reason": …, "fix": …}`.
+#[derive(Debug, Clone)]
+pub enum Robustness {
+    /// Computed.
     Computed(Box<RobustnessSection>),
+    /// Not computed, and the flag that fixes it.
     NotComputed(RobustnessNotComputed),
 }
 
-impl<'de> Deserialize<'de> for RobustnessJson {
+impl Robustness {
+    /// The section, when computed.
+    pub fn section(&self) -> Option<&RobustnessSection> {
+        match self {
+            Robustness::Computed(section) => Some(section),
+            Robustness::NotComputed(_) => None,
+        }
+    }
+}
+
+impl From<Result<RobustnessSection, RobustnessNotComputed>> for Robustness {
+    fn from(r: Result<RobustnessSection, RobustnessNotComputed>) -> Self {
+        r.map_or_else(Robustness::NotComputed, |section| Robustness::Computed(Box::new(section)))
+    }
+}
+
+impl Serialize for Robustness {
+    fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        #[derive(Serialize)]
+        struct Computed<'a> {
+            computed: bool,
+            #[serde(flatten)]
+            section: &'a RobustnessSection,
+        }
+        match self {
+            Robustness::Computed(section) => Computed { computed: true, section }.serialize(serializer),
+            Robustness::NotComputed(why) => why.serialize(serializer),
+        }
+    }
+}
+
+impl<'de> Deserialize<'de> for Robustness {
     fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
         // Buffered once to look at `computed` first: the two forms share no other key.
         let value = serde_json::Value::deserialize(d)?;
         let fail = |e: serde_json::Error| D::Error::custom(format_args!("robustness: {e}"));
         match value.get("computed") {
             Some(serde_json::Value::Bool(true)) => {
-                RobustnessSection::deserialize(&value).map(|r| RobustnessJson::Computed(Box::new(r))).map_err(fail)
+                RobustnessSection::deserialize(&value).map(|r| Robustness::Computed(Box::new(r))).map_err(fail)
             }
             Some(serde_json::Value::Bool(false)) => {
-                RobustnessNotComputed::deserialize(&value).map(RobustnessJson::NotComputed).map_err(fail)
+                RobustnessNotComputed::deserialize(&value).map(Robustness::NotComputed).map_err(fail)
             }
             _ => Err(D::Error::custom("robustness has no `computed` (true or false)")),
         }
@@ -198,7 +222,10 @@ struct ReportJson {
     rpe: RpeSection,
     kitti: Option<KittiDrift>,
     rpg: Option<Vec<RpgLength>>,
-    robustness: Option<RobustnessJson>,
+    robustness: Option<Robustness>,
+    /// Reports written before `--subt-scorer` existed have none.
+    #[serde(default)]
+    subt_scorer: Option<SubtScorerSection>,
     motion: Option<MotionSection>,
     input: InputSection,
     stream: Option<StreamSection>,
@@ -215,11 +242,6 @@ struct ReportJson {
 impl<'de> Deserialize<'de> for Report {
     fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
         let j = ReportJson::deserialize(d)?;
-        let (robustness, robustness_not_computed) = match j.robustness {
-            Some(RobustnessJson::Computed(section)) => (Some(*section), None),
-            Some(RobustnessJson::NotComputed(why)) => (None, Some(why)),
-            None => (None, None),
-        };
         let mut stream = j.stream;
         match stream.as_mut().and_then(|s| s.transport.as_mut()) {
             Some(transport) => {
@@ -253,11 +275,11 @@ impl<'de> Deserialize<'de> for Report {
             rpe: j.rpe,
             kitti: j.kitti,
             rpg: j.rpg,
-            robustness,
+            robustness: j.robustness,
+            subt_scorer: j.subt_scorer,
             motion: j.motion,
             input: j.input,
             stream,
-            robustness_not_computed,
             warnings,
         })
     }

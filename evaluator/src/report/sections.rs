@@ -1,8 +1,10 @@
 //! The batch sections of the report: what ran on what, association, APE, RPE, robustness,
 //! motion and the readers' counts (the live evaluator fills the same ones).
 
+use super::PerStream;
 use crate::associate::{AssociationMethod, Unmatched};
 use crate::names::{self, Name};
+use crate::offset::OffsetEstimate;
 use crate::options::DeltaUnit;
 use crate::options::RobustnessAlign;
 use crate::robustness::{AngularFrame, Thresholds};
@@ -64,8 +66,11 @@ pub struct AssociationSection {
     pub max_dt_s: f64,
     /// Max bracket for interpolation, s.
     pub max_gap_s: f64,
-    /// Offset added to estimate stamps, s.
+    /// Offset added to estimate stamps, s (with `--t-offset auto`, the one estimated).
     pub t_offset_s: f64,
+    /// `--t-offset auto`: how the offset was found and how sure it is (`null` otherwise).
+    #[serde(default)]
+    pub t_offset_estimate: Option<OffsetEstimate>,
     /// `--t-start`: only poses from this many seconds after the reference's first stamp were
     /// evaluated (`null`: from the start).
     pub t_start_s: Option<f64>,
@@ -218,16 +223,10 @@ pub struct Motion {
 }
 
 /// Motion of both trajectories.
-#[derive(Debug, Clone, Serialize, Deserialize)]
-pub struct MotionSection {
-    /// Reference.
-    pub reference: Motion,
-    /// Estimate.
-    pub estimate: Motion,
-}
+pub type MotionSection = PerStream<Motion>;
 
-/// Reader counts of one file.
-#[derive(Debug, Clone, Serialize, Deserialize)]
+/// Reader counts of one file (all zero for a stream, which has no file).
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
 pub struct InputCounts {
     /// Quaternions off unit norm by more than 1e-3.
     pub quaternion_norm_warnings: u64,
@@ -240,23 +239,51 @@ pub struct InputCounts {
 }
 
 /// Reader counts of both files.
-#[derive(Debug, Clone, Serialize, Deserialize)]
-pub struct InputSection {
-    /// Reference file.
-    pub reference: InputCounts,
-    /// Estimate file.
-    pub estimate: InputCounts,
-}
+pub type InputSection = PerStream<InputCounts>;
 
-impl InputSection {
-    /// From two trajectories.
-    pub fn of(reference: &Trajectory, est: &Trajectory) -> Self {
-        let c = |t: &Trajectory| InputCounts {
+impl InputCounts {
+    /// What the reader counted in `t`.
+    pub fn of(t: &Trajectory) -> Self {
+        Self {
             quaternion_norm_warnings: t.input.quaternion_norm_warnings,
             max_quaternion_norm_error: t.input.max_quaternion_norm_error,
             duplicate_stamps: t.input.duplicate_stamps.clone(),
             sorted: t.input.sorted,
-        };
-        Self { reference: c(reference), estimate: c(est) }
+        }
     }
+}
+
+/// One band of the scorer's area: `h = exp(−10τ)`, the F-scores there, and the band's width.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct SubtThreshold {
+    /// Exponent `τ` (accumulated in binary64 as the script does: 0.05, 0.15000000000000002, …).
+    pub tau: f64,
+    /// Threshold `h = exp(−10τ)` in float32, metres for translation and radians for rotation.
+    pub h: f64,
+    /// Band width `exp(−10(τ − 0.05)) − exp(−10(τ + 0.05))` in float32.
+    pub width: f64,
+    /// Translation F-score at `h`.
+    pub f_t: f64,
+    /// Rotation F-score at `h`.
+    pub f_r: f64,
+}
+
+/// The `subt_scorer` section of the report.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SubtScorerSection {
+    /// Translation area `Σ F_t(h)·w` (the script's `fscore_area_trans`).
+    pub r_p: f64,
+    /// Rotation area `Σ F_r(h)·w` (`fscore_area_rot`).
+    pub r_r: f64,
+    /// Matched poses (the script's `full_len`): recall divides by it.
+    pub matched: u64,
+    /// RPE pairs, `matched − 1`: precision divides by it.
+    pub rpe_pairs: u64,
+    /// Offset added to the estimate's stamps, seconds: reference first stamp − estimate first
+    /// stamp.
+    pub t_offset_s: f64,
+    /// The association window, seconds (0.2).
+    pub max_dt_s: f64,
+    /// The ten bands, in the script's order.
+    pub thresholds: Vec<SubtThreshold>,
 }

@@ -3,17 +3,36 @@
 
 use super::timing::TimingSection;
 use crate::names::{self, Name};
-use crate::validate::StreamValidator;
+use crate::validate::{RejectCounts, StreamValidator};
+use posegauge_shared::wire::Stream;
 use serde::{Deserialize, Serialize};
 use std::borrow::Cow;
 
-/// A count per stream.
+/// One value per stream, `{"reference": …, "estimate": …}` (a count unless said otherwise).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
-pub struct PerStream {
+pub struct PerStream<T = u64> {
     /// Reference stream.
-    pub reference: u64,
+    pub reference: T,
     /// Estimate stream.
-    pub estimate: u64,
+    pub estimate: T,
+}
+
+impl<T> PerStream<T> {
+    /// The value of `kind`.
+    pub fn of(&self, kind: Stream) -> &T {
+        match kind {
+            Stream::Reference => &self.reference,
+            Stream::Estimate => &self.estimate,
+        }
+    }
+
+    /// The value of `kind`, to change.
+    pub fn of_mut(&mut self, kind: Stream) -> &mut T {
+        match kind {
+            Stream::Reference => &mut self.reference,
+            Stream::Estimate => &mut self.estimate,
+        }
+    }
 }
 
 /// Estimate samples the stream could not match, by reason (the batch reasons, then the stream's
@@ -190,13 +209,7 @@ impl StreamCoverage {
 }
 
 /// Coverage of both live streams (`stream.coverage`).
-#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
-pub struct Coverage {
-    /// Reference stream.
-    pub reference: StreamCoverage,
-    /// Estimate stream.
-    pub estimate: StreamCoverage,
-}
+pub type Coverage = PerStream<StreamCoverage>;
 
 /// What the streaming engine did and how exact each statistic is (METRICS.md section 7).
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -206,6 +219,12 @@ pub struct StreamSection {
     /// The evaluator saw every sample of both streams from the first to the end of stream
     /// ([`TransportSection::complete`]; `null` until the live evaluator sets it).
     pub complete: Option<bool>,
+    /// Why the stream ended ([`TransportSection::end_reason`]; `null` until the live evaluator
+    /// sets it).
+    pub end_reason: Option<EndReason>,
+    /// Samples rejected by validation, by reason, both streams together (each stream's are in
+    /// `stream.transport.<stream>.rejected`; `null` until the live evaluator sets it).
+    pub rejected: Option<RejectCounts>,
     /// What part of each stream was scored and what is missing (`null` until the live evaluator
     /// sets it).
     pub coverage: Option<Coverage>,

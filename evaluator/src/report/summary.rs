@@ -1,39 +1,31 @@
 //! The readable text of a report: the summary `posegauge eval` and `posegauge listen` print, and
 //! the line a live report leads with when the run is not whole.
 
-use super::Report;
 use super::sections::SplineName;
 use super::stream::{EndReason, StreamCoverage};
 use super::timing::TimingSection;
+use super::{Report, Robustness};
 use crate::associate::AssociationMethod;
 use crate::robustness::AngularFrame;
 use crate::stats::ErrorStats;
-use std::fmt::Write as _;
+use std::fmt::{self, Write as _};
 
 /// One statistics line; `binned`: the median is a live report's histogram value (printed `~`,
 /// marked "binned"), not the batch's exact one.
-fn stats_line(out: &mut String, name: &str, unit: &str, s: &Option<ErrorStats>, binned: bool) {
+fn stats_line(out: &mut String, name: &str, unit: &str, s: &Option<ErrorStats>, binned: bool) -> fmt::Result {
     match s {
-        Some(s) => {
-            let _ = writeln!(
-                out,
-                "  {name:<16} rmse {:.6} {unit}  mean {:.6}  median {}  std {:.6}  min {:.6}  max {:.6}  (n = {})",
-                s.rmse,
-                s.mean,
-                s.median.map_or("-".to_string(), |m| if binned {
-                    format!("~{m:.6} (binned)")
-                } else {
-                    format!("{m:.6}")
-                }),
-                s.std,
-                s.min,
-                s.max,
-                s.count
-            );
-        }
-        None => {
-            let _ = writeln!(out, "  {name:<16} no samples");
-        }
+        Some(s) => writeln!(
+            out,
+            "  {name:<16} rmse {:.6} {unit}  mean {:.6}  median {}  std {:.6}  min {:.6}  max {:.6}  (n = {})",
+            s.rmse,
+            s.mean,
+            s.median.map_or("-".to_string(), |m| if binned { format!("~{m:.6} (binned)") } else { format!("{m:.6}") }),
+            s.std,
+            s.min,
+            s.max,
+            s.count
+        ),
+        None => writeln!(out, "  {name:<16} no samples"),
     }
 }
 
@@ -41,18 +33,14 @@ fn us(v: Option<u64>) -> String {
     v.map_or("-".to_string(), |v| format!("{:.1}", v as f64 / 1e3))
 }
 
-fn timing_lines(out: &mut String, t: &TimingSection) {
+fn timing_lines(out: &mut String, t: &TimingSection) -> fmt::Result {
     for (i, (name, s)) in t.series().into_iter().enumerate() {
         let head = if i == 0 { "timing" } else { "" };
         if s.comparable == Some(false) {
-            let _ = writeln!(
-                out,
-                "{head:<12} {name:<23} clocks not comparable ({} samples)",
-                s.not_comparable.unwrap_or(0)
-            );
+            writeln!(out, "{head:<12} {name:<23} clocks not comparable ({} samples)", s.not_comparable.unwrap_or(0))?;
             continue;
         }
-        let _ = writeln!(
+        writeln!(
             out,
             "{head:<12} {name:<23} p50 {} us  p90 {}  p99 {}  p99.9 {}  max {} us  (n = {}{})",
             us(s.summary.p50),
@@ -62,8 +50,9 @@ fn timing_lines(out: &mut String, t: &TimingSection) {
             us(s.summary.max),
             s.summary.count,
             s.summary.synthetic.filter(|&n| n > 0).map_or(String::new(), |n| format!(", {n} synthetic"))
-        );
+        )?;
     }
+    Ok(())
 }
 
 impl Report {
@@ -119,11 +108,17 @@ impl Report {
     /// The readable summary printed on stdout.
     pub fn summary(&self) -> String {
         let mut o = String::new();
+        // Writing to a `String` does not fail.
+        let _ = self.write_summary(&mut o);
+        o
+    }
+
+    fn write_summary(&self, o: &mut String) -> fmt::Result {
         if let Some(line) = self.incomplete_line() {
-            let _ = writeln!(o, "{line}");
+            writeln!(o, "{line}")?;
         }
         if !self.run.method.is_empty() || !self.run.sequence.is_empty() {
-            let _ = writeln!(o, "run          {} on {}", self.run.method, self.run.sequence);
+            writeln!(o, "run          {} on {}", self.run.method, self.run.sequence)?;
         }
         let a = &self.association;
         let u = &a.unmatched_by_reason;
@@ -132,7 +127,7 @@ impl Report {
             AssociationMethod::Interpolate => "nearest stamp, the longer trajectory interpolated at the matched stamps",
             AssociationMethod::Index => "by line index",
         };
-        let _ = writeln!(
+        writeln!(
             o,
             "association  {method}: {} reference poses, {} estimate poses, {} matched, {} unmatched{}",
             a.reference_poses,
@@ -147,10 +142,17 @@ impl Report {
                     to.map_or("its end".to_string(), |t| t.to_string())
                 ),
             }
-        );
+        )?;
+        if let Some(e) = &a.t_offset_estimate {
+            writeln!(
+                o,
+                "             clock offset {:+.6} s estimated (--t-offset auto: angular rates correlate at {:.3}, {:.1}x the next peak, over {:.1} s of overlap)",
+                e.offset_s, e.correlation, e.sharpness, e.overlap_s
+            )?;
+        }
         if a.unmatched > 0 {
             // Interpolation pairs exactly what nearest pairs (evo 1.38): the same reasons apply.
-            let _ = writeln!(
+            writeln!(
                 o,
                 "             unmatched: {} before the reference, {} after it, {} in reference gaps (poses more than max-gap {} s apart), {} with no reference pose within max-dt {} s, {} not nearest",
                 u.before_reference,
@@ -160,10 +162,10 @@ impl Report {
                 u.no_reference_within_max_dt,
                 a.max_dt_s,
                 u.not_nearest
-            );
+            )?;
         }
         let al = &self.alignment;
-        let _ = writeln!(
+        writeln!(
             o,
             "alignment    {} on {} pairs: scale {:.9}, translation [{:.6}, {:.6}, {:.6}] m",
             al.method.name(),
@@ -172,7 +174,7 @@ impl Report {
             al.translation.x,
             al.translation.y,
             al.translation.z
-        );
+        )?;
         if let Some(h) = self.health() {
             let raised: Vec<String> = h
                 .summary
@@ -188,16 +190,16 @@ impl Report {
                     )
                 })
                 .collect();
-            let _ = writeln!(
+            writeln!(
                 o,
                 "health       {} (max {}): {}",
                 h.summary.final_level.to_uppercase(),
                 h.summary.max_level,
                 if raised.is_empty() { "no alarm".to_string() } else { raised.join(", ") }
-            );
+            )?;
         }
         if let Some(f) = self.failure_awareness() {
-            let _ = writeln!(
+            writeln!(
                 o,
                 "awareness    {} degradation(s), {} missed, {} false self-alarm(s), confidence drop {} after onset, confidence/drift correlation {}",
                 f.degradations.len(),
@@ -205,49 +207,45 @@ impl Report {
                 f.false_self_alarms,
                 f.detection_delay_s.map_or("-".into(), |d| format!("{d:.2} s")),
                 f.confidence_error_correlation.map_or("-".into(), |r| format!("{r:.2}"))
-            );
+            )?;
         }
         let binned = |key: &str| self.stream.as_ref().is_some_and(|st| st.binned.iter().any(|b| b == key));
-        let _ = writeln!(o, "APE");
-        stats_line(&mut o, "translation", "m", &self.ape.translation_m, binned("ape.translation_m.median"));
-        stats_line(&mut o, "rotation", "deg", &self.ape.rotation_deg, binned("ape.rotation_deg.median"));
+        writeln!(o, "APE")?;
+        stats_line(o, "translation", "m", &self.ape.translation_m, binned("ape.translation_m.median"))?;
+        stats_line(o, "rotation", "deg", &self.ape.rotation_deg, binned("ape.rotation_deg.median"))?;
         let r = &self.rpe;
-        let _ = writeln!(
+        writeln!(
             o,
             "RPE          delta {} {} ({}, pairs from the {})",
             r.delta,
             r.delta_unit.name(),
             if r.all_pairs { "all pairs" } else { "consecutive" },
             r.pairs_from
-        );
-        stats_line(&mut o, "translation", "m", &r.translation_m, binned("rpe.translation_m.median"));
-        stats_line(&mut o, "rotation", "deg", &r.rotation_deg, binned("rpe.rotation_deg.median"));
+        )?;
+        stats_line(o, "translation", "m", &r.translation_m, binned("rpe.translation_m.median"))?;
+        stats_line(o, "rotation", "deg", &r.rotation_deg, binned("rpe.rotation_deg.median"))?;
         if let Some(k) = &self.kitti {
             match (k.t_err_percent, k.r_err_deg_per_100m) {
-                (Some(t), Some(rr)) => {
-                    let _ = writeln!(
-                        o,
-                        "KITTI drift  t_err {t:.4} %  r_err {rr:.4} deg/100 m over {} segments of 100-800 m",
-                        k.segments
-                    );
-                }
-                _ => {
-                    let _ = writeln!(o, "KITTI drift  no segment: the reference path is shorter than 100 m");
-                }
+                (Some(t), Some(rr)) => writeln!(
+                    o,
+                    "KITTI drift  t_err {t:.4} %  r_err {rr:.4} deg/100 m over {} segments of 100-800 m",
+                    k.segments
+                )?,
+                _ => writeln!(o, "KITTI drift  no segment: the reference path is shorter than 100 m")?,
             }
         }
         for l in self.rpg.iter().flatten() {
             if let (Some(t), Some(r)) = (&l.translation_percent, &l.rotation_deg) {
-                let _ = writeln!(
+                writeln!(
                     o,
                     "rpg {:>5} m   translation mean {:.4} %  rotation mean {:.4} deg  (n = {})",
                     l.length_m, t.mean, r.mean, t.count
-                );
+                )?;
             }
         }
-        match (&self.robustness, &self.robustness_not_computed) {
-            (Some(rb), _) => {
-                let _ = writeln!(
+        match &self.robustness {
+            Some(Robustness::Computed(rb)) => {
+                writeln!(
                     o,
                     "robustness   R_p {:.6}  R_r {:.6}  ({}, {} spline, {} angular velocity, knots every {} s; |G| {} reference velocity samples, |E| {} matched by the estimate, {} estimate knots unverifiable)",
                     rb.r_p,
@@ -265,31 +263,34 @@ impl Report {
                     rb.reference_samples,
                     rb.matched_samples,
                     rb.unverifiable_estimate_samples
-                );
+                )?;
                 if let Some(fw) = &rb.frame_warning {
-                    let _ = writeln!(o, "             warning: {}", fw.message);
+                    writeln!(o, "             warning: {}", fw.message)?;
                 }
             }
-            (None, Some(why)) => {
-                let _ = match &why.fix {
-                    Some(fix) => writeln!(o, "robustness   not computed: {}; {fix}", why.reason),
-                    None => writeln!(o, "robustness   not computed: {}", why.reason),
-                };
-            }
-            (None, None) => {
-                let _ = writeln!(o, "robustness   not computed");
-            }
+            Some(Robustness::NotComputed(why)) => match &why.fix {
+                Some(fix) => writeln!(o, "robustness   not computed: {}; {fix}", why.reason)?,
+                None => writeln!(o, "robustness   not computed: {}", why.reason)?,
+            },
+            None => writeln!(o, "robustness   not computed")?,
+        }
+        if let Some(s) = &self.subt_scorer {
+            writeln!(
+                o,
+                "subt scorer  R_p {:.6}  R_r {:.6}  (SubT-MRS released scorer: per-frame RPE F-score areas over {} matched poses within {} s, the estimate's start moved by {:+.3} s)",
+                s.r_p, s.r_r, s.matched, s.max_dt_s, s.t_offset_s
+            )?;
         }
         if let Some(m) = &self.motion {
             for (name, t) in [("reference", &m.reference), ("estimate", &m.estimate)] {
-                let _ = writeln!(
+                writeln!(
                     o,
                     "motion       {name:<9} {:.3} s, {:.3} m, max speed {} m/s, max angular rate {} deg/s",
                     t.duration_s,
                     t.length_m,
                     t.max_speed_m_per_s.map_or("-".into(), |v| format!("{v:.3}")),
                     t.max_angular_rate_deg_per_s.map_or("-".into(), |v| format!("{v:.1}"))
-                );
+                )?;
             }
         }
         if let Some(st) = &self.stream {
@@ -298,7 +299,7 @@ impl Report {
             // Missed before join and lost in transport first: "0 lost to buffers" alone would
             // read as "nothing lost".
             let c = st.coverage.unwrap_or_default();
-            let _ = writeln!(
+            writeln!(
                 o,
                 "stream       {} reference / {} estimate samples received ({} missed before join, {} lost in transport), {} resets, {} estimate samples lost to buffers, {} RPE starts lost to the window",
                 st.received.reference,
@@ -308,38 +309,38 @@ impl Report {
                 st.resets.reference + st.resets.estimate,
                 lost,
                 st.overflow.rpe_starts_lost_to_window
-            );
+            )?;
             for note in &st.notes {
-                let _ = writeln!(o, "             {note}");
+                writeln!(o, "             {note}")?;
             }
             if !st.binned.is_empty() {
-                let _ = writeln!(
+                writeln!(
                     o,
                     "             binned, within half a histogram bin ({:.1} %) of the batch value, not equal to it: {}",
                     50.0 * st.capacities.histogram_relative_bin_width,
                     st.binned.join(", ")
-                );
+                )?;
             }
         }
         if let Some(t) = self.timing() {
-            timing_lines(&mut o, t);
+            timing_lines(o, t)?;
         }
         // The frame warning is printed with the robustness line.
         for w in self.warnings.iter().filter(|w| w.code != "robustness_frames_apart") {
-            let _ = writeln!(o, "warning      {}", w.message);
+            writeln!(o, "warning      {}", w.message)?;
         }
         for (name, c) in [("reference", &self.input.reference), ("estimate", &self.input.estimate)] {
             if c.quaternion_norm_warnings > 0 || !c.duplicate_stamps.is_empty() || c.sorted {
-                let _ = writeln!(
+                writeln!(
                     o,
                     "input        {name}: {} quaternions off unit norm by > 1e-3, {} duplicate stamps{}{}",
                     c.quaternion_norm_warnings,
                     c.duplicate_stamps.len(),
                     c.duplicate_stamps.first().map_or(String::new(), |(a, b)| format!(" (first at lines {a} and {b})")),
                     if c.sorted { ", sorted by stamp" } else { "" }
-                );
+                )?;
             }
         }
-        o
+        Ok(())
     }
 }

@@ -30,12 +30,20 @@ impl KnotDecision {
     }
 }
 
-/// Where the merge reports what it decided.
+/// Where the merge reports what it decided, and the velocity errors of the matched knots as a
+/// driver keeps them: sorted (batch) or counted on the grids of the curve and the thresholds
+/// (stream); both give the same F-scores.
 pub(crate) trait KnotSink {
     /// Knot `knot` is in both streams, with velocity errors `d_v` (m/s) and `d_ω` (rad/s).
     fn matched(&mut self, knot: i64, dv: f64, dw: f64);
     /// Knot `knot` is in the reference only (a dropout).
     fn dropout(&mut self, knot: i64);
+    /// `F(τ)` of the linear (`linear`) or angular errors at every point of the curve grid.
+    fn curve_f(&self, linear: bool, matched: u64, reference: u64) -> Vec<f64>;
+    /// The authors' discrete sum over `th`.
+    fn discrete(&self, linear: bool, kappa: f64, th: &Thresholds, matched: u64, reference: u64) -> f64;
+    /// Statistics of the linear or angular errors.
+    fn stats(&self, linear: bool) -> Option<ErrorStats>;
 }
 
 /// The accumulator of the merge and its κ.
@@ -88,17 +96,6 @@ impl KnotScore {
     }
 }
 
-/// The velocity errors of the matched knots as a driver keeps them: sorted (batch) or counted on
-/// the grids of the curve and the thresholds (stream); both give the same F-scores.
-pub(crate) trait VelocityErrors {
-    /// `F(τ)` of the linear (`linear`) or angular errors at every point of the curve grid.
-    fn curve_f(&self, linear: bool, matched: u64, reference: u64) -> Vec<f64>;
-    /// The authors' discrete sum over `th`.
-    fn discrete(&self, linear: bool, kappa: f64, th: &Thresholds, matched: u64, reference: u64) -> f64;
-    /// Statistics of the linear or angular errors.
-    fn stats(&self, linear: bool) -> Option<ErrorStats>;
-}
-
 /// The points of the report's F-score curve, `τ_k = k·CURVE_STEP`.
 pub(crate) fn curve_tau() -> impl Iterator<Item = f64> {
     (0..=CURVE_STEPS).map(|k| k as f64 * CURVE_STEP)
@@ -109,7 +106,7 @@ pub(crate) fn curve_tau() -> impl Iterator<Item = f64> {
 pub(crate) fn robustness_section(
     opts: &EvalOptions,
     score: &KnotScore,
-    errors: &impl VelocityErrors,
+    errors: &impl KnotSink,
 ) -> Option<RobustnessSection> {
     let (closed_p, closed_r) = score.acc.value()?;
     let (r, acc) = (&opts.robustness, &score.acc);

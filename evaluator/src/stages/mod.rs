@@ -5,7 +5,7 @@
 //! * [`pairs`]: RPE pair selection, over every pose or a bounded ring.
 //! * [`knots`]: the robustness knot merge, reporting to a sink, and the robustness section.
 //! * [`motion`]: motion statistics over an exact or a binned store.
-//! * [`explain_unmatched`]: why no estimate pose matched.
+//! * [`explain_unmatched`]: why no estimate pose matched; [`fit_alignment`]: the final alignment.
 //!
 //! Batch-only rules say so where they live: evo's walk of the shorter trajectory
 //! ([`crate::associate`]), `--robustness-align se3`, all-pairs angles ([`crate::relative`]) and
@@ -15,11 +15,30 @@ pub(crate) mod knots;
 pub(crate) mod motion;
 pub(crate) mod pairs;
 
+use crate::align::{AlignError, AlignMethod, Alignment, UmeyamaSums, origin_alignment};
 use crate::associate::{AssociationMethod, AssociationOptions, Unmatched};
 use crate::options::EvalOptions;
 use crate::report::{AssociationSection, RpeSection};
 use crate::stats::ErrorStats;
+use posegauge_shared::Pose;
 use posegauge_shared::time::ns_to_s;
+
+/// The alignment `method` of the matched pairs: identity, the origin alignment of the first pair
+/// `(estimate, reference)`, or the Umeyama fit of `sums` with its closed-form SSE.
+pub(crate) fn fit_alignment(
+    method: AlignMethod,
+    (first_est, first_ref): (&Pose, &Pose),
+    sums: &UmeyamaSums,
+) -> Result<(Alignment, Option<f64>), AlignError> {
+    Ok(match method {
+        AlignMethod::None => (Alignment::identity(AlignMethod::None), None),
+        AlignMethod::Origin => (origin_alignment(first_est, first_ref), None),
+        method => {
+            let sol = sums.solve(method)?;
+            (sol.alignment, Some(sol.sse))
+        }
+    })
+}
 
 /// The report's `rpe` section of `opts` with its statistics.
 pub(crate) fn rpe_section(
@@ -47,6 +66,7 @@ pub(crate) fn association_section(
         max_dt_s: ns_to_s(opts.max_dt_ns),
         max_gap_s: ns_to_s(opts.max_gap_ns),
         t_offset_s: ns_to_s(opts.t_offset_ns),
+        t_offset_estimate: None,
         t_start_s: None,
         t_end_s: None,
         reference_poses,

@@ -44,9 +44,7 @@ impl<P: Copy> PairStore<P> for Vec<PairNode<P>> {
 
 impl<P: Copy, const N: usize> PairStore<P> for Ring<PairNode<P>, N> {
     fn keep(&mut self, node: PairNode<P>) -> Option<PairNode<P>> {
-        let old = if self.is_full() { self.pop_front() } else { None };
-        let _ = self.push_back(node);
-        old
+        self.push_evicting(node)
     }
     fn node(&self, seq: u64) -> Option<PairNode<P>> {
         let index = usize::try_from(seq.checked_sub(self.front()?.seq)?).ok()?;

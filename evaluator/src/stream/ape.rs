@@ -149,14 +149,11 @@ impl ApeEngine {
         if let Some(residual) = &mut self.residual {
             residual.push(&m.est.translation, &m.reference.translation);
         }
-        if self.deferred.is_full()
-            && let Some((est, reference)) = self.deferred.pop_front()
-        {
+        if let Some((est, reference)) = self.deferred.push_evicting((m.est, m.reference)) {
             let (t, r) = ape_errors(&reference, &self.running.apply(&est));
             self.translation.push(t);
             self.rotation.push(r);
         }
-        let _ = self.deferred.push_back((m.est, m.reference));
     }
 
     /// The final alignment (or why there is none).
@@ -164,11 +161,7 @@ impl ApeEngine {
         let Some((est, reference)) = self.first_pair else {
             return Err("no estimate pose matched the reference".into());
         };
-        match self.method {
-            AlignMethod::None => Ok((Alignment::identity(AlignMethod::None), None)),
-            AlignMethod::Origin => Ok((origin_alignment(&est, &reference), None)),
-            method => self.fit.solve(method).map(|sol| (sol.alignment, Some(sol.sse))).map_err(|e| e.to_string()),
-        }
+        stages::fit_alignment(self.method, (&est, &reference), &self.fit).map_err(|e| e.to_string())
     }
 
     /// ATE SSE over every pair under `alignment`, from the residual sums once the deferred

@@ -30,11 +30,13 @@ pub(super) struct EstSample {
 
 /// A matched pair as the metrics see it.
 #[derive(Debug, Clone, Copy)]
-pub(super) struct Matched {
+pub struct Matched {
     /// Estimate stamp plus offset, ns (the batch's pair stamp).
-    pub(super) stamp_ns: i64,
-    pub(super) est: Pose,
-    pub(super) reference: Pose,
+    pub stamp_ns: i64,
+    /// The estimate pose.
+    pub est: Pose,
+    /// The reference pose at that stamp.
+    pub reference: Pose,
 }
 
 pub(super) enum Decision {
@@ -100,13 +102,10 @@ impl Associator {
     pub(super) fn push_reference(&mut self, ns: i64, pose: &Pose) {
         // evo adds −offset to the reference seconds: `x + (−o)` is `x − o` in IEEE arithmetic.
         let s = ns_to_s(ns) - self.offset_s;
-        if self.refs.is_full()
-            && let Some(old) = self.refs.pop_front()
-        {
+        if let Some(old) = self.refs.push_evicting(RefSample { ns, s, own_s: ns_to_s(ns), pose: *pose }) {
             self.popped = Some(old);
             self.reference_overflow += 1;
         }
-        let _ = self.refs.push_back(RefSample { ns, s, own_s: ns_to_s(ns), pose: *pose });
         let stamp = Stamp { ns, s };
         self.first.get_or_insert(stamp);
         self.latest = Some(stamp);
@@ -114,10 +113,9 @@ impl Associator {
     }
 
     pub(super) fn push_estimate(&mut self, ns: i64, pose: &Pose) {
-        if self.pending.is_full() && self.pending.pop_front().is_some() {
+        if self.pending.push_evicting(EstSample { ns, s: ns_to_s(ns), pose: *pose }).is_some() {
             self.dropped_pending += 1;
         }
-        let _ = self.pending.push_back(EstSample { ns, s: ns_to_s(ns), pose: *pose });
         self.max_pending = self.max_pending.max(self.pending.len() as u64);
     }
 

@@ -3,26 +3,18 @@
 
 use super::*;
 
-/// Zeroed counters on the heap, without a stack temporary.
-pub(super) fn zeroed_counts<const N: usize>() -> Box<[u64; N]> {
-    let counts: Box<[u64]> = vec![0u64; N].into_boxed_slice();
-    match counts.try_into() {
-        Ok(array) => array,
-        Err(_) => unreachable!("a boxed slice of N counters converts to [u64; N]"),
-    }
-}
-
 /// Counts of non-negative values in bins of relative width `2^-HISTOGRAM_BITS_PER_OCTAVE`,
 /// indexed straight from the `f64` bits (exponent and leading mantissa bits).
 #[derive(Debug, Clone)]
 pub(super) struct LogHistogram {
-    pub(super) counts: Box<[u64; HIST_BINS]>,
+    /// `HIST_BINS` counters, on the heap.
+    pub(super) counts: Box<[u64]>,
     pub(super) total: u64,
 }
 
 impl LogHistogram {
     pub(super) fn new() -> Self {
-        Self { counts: zeroed_counts::<HIST_BINS>(), total: 0 }
+        Self { counts: vec![0; HIST_BINS].into_boxed_slice(), total: 0 }
     }
 
     #[inline]

@@ -40,10 +40,15 @@ impl KnotTrack {
 /// What the merge knows about how far each stream has come.
 #[derive(Debug, Clone, Copy)]
 pub(super) struct Horizon {
-    pub(super) reference_ns: Option<i64>,
-    pub(super) estimate_ns: Option<i64>,
-    pub(super) reference_ended: bool,
-    pub(super) estimate_ended: bool,
+    pub(super) latest_ns: PerStream<Option<i64>>,
+    pub(super) ended: PerStream<bool>,
+}
+
+impl Horizon {
+    /// Whether `kind` has ended or reached `ns`.
+    fn reached(&self, kind: StreamKind, ns: i64) -> bool {
+        *self.ended.of(kind) || self.latest_ns.of(kind).is_some_and(|t| t >= ns)
+    }
 }
 
 /// Filler of unused knot-queue slots.
@@ -58,8 +63,8 @@ pub(super) const NO_KNOT: KnotState = KnotState {
 /// A decided knot for the tap: `(τ_j` in ns, `(d_v, d_ω)` or `None` for reference-only`)`.
 pub(super) type KnotOutcome = (i64, Option<(f64, f64)>);
 
-/// The stream's [`KnotSink`] and [`VelocityErrors`]: binned statistics, exact counters on the
-/// curve and threshold grids, and the health monitor's tap.
+/// The stream's [`KnotSink`]: binned statistics, exact counters on the curve and threshold grids,
+/// and the health monitor's tap.
 pub(super) struct KnotCounters {
     pub(super) spacing_ns: i64,
     pub(super) linear: BinnedStats,
@@ -75,10 +80,7 @@ impl KnotCounters {
     pub(super) fn tap(&mut self, knot: i64, errors: Option<(f64, f64)>) {
         let at = knot.saturating_mul(self.spacing_ns);
         if let Some(tap) = &mut self.tap {
-            if tap.is_full() {
-                tap.pop_front();
-            }
-            let _ = tap.push_back((at, errors));
+            tap.push_evicting((at, errors));
         }
     }
 }
@@ -99,9 +101,7 @@ impl KnotSink for KnotCounters {
     fn dropout(&mut self, knot: i64) {
         self.tap(knot, None);
     }
-}
 
-impl VelocityErrors for KnotCounters {
     fn curve_f(&self, linear: bool, matched: u64, reference: u64) -> Vec<f64> {
         let counter = if linear { &self.curve_linear } else { &self.curve_angular };
         counter.f_scores(matched, reference).collect()
@@ -123,8 +123,7 @@ pub(super) struct KnotMerge {
     pub(super) rotate_angular: bool,
     pub(super) needs_g: bool,
     pub(super) g: Option<Matrix3<f64>>,
-    pub(super) reference: Ring<KnotState, KNOT_QUEUE>,
-    pub(super) estimate: Ring<KnotState, KNOT_QUEUE>,
+    pub(super) queues: PerStream<Ring<KnotState, KNOT_QUEUE>>,
     pub(super) score: KnotScore,
     pub(super) counters: KnotCounters,
     pub(super) overflow: PerStream,
@@ -140,8 +139,7 @@ impl KnotMerge {
             rotate_angular: opts.robustness.angular_frame == AngularFrame::World,
             needs_g: opts.robustness_align == RobustnessAlign::Origin,
             g: None,
-            reference: Ring::new(NO_KNOT),
-            estimate: Ring::new(NO_KNOT),
+            queues: PerStream { reference: Ring::new(NO_KNOT), estimate: Ring::new(NO_KNOT) },
             score: KnotScore::new(opts.robustness.kappa),
             counters: KnotCounters {
                 spacing_ns,
@@ -165,58 +163,31 @@ impl KnotMerge {
         knot.saturating_add(2).saturating_mul(self.spacing_ns)
     }
 
-    pub(super) fn rotate(&self, mut k: KnotState) -> KnotState {
-        if let Some(r) = &self.g {
-            k.linear_velocity = r * k.linear_velocity;
-            k.linear_acceleration = r * k.linear_acceleration;
-            if self.rotate_angular {
-                k.angular_velocity = r * k.angular_velocity;
-            }
-        }
-        k
-    }
-
     pub(super) fn set_g(&mut self, rotation: Matrix3<f64>) {
         if !self.needs_g || self.g.is_some() {
             return;
         }
         self.g = Some(rotation);
         let rotate_angular = self.rotate_angular;
-        self.estimate.for_each_mut(|k| {
-            k.linear_velocity = rotation * k.linear_velocity;
-            k.linear_acceleration = rotation * k.linear_acceleration;
-            if rotate_angular {
-                k.angular_velocity = rotation * k.angular_velocity;
-            }
-        });
-    }
-
-    pub(super) fn queue(&mut self, kind: StreamKind) -> &mut Ring<KnotState, KNOT_QUEUE> {
-        match kind {
-            StreamKind::Reference => &mut self.reference,
-            StreamKind::Estimate => &mut self.estimate,
-        }
+        self.queues.estimate.for_each_mut(|k| *k = rotated(&rotation, rotate_angular, *k));
     }
 
     /// Queues a knot state; a full queue first drains, then decides its oldest state alone.
     pub(super) fn enqueue(&mut self, kind: StreamKind, state: KnotState, horizon: &Horizon) {
-        let state = if kind == StreamKind::Estimate { self.rotate(state) } else { state };
-        if self.queue(kind).is_full() {
+        let state = match (kind, &self.g) {
+            (StreamKind::Estimate, Some(g)) => rotated(g, self.rotate_angular, state),
+            _ => state,
+        };
+        if self.queues.of(kind).is_full() {
             self.drain(horizon);
         }
-        if self.queue(kind).is_full() && self.queue(kind).pop_front().is_some() {
+        if self.queues.of_mut(kind).push_evicting(state).is_some() {
+            *self.overflow.of_mut(kind) += 1;
             match kind {
-                StreamKind::Reference => {
-                    self.score.acc.push_reference_only();
-                    self.overflow.reference += 1;
-                }
-                StreamKind::Estimate => {
-                    self.score.acc.push_estimate_only();
-                    self.overflow.estimate += 1;
-                }
+                StreamKind::Reference => self.score.acc.push_reference_only(),
+                StreamKind::Estimate => self.score.acc.push_estimate_only(),
             }
         }
-        let _ = self.queue(kind).push_back(state);
     }
 
     pub(super) fn drain(&mut self, h: &Horizon) {
@@ -224,31 +195,32 @@ impl KnotMerge {
             return; // estimate states wait for G
         }
         loop {
-            let decision = match (self.reference.front(), self.estimate.front()) {
+            let decision = match (self.queues.reference.front(), self.queues.estimate.front()) {
                 (Some(r), Some(e)) => KnotDecision::of(r, e),
-                (Some(r), None) => {
-                    let after = self.decided_after(r.knot);
-                    if h.estimate_ended || h.estimate_ns.is_some_and(|t| t >= after) {
-                        KnotDecision::ReferenceOnly
-                    } else {
-                        break;
-                    }
+                (Some(r), None) if h.reached(StreamKind::Estimate, self.decided_after(r.knot)) => {
+                    KnotDecision::ReferenceOnly
                 }
-                (None, Some(e)) => {
-                    let after = self.decided_after(e.knot);
-                    if h.reference_ended || h.reference_ns.is_some_and(|t| t >= after) {
-                        KnotDecision::EstimateOnly
-                    } else {
-                        break;
-                    }
+                (None, Some(e)) if h.reached(StreamKind::Reference, self.decided_after(e.knot)) => {
+                    KnotDecision::EstimateOnly
                 }
-                (None, None) => break,
+                _ => break,
             };
-            let r = matches!(decision, KnotDecision::Both | KnotDecision::ReferenceOnly)
-                .then(|| self.reference.pop_front());
-            let e =
-                matches!(decision, KnotDecision::Both | KnotDecision::EstimateOnly).then(|| self.estimate.pop_front());
+            let q = &mut self.queues;
+            let r =
+                matches!(decision, KnotDecision::Both | KnotDecision::ReferenceOnly).then(|| q.reference.pop_front());
+            let e = matches!(decision, KnotDecision::Both | KnotDecision::EstimateOnly).then(|| q.estimate.pop_front());
             self.score.decide(decision, r.flatten().as_ref(), e.flatten().as_ref(), &mut self.counters);
         }
     }
+}
+
+/// `k` with its world-frame vectors rotated by `g` (`ω` too when it is world-frame): the spline
+/// of `G·T` is `G` times the spline of `T`.
+fn rotated(g: &Matrix3<f64>, rotate_angular: bool, mut k: KnotState) -> KnotState {
+    k.linear_velocity = g * k.linear_velocity;
+    k.linear_acceleration = g * k.linear_acceleration;
+    if rotate_angular {
+        k.angular_velocity = g * k.angular_velocity;
+    }
+    k
 }

@@ -75,15 +75,15 @@ pub use crate::options::THRESHOLD_CAPACITY;
 use crate::options::{CURVE_STEP, CURVE_STEPS, Delta, EvalOptions, OptionsError, RobustnessAlign};
 use crate::relative::{ape_errors, rpe_errors};
 use crate::report::{
-    ApeSection, FrameWarning, InputCounts, InputSection, MotionSection, PerStream, Report, RobustnessNotComputed,
-    RobustnessSection, RunSection, SCHEMA, StreamCapacities, StreamOverflow, StreamSection, StreamUnmatched,
+    ApeSection, FrameWarning, InputSection, MotionSection, PerStream, Report, RobustnessNotComputed, RobustnessSection,
+    RunSection, SCHEMA, StreamCapacities, StreamOverflow, StreamSection, StreamUnmatched,
 };
 use crate::ring::Ring;
 use crate::robustness::{
     AngularFrame, KnotSampler, KnotState, SplineWindow, Thresholds, discrete_auc_with, f_score_of_count,
 };
 use crate::stages;
-use crate::stages::knots::{KnotDecision, KnotScore, KnotSink, VelocityErrors};
+use crate::stages::knots::{KnotDecision, KnotScore, KnotSink};
 use crate::stages::motion::{MotionAccumulator, ValueStore};
 use crate::stages::pairs::{PairNode, PairRule, PairSelector};
 use crate::stats::{ErrorStats, RunningStats};
@@ -127,16 +127,6 @@ const CURVE_POINTS: usize = CURVE_STEPS + 1;
 /// Which stream a call is about: the wire's [`posegauge_shared::wire::Stream`], the one stream
 /// enum of the workspace (`StreamKind` is its name here).
 pub use posegauge_shared::wire::Stream as StreamKind;
-
-impl PerStream {
-    /// The count of `kind`.
-    pub(crate) fn of_mut(&mut self, kind: StreamKind) -> &mut u64 {
-        match kind {
-            StreamKind::Reference => &mut self.reference,
-            StreamKind::Estimate => &mut self.estimate,
-        }
-    }
-}
 
 /// Options a stream cannot honour, rejected by [`StreamEngine::new`].
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -238,6 +228,7 @@ mod rpe;
 mod tests;
 
 use ape::*;
+pub use associate::Matched;
 use associate::*;
 use binned::*;
 use knots::*;
@@ -250,15 +241,8 @@ use rpe::*;
 /// ([`StreamEngine::drain_decided`]).
 #[derive(Debug, Clone, Copy)]
 pub enum Decided {
-    /// A matched pair: estimate stamp (offset applied), the estimate and the reference pose there.
-    Pair {
-        /// Stamp, ns.
-        stamp_ns: i64,
-        /// Estimate pose.
-        est: Pose,
-        /// Reference pose.
-        reference: Pose,
-    },
+    /// A matched pair.
+    Pair(Matched),
     /// A knot of the robustness metric.
     Knot {
         /// `τ_j`, ns.
@@ -275,15 +259,13 @@ pub struct StreamEngine {
     assoc: Associator,
     ape: ApeEngine,
     rpe: RpeEngine,
-    reference_track: KnotTrack,
-    estimate_track: KnotTrack,
+    tracks: PerStream<KnotTrack>,
     merge: KnotMerge,
     received: PerStream,
     ignored: PerStream,
     duplicates: PerStream,
     resets: PerStream,
-    last_reference_ns: Option<i64>,
-    last_estimate_ns: Option<i64>,
+    last_ns: PerStream<Option<i64>>,
     estimate_ended: bool,
     decided_at_reset: u64,
     /// Matched pairs for the health monitor (`None` until [`StreamEngine::enable_tap`]).
@@ -303,11 +285,14 @@ impl StreamEngine {
         if opts.rpe.all_pairs && opts.rpe.delta.radians().is_some() {
             return Err(StreamConfigError::AllPairsAngles { unit: opts.rpe.delta.unit().name() });
         }
-        if opts.kitti {
-            return Err(StreamConfigError::BatchOnly { what: "KITTI segment drift (--kitti)" });
-        }
-        if opts.rpg {
-            return Err(StreamConfigError::BatchOnly { what: "rpg sub-trajectory errors (--rpg)" });
+        let batch_only = [
+            (opts.kitti, "KITTI segment drift (--kitti)"),
+            (opts.rpg, "rpg sub-trajectory errors (--rpg)"),
+            (opts.t_offset_search_ns.is_some(), "estimating the clock offset (--t-offset auto)"),
+            (opts.subt_scorer, "the SubT-MRS released scorer (--subt-scorer)"),
+        ];
+        if let Some((_, what)) = batch_only.into_iter().find(|(asked, _)| *asked) {
+            return Err(StreamConfigError::BatchOnly { what });
         }
         opts.validate()?;
         Ok(Self {
@@ -315,15 +300,13 @@ impl StreamEngine {
             assoc: Associator::new(opts),
             ape: ApeEngine::new(opts),
             rpe: RpeEngine::new(opts),
-            reference_track: KnotTrack::new(opts),
-            estimate_track: KnotTrack::new(opts),
+            tracks: PerStream { reference: KnotTrack::new(opts), estimate: KnotTrack::new(opts) },
             merge: KnotMerge::new(opts),
             received: PerStream::default(),
             ignored: PerStream::default(),
             duplicates: PerStream::default(),
             resets: PerStream::default(),
-            last_reference_ns: None,
-            last_estimate_ns: None,
+            last_ns: PerStream::default(),
             estimate_ended: false,
             decided_at_reset: 0,
             pair_tap: None,
@@ -343,7 +326,7 @@ impl StreamEngine {
     pub fn drain_decided(&mut self, mut f: impl FnMut(Decided)) {
         if let Some(tap) = &mut self.pair_tap {
             while let Some(m) = tap.pop_front() {
-                f(Decided::Pair { stamp_ns: m.stamp_ns, est: m.est, reference: m.reference });
+                f(Decided::Pair(m));
             }
         }
         if let Some(tap) = &mut self.merge.counters.tap {
@@ -361,44 +344,69 @@ impl StreamEngine {
 
     fn horizon(&self) -> Horizon {
         Horizon {
-            reference_ns: self.reference_track.latest_ns,
-            estimate_ns: self.estimate_track.latest_ns,
-            reference_ended: self.assoc.ended,
-            estimate_ended: self.estimate_ended,
+            latest_ns: PerStream {
+                reference: self.tracks.reference.latest_ns,
+                estimate: self.tracks.estimate.latest_ns,
+            },
+            ended: PerStream { reference: self.assoc.ended, estimate: self.estimate_ended },
         }
+    }
+
+    /// Hands the knot merge what both streams have delivered so far.
+    fn drain_knots(&mut self) {
+        let horizon = self.horizon();
+        self.merge.drain(&horizon);
     }
 
     /// Whether a sample is taken; counts it as received, ignored or duplicate.
     fn accept(&mut self, kind: StreamKind, ns: i64) -> bool {
-        let (ended, last) = match kind {
-            StreamKind::Reference => (self.assoc.ended, &mut self.last_reference_ns),
-            StreamKind::Estimate => (self.estimate_ended, &mut self.last_estimate_ns),
-        };
-        let (received, ignored, duplicates) =
-            (self.received.of_mut(kind), self.ignored.of_mut(kind), self.duplicates.of_mut(kind));
-        *received += 1;
+        let ended = *self.horizon().ended.of(kind);
+        *self.received.of_mut(kind) += 1;
+        let last = self.last_ns.of_mut(kind);
         if ended || last.is_some_and(|l| ns < l) {
-            *ignored += 1;
+            *self.ignored.of_mut(kind) += 1;
             return false;
         }
         if *last == Some(ns) {
-            *duplicates += 1;
+            *self.duplicates.of_mut(kind) += 1;
         }
         *last = Some(ns);
         true
     }
 
-    /// Feeds one knot sample to a stream's spline track and queues the states it completes.
-    fn push_knots(&mut self, kind: StreamKind, ns: i64, pose: &Pose) {
-        let horizon = self.horizon();
-        let iso = isometry_from_pose(pose);
-        let track = match kind {
-            StreamKind::Reference => &mut self.reference_track,
-            StreamKind::Estimate => &mut self.estimate_track,
+    /// One reference sample (`world_from_body` at `stamp_ns`), in non-decreasing stamp order.
+    pub fn push_reference(&mut self, stamp_ns: i64, pose: &Pose) {
+        self.push(StreamKind::Reference, stamp_ns, pose);
+    }
+
+    /// One estimate sample, in non-decreasing stamp order (the offset is applied here).
+    pub fn push_estimate(&mut self, stamp_ns: i64, pose: &Pose) {
+        self.push(StreamKind::Estimate, stamp_ns, pose);
+    }
+
+    /// One sample of `kind`: association, motion, then the stream's spline track (the estimate
+    /// on its stamps plus the offset, as batch) and the knot states it completes.
+    fn push(&mut self, kind: StreamKind, stamp_ns: i64, pose: &Pose) {
+        if !self.accept(kind, stamp_ns) {
+            return;
+        }
+        let ns = match kind {
+            StreamKind::Reference => {
+                self.assoc.push_reference(stamp_ns, pose);
+                stamp_ns
+            }
+            StreamKind::Estimate => {
+                self.assoc.push_estimate(stamp_ns, pose);
+                stamp_ns.saturating_add(self.opts.association.t_offset_ns)
+            }
         };
+        self.decide(false);
+        let horizon = self.horizon();
+        let track = self.tracks.of_mut(kind);
+        track.motion.sample(stamp_ns, pose);
         let merge = &mut self.merge;
         let KnotTrack { sampler, window, last_knot, motion, .. } = track;
-        sampler.push(ns, &iso, |j, control| {
+        sampler.push(ns, &isometry_from_pose(pose), |j, control| {
             if let Some(state) = window.push(j, control) {
                 motion.knot(&state);
                 if last_knot.is_some_and(|k| state.knot <= k) {
@@ -413,46 +421,20 @@ impl StreamEngine {
             track.max_interval_ns = track.max_interval_ns.max(ns.saturating_sub(l));
         }
         track.latest_ns = Some(track.latest_ns.map_or(ns, |l| l.max(ns)));
-        let horizon = self.horizon();
-        self.merge.drain(&horizon);
-    }
-
-    /// One reference sample (`world_from_body` at `stamp_ns`), in non-decreasing stamp order.
-    pub fn push_reference(&mut self, stamp_ns: i64, pose: &Pose) {
-        if !self.accept(StreamKind::Reference, stamp_ns) {
-            return;
-        }
-        self.assoc.push_reference(stamp_ns, pose);
-        self.decide(false);
-        self.reference_track.motion.sample(stamp_ns, pose);
-        self.push_knots(StreamKind::Reference, stamp_ns, pose);
-    }
-
-    /// One estimate sample, in non-decreasing stamp order (the offset is applied here).
-    pub fn push_estimate(&mut self, stamp_ns: i64, pose: &Pose) {
-        if !self.accept(StreamKind::Estimate, stamp_ns) {
-            return;
-        }
-        self.assoc.push_estimate(stamp_ns, pose);
-        self.decide(false);
-        self.estimate_track.motion.sample(stamp_ns, pose);
-        let shifted = stamp_ns.saturating_add(self.opts.association.t_offset_ns);
-        self.push_knots(StreamKind::Estimate, shifted, pose);
+        self.drain_knots();
     }
 
     /// The reference has no more samples: decides every pending estimate.
     pub fn end_reference(&mut self) {
         self.assoc.ended = true;
         self.decide(false);
-        let horizon = self.horizon();
-        self.merge.drain(&horizon);
+        self.drain_knots();
     }
 
     /// The estimate has no more samples.
     pub fn end_estimate(&mut self) {
         self.estimate_ended = true;
-        let horizon = self.horizon();
-        self.merge.drain(&horizon);
+        self.drain_knots();
     }
 
     /// The producer of `kind` restarted or its clock jumped: pending estimates are decided with the
@@ -467,21 +449,13 @@ impl StreamEngine {
         self.decided_at_reset += pending.saturating_sub(self.assoc.pending.len() as u64);
         self.rpe.end_segment();
         match kind {
-            StreamKind::Reference => {
-                self.assoc.reset_reference();
-                self.reference_track.reset();
-                self.last_reference_ns = None;
-                self.resets.reference += 1;
-            }
-            StreamKind::Estimate => {
-                self.estimate_track.reset();
-                self.estimate_ended = false;
-                self.last_estimate_ns = None;
-                self.resets.estimate += 1;
-            }
+            StreamKind::Reference => self.assoc.reset_reference(),
+            StreamKind::Estimate => self.estimate_ended = false,
         }
-        let horizon = self.horizon();
-        self.merge.drain(&horizon);
+        self.tracks.of_mut(kind).reset();
+        *self.last_ns.of_mut(kind) = None;
+        *self.resets.of_mut(kind) += 1;
+        self.drain_knots();
     }
 
     fn decide(&mut self, force: bool) {
@@ -489,16 +463,12 @@ impl StreamEngine {
             if let Decision::Matched(m) = decision {
                 if self.ape.first_pair.is_none() && self.merge.needs_g {
                     self.merge.set_g(origin_alignment(&m.est, &m.reference).rotation);
-                    let horizon = self.horizon();
-                    self.merge.drain(&horizon);
+                    self.drain_knots();
                 }
                 self.ape.push(&m);
                 self.rpe.push(&m, self.ape.running.scale);
                 if let Some(tap) = &mut self.pair_tap {
-                    if tap.is_full() {
-                        tap.pop_front();
-                    }
-                    let _ = tap.push_back(m);
+                    tap.push_evicting(m);
                 }
             }
         }

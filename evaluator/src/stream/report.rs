@@ -11,8 +11,8 @@ impl StreamEngine {
         self.end_reference();
         self.end_estimate();
         self.rpe.end_segment();
-        self.reference_track.motion.end_segment();
-        self.estimate_track.motion.end_segment();
+        self.tracks.reference.motion.end_segment();
+        self.tracks.estimate.motion.end_segment();
         let mut notes = Vec::new();
         let mut exact: Vec<&'static str> = vec![
             "association.matched",
@@ -133,12 +133,8 @@ impl StreamEngine {
         let rpe = stages::rpe_section(&self.opts, rpe_translation, self.rpe.scores.rotation.stats());
 
         // Robustness.
-        let (robustness, robustness_not_computed) = match self.robustness_section(&mut notes) {
-            Ok(section) => (Some(section), None),
-            Err(why) => (None, Some(why)),
-        };
         let mut warnings = Vec::new();
-        let robustness = robustness.map(|mut r| {
+        let robustness = self.robustness_section(&mut notes).map(|mut r| {
             r.frame_warning = self.frame_warning();
             if let Some(fw) = &r.frame_warning {
                 warnings.push(Hint { code: "robustness_frames_apart".into(), message: fw.message.clone() });
@@ -184,6 +180,8 @@ impl StreamEngine {
         let stream = StreamSection {
             transport: None,
             complete: None,
+            end_reason: None,
+            rejected: None,
             coverage: None,
             walked: "estimate",
             walk_note: "batch (evo) walks the shorter trajectory; with an estimate sparser than its reference both give the same pairs".into(),
@@ -226,12 +224,6 @@ impl StreamEngine {
             binned: binned.into_iter().map(Into::into).collect(),
             notes,
         };
-        let no_input = || InputCounts {
-            quaternion_norm_warnings: 0,
-            max_quaternion_norm_error: 0.0,
-            duplicate_stamps: Vec::new(),
-            sorted: false,
-        };
         Report {
             schema: SCHEMA,
             run: RunSection::default(),
@@ -241,14 +233,14 @@ impl StreamEngine {
             rpe,
             kitti: None,
             rpg: None,
-            robustness,
+            robustness: Some(robustness.into()),
+            subt_scorer: None,
             motion: Some(MotionSection {
-                reference: self.reference_track.motion.motion(),
-                estimate: self.estimate_track.motion.motion(),
+                reference: self.tracks.reference.motion.motion(),
+                estimate: self.tracks.estimate.motion.motion(),
             }),
-            input: InputSection { reference: no_input(), estimate: no_input() },
+            input: InputSection::default(),
             stream: Some(stream),
-            robustness_not_computed,
             warnings,
         }
     }
@@ -288,7 +280,7 @@ impl StreamEngine {
         let why =
             EvalError::NoReferenceVelocity { spacing_s: ns_to_s(r.knot_spacing_ns), gap_s: ns_to_s(r.knot_max_gap_ns) };
         notes.push(format!("no robustness: {why}"));
-        let largest = self.reference_track.max_interval_ns;
+        let largest = self.tracks.reference.max_interval_ns;
         if largest == 0 {
             return Err(RobustnessNotComputed::new(
                 format!("{why}; no reference sample arrived after the first"),

@@ -27,12 +27,9 @@ impl ScaledTranslations {
         self.sum_uu += u.norm_squared();
         self.sum_uw += u.dot(w);
         self.sum_ww += w.norm_squared();
-        if self.kept.is_full()
-            && let Some(old) = self.kept.pop_front()
-        {
+        if let Some(old) = self.kept.push_evicting([u.x, u.y, u.z, w.x, w.y, w.z]) {
             self.online.push(Self::error(&old, running_scale));
         }
-        let _ = self.kept.push_back([u.x, u.y, u.z, w.x, w.y, w.z]);
     }
 
     /// Translation statistics under the final scale `c`.

@@ -4,14 +4,11 @@ use super::*;
 use crate::associate::AssociationOptions;
 use crate::eval::evaluate;
 use crate::relative::{DeltaUnit, PairOptions};
+use crate::report::Robustness;
 use nalgebra::UnitQuaternion;
 use posegauge_shared::Trajectory;
 
 const MS: i64 = 1_000_000;
-
-fn options() -> EvalOptions {
-    EvalOptions::default()
-}
 
 /// A helix with a turning, rolling body at time `t` (s), optionally perturbed by `noise`.
 fn helix(t: f64, noise: f64, k: u64) -> Pose {
@@ -37,6 +34,13 @@ fn synthetic(seconds: i64) -> (Trajectory, Trajectory) {
     let reference = trajectory(&rs, |t, _| helix(t as f64 * 1e-9, 0.0, 0));
     let est = trajectory(&es, |t, k| helix(t as f64 * 1e-9, 0.02, k));
     (reference, est)
+}
+
+/// Pushes every sample of `t` to the `kind` stream.
+fn push_all(engine: &mut StreamEngine, kind: StreamKind, t: &Trajectory) {
+    for (&ns, pose) in t.stamps_ns.as_ref().unwrap().iter().zip(&t.poses) {
+        engine.push(kind, ns, pose);
+    }
 }
 
 /// Pushes both trajectories in stamp order (the reference first on ties).
@@ -107,7 +111,7 @@ fn every_stream_pair_rule_chooses_the_batch_pairs_from_either_trajectory() {
                     align,
                     rpe: PairOptions::new(delta, unit, all_pairs).unwrap(),
                     pairs_from_reference: from_reference,
-                    ..options()
+                    ..Default::default()
                 };
                 let what = format!("{delta} {unit:?} all={all_pairs} from_reference={from_reference} {align:?}");
                 let batch = evaluate(&reference, &est, &opts).unwrap();
@@ -134,13 +138,13 @@ fn a_scaled_rpe_error_is_not_the_scale_times_the_unscaled_error() {
         poses: est.poses.iter().map(|p| Pose { translation: p.translation * 0.5, ..*p }).collect(),
         ..est.clone()
     };
-    let opts = EvalOptions { align: AlignMethod::Sim3, ..options() };
+    let opts = EvalOptions { align: AlignMethod::Sim3, ..Default::default() };
     let batch = evaluate(&reference, &half, &opts).unwrap();
     let s = streamed(&reference, &half, &opts);
     assert_stats_close("sim3 rpe", &s.rpe.translation_m, &batch.rpe.translation_m, 1e-9);
     let (m, bm) = (s.rpe.translation_m.unwrap().median.unwrap(), batch.rpe.translation_m.unwrap().median.unwrap());
     assert!(rel(m, bm) < 1e-12, "every pair kept: the exact median, {m} vs {bm}");
-    let unscaled = evaluate(&reference, &half, &EvalOptions { align: AlignMethod::Se3, ..options() }).unwrap();
+    let unscaled = evaluate(&reference, &half, &EvalOptions { align: AlignMethod::Se3, ..Default::default() }).unwrap();
     let c = batch.alignment.scale;
     let naive = c * unscaled.rpe.translation_m.unwrap().rmse;
     assert!(rel(naive, batch.rpe.translation_m.unwrap().rmse) > 0.1, "c·rmse {naive} happens to be right");
@@ -150,7 +154,7 @@ fn a_scaled_rpe_error_is_not_the_scale_times_the_unscaled_error() {
 fn a_stream_longer_than_the_deferred_ape_buffer_gets_exact_ate_and_close_online_statistics() {
     // Four times the buffer: 16384 pairs on a 3 m helix climbing 164 m, errors about 1 cm.
     let (reference, est) = synthetic(4 * APE_DEFERRED_PAIRS as i64 / 20);
-    let opts = options();
+    let opts = EvalOptions::default();
     let batch = evaluate(&reference, &est, &opts).unwrap();
     let s = streamed(&reference, &est, &opts);
     let (a, b) = (s.ape.translation_m.unwrap(), batch.ape.translation_m.unwrap());
@@ -188,7 +192,7 @@ fn interpolated_association_matches_the_batch_with_duplicate_and_missing_referen
                 t_offset_ns: offset,
                 ..AssociationOptions::default()
             },
-            ..options()
+            ..Default::default()
         };
         let batch = evaluate(&reference, &est, &opts).unwrap();
         let s = streamed(&reference, &est, &opts);
@@ -206,13 +210,9 @@ fn interpolated_association_matches_the_batch_with_duplicate_and_missing_referen
 #[test]
 fn a_reference_running_far_ahead_of_the_window_is_counted_not_a_panic() {
     let (reference, est) = synthetic(3 * REFERENCE_WINDOW as i64 / 100);
-    let mut engine = StreamEngine::new(&options()).unwrap();
-    for (t, p) in reference.stamps_ns.as_ref().unwrap().iter().zip(&reference.poses) {
-        engine.push_reference(*t, p);
-    }
-    for (t, p) in est.stamps_ns.as_ref().unwrap().iter().zip(&est.poses) {
-        engine.push_estimate(*t, p);
-    }
+    let mut engine = StreamEngine::new(&EvalOptions::default()).unwrap();
+    push_all(&mut engine, StreamKind::Reference, &reference);
+    push_all(&mut engine, StreamKind::Estimate, &est);
     let live = engine.snapshot();
     let overflow = (reference.len() - REFERENCE_WINDOW) as u64;
     assert_eq!(live.lost.reference_window_overflow, overflow);
@@ -230,12 +230,10 @@ fn a_reference_running_far_ahead_of_the_window_is_counted_not_a_panic() {
 #[test]
 fn an_estimate_running_far_ahead_of_the_pending_buffer_is_counted_not_a_panic() {
     let (reference, est) = synthetic(2 * ESTIMATE_PENDING as i64 / 20);
-    let mut engine = StreamEngine::new(&options()).unwrap();
-    for (t, p) in est.stamps_ns.as_ref().unwrap().iter().zip(&est.poses) {
-        engine.push_estimate(*t, p);
-    }
+    let mut engine = StreamEngine::new(&EvalOptions::default()).unwrap();
+    push_all(&mut engine, StreamKind::Estimate, &est);
     assert_eq!(engine.snapshot().pending_estimates, ESTIMATE_PENDING as u64);
-    run(&mut engine, &reference, &Trajectory { stamps_ns: Some(Vec::new()), ..Trajectory::default() });
+    push_all(&mut engine, StreamKind::Reference, &reference);
     let r = engine.finish();
     let st = r.stream.as_ref().unwrap();
     assert_eq!(st.unmatched_by_reason.dropped_pending_overflow, est.len() as u64 - ESTIMATE_PENDING as u64);
@@ -246,7 +244,7 @@ fn an_estimate_running_far_ahead_of_the_pending_buffer_is_counted_not_a_panic() 
 fn an_rpe_delta_longer_than_the_window_is_reported_not_silently_dropped() {
     let (reference, est) = synthetic(150); // 3000 matched pairs
     let delta = RPE_WINDOW as f64 + 10.0;
-    let opts = EvalOptions { rpe: PairOptions::new(delta, DeltaUnit::Frames, true).unwrap(), ..options() };
+    let opts = EvalOptions { rpe: PairOptions::new(delta, DeltaUnit::Frames, true).unwrap(), ..Default::default() };
     let r = streamed(&reference, &est, &opts);
     let st = r.stream.as_ref().unwrap();
     assert!(st.rpe_delta_exceeds_window);
@@ -254,12 +252,12 @@ fn an_rpe_delta_longer_than_the_window_is_reported_not_silently_dropped() {
     assert!(r.rpe.translation_m.is_none());
     assert!(st.notes.iter().any(|n| n.contains("RPE window")), "{:?}", st.notes);
     // Seconds: a delta spanning more pairs than the window also loses its starts, counted.
-    let opts = EvalOptions { rpe: PairOptions::new(120.0, DeltaUnit::Seconds, true).unwrap(), ..options() };
+    let opts = EvalOptions { rpe: PairOptions::new(120.0, DeltaUnit::Seconds, true).unwrap(), ..Default::default() };
     let r = streamed(&reference, &est, &opts);
     let st = r.stream.as_ref().unwrap();
     assert!(st.rpe_delta_exceeds_window && st.overflow.rpe_starts_lost_to_window > 0);
     // A consecutive delta needs only its anchor: no window, no loss.
-    let opts = EvalOptions { rpe: PairOptions::new(delta, DeltaUnit::Frames, false).unwrap(), ..options() };
+    let opts = EvalOptions { rpe: PairOptions::new(delta, DeltaUnit::Frames, false).unwrap(), ..Default::default() };
     let r = streamed(&reference, &est, &opts);
     assert_eq!(r.rpe.translation_m.unwrap().count, 1);
     assert!(!r.stream.unwrap().rpe_delta_exceeds_window);
@@ -275,7 +273,7 @@ fn no_rpe_pair_spans_a_reset_and_the_reset_is_counted() {
             t.poses[keep[k as usize]]
         })
     };
-    let opts = EvalOptions { align: AlignMethod::None, ..options() };
+    let opts = EvalOptions { align: AlignMethod::None, ..Default::default() };
     for kind in [StreamKind::Estimate, StreamKind::Reference] {
         let mut engine = StreamEngine::new(&opts).unwrap();
         let (r1, e1) = (split(&reference, 0, 10_000 * MS), split(&est, 0, 10_000 * MS));
@@ -308,7 +306,7 @@ fn no_rpe_pair_spans_a_reset_and_the_reset_is_counted() {
 #[test]
 fn a_reset_with_a_clock_jumping_back_starts_a_new_segment_without_panicking() {
     let (reference, est) = synthetic(10);
-    let mut engine = StreamEngine::new(&options()).unwrap();
+    let mut engine = StreamEngine::new(&EvalOptions::default()).unwrap();
     run(&mut engine, &reference, &est);
     engine.reset(StreamKind::Reference);
     engine.reset(StreamKind::Estimate);
@@ -323,7 +321,7 @@ fn a_reset_with_a_clock_jumping_back_starts_a_new_segment_without_panicking() {
 
 #[test]
 fn samples_out_of_order_or_after_the_end_are_ignored_and_counted() {
-    let mut engine = StreamEngine::new(&options()).unwrap();
+    let mut engine = StreamEngine::new(&EvalOptions::default()).unwrap();
     engine.push_reference(10 * MS, &Pose::IDENTITY);
     engine.push_reference(5 * MS, &Pose::IDENTITY);
     engine.push_reference(10 * MS, &Pose::IDENTITY);
@@ -333,40 +331,42 @@ fn samples_out_of_order_or_after_the_end_are_ignored_and_counted() {
     let st = r.stream.unwrap();
     assert_eq!((st.received.reference, st.ignored.reference, st.duplicate_stamps.reference), (4, 2, 1));
     assert_eq!(r.association.reference_poses, 2);
-    assert!(r.robustness.is_none());
+    assert!(matches!(r.robustness, Some(Robustness::NotComputed(_))));
     assert!(st.notes.iter().any(|n| n.contains("no valid velocity sample")), "{:?}", st.notes);
 }
 
 #[test]
 fn options_a_stream_cannot_honour_are_rejected_with_a_reason() {
     let reject = |opts: EvalOptions| StreamEngine::new(&opts).err().map(|e| e.to_string()).unwrap_or_default();
-    assert!(reject(EvalOptions { robustness_align: RobustnessAlign::Se3, ..options() }).contains("batch only"));
+    assert!(
+        reject(EvalOptions { robustness_align: RobustnessAlign::Se3, ..Default::default() }).contains("batch only")
+    );
     let index = AssociationOptions { method: AssociationMethod::Index, ..AssociationOptions::default() };
-    assert!(reject(EvalOptions { association: index, ..options() }).contains("index association"));
+    assert!(reject(EvalOptions { association: index, ..Default::default() }).contains("index association"));
     let angles = PairOptions::new(10.0, DeltaUnit::Degrees, true).unwrap();
-    assert!(reject(EvalOptions { rpe: angles, ..options() }).contains("--all-pairs"));
-    assert!(reject(EvalOptions { kitti: true, ..options() }).contains("KITTI"));
+    assert!(reject(EvalOptions { rpe: angles, ..Default::default() }).contains("--all-pairs"));
+    assert!(reject(EvalOptions { kitti: true, ..Default::default() }).contains("KITTI"));
     let bad = PairOptions::new(1.5, DeltaUnit::Frames, false).unwrap_err();
     assert!(bad.to_string().contains("whole number"));
     let zero = PairOptions { delta: Delta::Frames(0), all_pairs: false };
-    assert!(reject(EvalOptions { rpe: zero, ..options() }).contains("positive"));
+    assert!(reject(EvalOptions { rpe: zero, ..Default::default() }).contains("positive"));
     let many = Thresholds { start: 0.0, end: 10.0, step: 1e-5 };
-    assert!(reject(EvalOptions { thresholds: Some(many), ..options() }).contains("at most"));
+    assert!(reject(EvalOptions { thresholds: Some(many), ..Default::default() }).contains("at most"));
     let meters = PairOptions::new(1.0, DeltaUnit::Meters, true).unwrap();
-    assert!(StreamEngine::new(&EvalOptions { rpe: meters, ..options() }).is_ok());
+    assert!(StreamEngine::new(&EvalOptions { rpe: meters, ..Default::default() }).is_ok());
 }
 
 #[test]
 fn the_snapshot_follows_the_stream_and_robustness_is_none_until_a_reference_velocity_exists() {
     let (reference, est) = synthetic(30);
-    let mut engine = StreamEngine::new(&options()).unwrap();
+    let mut engine = StreamEngine::new(&EvalOptions::default()).unwrap();
     assert_eq!(engine.snapshot().r_p, None);
     run(&mut engine, &reference, &est);
     let live = engine.snapshot();
     assert!(live.reference_knots > 0 && live.r_p.is_some() && live.r_r.is_some());
     assert_eq!(live.matched + live.unmatched + live.pending_estimates, live.estimate_received);
     let r = engine.finish();
-    let rb = r.robustness.unwrap();
+    let rb = r.robustness.as_ref().and_then(Robustness::section).unwrap();
     // The snapshot uses the closed form, the report the errors themselves (every pair deferred).
     assert!(rel(live.ate_rmse_m.unwrap(), r.ape.translation_m.unwrap().rmse) < 1e-9);
     assert!(live.reference_knots <= rb.reference_samples && live.matched_knots <= rb.matched_samples);
@@ -396,25 +396,25 @@ proptest::proptest! {
         variant in 0usize..4,
     ) {
         let opts = match variant {
-            0 => options(),
+            0 => EvalOptions::default(),
             1 => EvalOptions {
                 align: AlignMethod::Sim3,
                 rpe: PairOptions::new(0.3, DeltaUnit::Seconds, true).unwrap(),
                 robustness_align: RobustnessAlign::Origin,
-                ..options()
+                ..Default::default()
             },
             2 => EvalOptions {
                 association: AssociationOptions { method: AssociationMethod::Interpolate, t_offset_ns: 3 * MS, ..AssociationOptions::default() },
                 rpe: PairOptions::new(0.2, DeltaUnit::Meters, true).unwrap(),
                 thresholds: Some(Thresholds { start: 0.0, end: 1.0, step: 0.01 }),
-                ..options()
+                ..Default::default()
             },
             _ => EvalOptions {
                 align: AlignMethod::Posyaw,
                 n_to_align: Some(7),
                 rpe: PairOptions::new(5.0, DeltaUnit::Degrees, false).unwrap(),
                 pairs_from_reference: true,
-                ..options()
+                ..Default::default()
             },
         };
         let mut engine = StreamEngine::new(&opts).unwrap();
@@ -442,7 +442,7 @@ proptest::proptest! {
         proptest::prop_assert_eq!(a.matched + a.unmatched, a.estimate_poses);
         let st = r.stream.as_ref().unwrap();
         proptest::prop_assert_eq!(st.received.estimate - st.ignored.estimate, a.estimate_poses);
-        if let Some(rb) = &r.robustness {
+        if let Some(rb) = r.robustness.as_ref().and_then(Robustness::section) {
             proptest::prop_assert!((0.0..=1.0).contains(&rb.r_p) && (0.0..=1.0).contains(&rb.r_r));
         }
         proptest::prop_assert!(serde_json::to_string(&r).is_ok());

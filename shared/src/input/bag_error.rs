@@ -191,8 +191,12 @@ pub enum BagErrorKind {
         /// The value.
         nanosec: u32,
     },
-    /// A log time beyond the range of `i64` nanoseconds.
-    #[error("log time {log_time_ns} ns is out of range (expected at most 9.2e18 ns)")]
+    /// A log time beyond the range of `i64` nanoseconds (so far beyond `wire::MAX_STAMP_NS`, the
+    /// bound the message states: the one every input stamp is held to).
+    #[error(
+        "log time {log_time_ns} ns is out of range (expected at most {bound}, the bound on every input stamp)",
+        bound = super::error::StampBound
+    )]
     LogTimeOutOfRange {
         /// The log time.
         log_time_ns: u64,

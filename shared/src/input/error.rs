@@ -10,6 +10,26 @@ use crate::time::{Seconds, TimeUnit};
 use crate::trajectory::{QUATERNION_NORM_MIN, ROTATION_TOLERANCE};
 use crate::wire::MAX_STAMP_NS;
 
+/// [`MAX_STAMP_NS`] as the messages state it, derived from the constant alone:
+/// `4611686018.427387904 s = 2^62 ns` (the power of two is named only when it is one).
+pub(crate) struct StampBound;
+
+impl StampBound {
+    /// The bound in Julian years (365.25 days): about 146.
+    pub(crate) fn years() -> f64 {
+        const NANOS_PER_JULIAN_YEAR: f64 = 365.25 * 86_400.0 * 1e9;
+        MAX_STAMP_NS as f64 / NANOS_PER_JULIAN_YEAR
+    }
+}
+
+impl fmt::Display for StampBound {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let ns = MAX_STAMP_NS.unsigned_abs();
+        write!(f, "{} s = ", Seconds(MAX_STAMP_NS))?;
+        if ns.is_power_of_two() { write!(f, "2^{} ns", ns.ilog2()) } else { write!(f, "{ns} ns") }
+    }
+}
+
 /// A file that could not be read, with where and why.
 ///
 /// `Display` reads `file:line:column: message`, leaving out what is unknown; for a ROS 2 bag it
@@ -148,16 +168,19 @@ pub enum ReadErrorKind {
         /// The token as written.
         token: String,
     },
-    /// A stamp does not fit in `i64` nanoseconds.
-    #[error("stamp {token:?} out of range (expected at most ±9.2e9 s, the range of integer nanoseconds)")]
+    /// A stamp does not even fit in `i64` nanoseconds (so it is far beyond [`MAX_STAMP_NS`], the
+    /// bound the message states: the one every input stamp is held to).
+    #[error("stamp {token:?} out of range (expected at most ±{bound}, the bound on every input stamp)", bound = StampBound)]
     StampOutOfRange {
         /// The token as written.
         token: String,
     },
     /// A seconds stamp too large for integer nanoseconds whose magnitude says it is written in
-    /// milliseconds, microseconds or nanoseconds (`1403715524907143168` in a TUM file).
+    /// milliseconds, microseconds or nanoseconds (`1403715524907143168` in a TUM file); the
+    /// message states [`MAX_STAMP_NS`], the bound every input stamp is held to.
     #[error(
-        "stamp {token:?} out of range for seconds (expected at most ±9.2e9 s, the range of integer nanoseconds): {advice}"
+        "stamp {token:?} out of range for seconds (expected at most ±{bound}, the bound on every input stamp): {advice}",
+        bound = StampBound
     )]
     StampUnit {
         /// The token as written.
@@ -212,9 +235,10 @@ pub enum ReadErrorKind {
     /// A stamp whose magnitude is beyond [`MAX_STAMP_NS`] (2^62 ns, ±146 years), the wire's bound,
     /// the one every input shares: it leaves room for stamp differences and offsets.
     #[error(
-        "stamp {} s is beyond the largest accepted magnitude {} s (2^62 ns, about 146 years from 0, the bound of the shared-memory wire)",
+        "stamp {} s is beyond the largest accepted magnitude {bound} (about {years:.0} years from 0, the bound on every input stamp, as on the shared-memory wire)",
         Seconds(*.stamp_ns),
-        Seconds(MAX_STAMP_NS)
+        bound = StampBound,
+        years = StampBound::years()
     )]
     StampBeyondBound {
         /// The stamp, ns.
@@ -277,5 +301,49 @@ impl fmt::Display for RowKind {
             RowKind::Line => "line",
             RowKind::Message => "message",
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::time::parse_seconds_ns;
+
+    #[test]
+    fn the_stamp_bound_is_printed_from_the_one_constant() {
+        let text = StampBound.to_string();
+        assert_eq!(text, "4611686018.427387904 s = 2^62 ns");
+        let seconds = text.split(' ').next().expect("a number first");
+        assert_eq!(parse_seconds_ns(seconds), Ok(MAX_STAMP_NS), "the printed figure is the bound itself");
+        assert_eq!(format!("{:.0}", StampBound::years()), "146");
+    }
+
+    #[test]
+    fn every_out_of_range_stamp_message_states_the_bound_that_is_enforced() {
+        let bound = "±4611686018.427387904 s = 2^62 ns, the bound on every input stamp";
+        let token = "1e30".to_owned();
+        let e = ReadErrorKind::StampOutOfRange { token: token.clone() };
+        assert_eq!(e.to_string(), format!("stamp \"1e30\" out of range (expected at most {bound})"));
+        let e = ReadErrorKind::StampUnit { token, unit: TimeUnit::Nanoseconds, advice: "advice".into() };
+        assert_eq!(
+            e.to_string(),
+            format!("stamp \"1e30\" out of range for seconds (expected at most {bound}): advice")
+        );
+        let e = ReadErrorKind::StampBeyondBound { stamp_ns: MAX_STAMP_NS + 1 };
+        assert_eq!(
+            e.to_string(),
+            "stamp 4611686018.427387905 s is beyond the largest accepted magnitude 4611686018.427387904 s = 2^62 ns (about 146 years from 0, the bound on every input stamp, as on the shared-memory wire)"
+        );
+        let e = ReadErrorKind::from(BagErrorKind::LogTimeOutOfRange { log_time_ns: u64::MAX });
+        assert_eq!(
+            e.to_string(),
+            "log time 18446744073709551615 ns is out of range (expected at most 4611686018.427387904 s = 2^62 ns, the bound on every input stamp)"
+        );
+        for message in [
+            ReadErrorKind::StampOutOfRange { token: "x".into() }.to_string(),
+            ReadErrorKind::StampBeyondBound { stamp_ns: i64::MIN }.to_string(),
+        ] {
+            assert!(!message.contains("9.2e9"), "{message}");
+        }
     }
 }
