@@ -31,22 +31,6 @@ fn agrees(a: f64, b: f64) -> bool {
     (a - b).abs() <= ABSOLUTE || common::rel(a, b) <= RELATIVE
 }
 
-/// Whether python3 imports evo 1.38, with a message when not (a failure when `CI=true`).
-fn evo_available() -> bool {
-    let probe = Command::new("python3")
-        .args(["-c", "import evo, evo.cli.ape, evo.cli.rpe; assert evo.__version__.lstrip('v').startswith('1.38'), evo.__version__"])
-        .output();
-    if probe.as_ref().is_ok_and(|o| o.status.success()) {
-        return true;
-    }
-    let why = probe.map_or_else(|e| e.to_string(), |o| String::from_utf8_lossy(&o.stderr).into_owned());
-    if std::env::var("CI").is_ok_and(|v| v == "true") {
-        panic!("python3 cannot import evo 1.38 and CI=true (.ci/run installs evo==1.38.0): {why}");
-    }
-    eprintln!("skipping: python3 cannot import evo 1.38 (pip install evo==1.38.0): {why}");
-    false
-}
-
 /// tests/fixtures/evo_runner.py under python3.
 fn runner() -> Command {
     let mut cmd = Command::new("python3");
@@ -318,7 +302,7 @@ fn run_evo(commands: &[(&'static str, Vec<String>)], workers: usize) -> Vec<EvoR
 #[test]
 fn posegauge_eval_agrees_with_the_evo_cli_on_options_the_csv_lacks() {
     let Some(data) = common::shared_data() else { return };
-    if !evo_available() {
+    if !common::evo_available() {
         return;
     }
     let scratch = common::Scratch::new("evo-cli");

@@ -62,25 +62,6 @@ fn pinned_values_on_three_real_pairs() {
     }
 }
 
-/// Whether python3 imports evo 1.38, with a message when not (a failure when `CI=true`).
-fn evo_available() -> bool {
-    let probe = Command::new("python3")
-        .args([
-            "-c",
-            "import evo, evo.main_rpe; assert evo.__version__.lstrip('v').startswith('1.38'), evo.__version__",
-        ])
-        .output();
-    if probe.as_ref().is_ok_and(|o| o.status.success()) {
-        return true;
-    }
-    let why = probe.map_or_else(|e| e.to_string(), |o| String::from_utf8_lossy(&o.stderr).into_owned());
-    if std::env::var("CI").is_ok_and(|v| v == "true") {
-        panic!("python3 cannot import evo 1.38 and CI=true (.ci/run installs evo==1.38.0): {why}");
-    }
-    eprintln!("skipping: python3 cannot import evo 1.38 (pip install evo==1.38.0): {why}");
-    false
-}
-
 /// A uniform draw in `[−1, 1)`.
 fn unit(rng: &mut SplitMix64) -> f64 {
     (rng.next_u64() >> 11) as f64 / (1u64 << 52) as f64 - 1.0
@@ -121,7 +102,7 @@ fn generated_pair(dir: &common::Scratch, seed: u64) -> (PathBuf, PathBuf) {
 #[test]
 fn equals_the_released_scorer_run_with_evo_on_real_and_generated_pairs() {
     let Some(data) = common::shared_data() else { return };
-    if !evo_available() {
+    if !common::evo_available() {
         return;
     }
     let dir = common::Scratch::new("subt-scorer");

@@ -85,6 +85,7 @@ fn auto_recovers_offsets_within_half_a_second_to_a_millisecond() {
         let found = a["t_offset_s"].as_f64().expect("t_offset_s");
         assert!((found - offset_s).abs() <= 1e-3, "seed {seed}: found {found} s for {offset_s} s: {a}");
         let e = &a["t_offset_estimate"];
+        eprintln!("seed {seed}: {offset_s:+.7} s found {found:+.7} s (error {:+.3} ms), {e}", (found - offset_s) * 1e3);
         assert_eq!(e["offset_s"].as_f64(), Some(found), "the estimate is the offset applied");
         assert!(e["correlation"].as_f64().is_some_and(|c| c > 0.9), "seed {seed}: {e}");
         assert!(e["sharpness"].as_f64().is_some_and(|s| s > 1.5), "seed {seed}: {e}");

@@ -37,6 +37,26 @@ pub fn python() -> Option<std::process::Command> {
     Some(cmd)
 }
 
+/// Whether python3 imports evo 1.38 with its command-line and RPE modules, with a message when
+/// not; a failure instead when `CI=true` (.ci/run installs evo==1.38.0).
+pub fn evo_available() -> bool {
+    let probe = std::process::Command::new("python3")
+        .args([
+            "-c",
+            "import evo, evo.cli.ape, evo.cli.rpe, evo.main_rpe; assert evo.__version__.lstrip('v').startswith('1.38'), evo.__version__",
+        ])
+        .output();
+    if probe.as_ref().is_ok_and(|o| o.status.success()) {
+        return true;
+    }
+    let why = probe.map_or_else(|e| e.to_string(), |o| String::from_utf8_lossy(&o.stderr).into_owned());
+    if std::env::var("CI").is_ok_and(|v| v == "true") {
+        panic!("python3 cannot import evo 1.38 and CI=true (.ci/run installs evo==1.38.0): {why}");
+    }
+    eprintln!("skipping: python3 cannot import evo 1.38 (pip install evo==1.38.0): {why}");
+    false
+}
+
 /// Relative difference `|a − b| / max(|b|, tiny)`.
 pub fn rel(a: f64, b: f64) -> f64 {
     (a - b).abs() / b.abs().max(1e-300)
