@@ -27,6 +27,9 @@
 //!   decimal MB/s (`Throughput::BytesDecimal`). `tum_plain`: stamps `%.6f`, values `%.9f` (as
 //!   ORB-SLAM writes them); `tum_18e`: every field `%.18e` (as evo and numpy write them);
 //!   `euroc`: the 17 columns of EuRoC's `groundtruth/data.csv`, integer ns and `%.6f`.
+//! * `associate/nearest_300k`: the batch's nearest-stamp association (`max_dt` 10 ms) of two
+//!   300 000-pose trajectories at 100 Hz, every estimate stamp 0.5-4.5 ms after a reference stamp
+//!   (`Throughput::Elements`: estimate poses).
 
 use std::f64::consts::{FRAC_PI_2, TAU};
 use std::fmt::Write as _;
@@ -35,13 +38,14 @@ use std::time::Duration;
 
 use criterion::{Criterion, SamplingMode, Throughput, criterion_group, criterion_main};
 use posegauge_evaluator::align::{AlignMethod, UmeyamaSums};
+use posegauge_evaluator::associate::{AssociationOptions, associate};
 use posegauge_evaluator::eval::EvalOptions;
 use posegauge_evaluator::health::{HealthConfig, HealthMonitor};
 use posegauge_evaluator::stream::{LostCounts, StreamEngine};
-use posegauge_shared::Pose;
 use posegauge_shared::formats::{Format, RecordReader};
 use posegauge_shared::se3::{isometry_from_pose, so3_exp};
 use posegauge_shared::spline::{SplineKind, SplineSegment};
+use posegauge_shared::{Pose, Trajectory};
 
 /// Period of the generated loop, s (every frequency of [`path_pose`] is a multiple of `1/PERIOD_S`).
 const PERIOD_S: f64 = 60.0;
@@ -62,6 +66,8 @@ const ENGINE_WARM_UP_PERIODS: usize = 5;
 const UMEYAMA_PAIRS: usize = 1024;
 /// Data lines of each parsing buffer.
 const PARSE_LINES: usize = 100_000;
+/// Poses of each trajectory of the association benchmark (the size of the batch issue's pair).
+const ASSOCIATE_POSES: usize = 300_000;
 /// First stamp of the parsing buffers, ns (EuRoC MH_01's first ground-truth second).
 const PARSE_FIRST_NS: i64 = 1_403_636_580_000_000_000;
 
@@ -398,5 +404,36 @@ fn parse(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, spline, engine, umeyama, parse);
+// ---------------------------------------------------------------------------------------------
+// Batch association.
+
+/// A trajectory of `n` identity poses at 100 Hz from [`PARSE_FIRST_NS`], each stamp moved by
+/// `shift(k)` ns.
+fn stamped(n: usize, shift: impl Fn(usize) -> i64) -> Trajectory {
+    let stamps: Vec<i64> = (0..n).map(|k| PARSE_FIRST_NS + k as i64 * 10_000_000 + shift(k)).collect();
+    Trajectory {
+        stamps_ns: Some(stamps),
+        poses: vec![Pose::IDENTITY; n],
+        lines: (1..=n as u64).collect(),
+        input: Default::default(),
+    }
+}
+
+fn association(c: &mut Criterion) {
+    let reference = stamped(ASSOCIATE_POSES, |_| 0);
+    // 0.5 to 4.5 ms after its reference pose: every estimate pose matches at max-dt 10 ms.
+    let est = stamped(ASSOCIATE_POSES, |k| 500_000 + (k as i64 * 7919 % 9) * 500_000);
+    let opts = AssociationOptions::default();
+    let a = associate(&reference, &est, &opts).expect("stamped");
+    assert_eq!(a.pairs.len(), ASSOCIATE_POSES, "every estimate pose matched");
+    let mut g = c.benchmark_group("associate");
+    g.sampling_mode(SamplingMode::Flat).sample_size(20).warm_up_time(Duration::from_secs(1));
+    g.throughput(Throughput::Elements(ASSOCIATE_POSES as u64));
+    g.bench_function("nearest_300k", |b| {
+        b.iter(|| associate(black_box(&reference), black_box(&est), &opts).map(|a| a.pairs.len()))
+    });
+    g.finish();
+}
+
+criterion_group!(benches, spline, engine, umeyama, parse, association);
 criterion_main!(benches);

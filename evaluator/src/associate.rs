@@ -192,16 +192,59 @@ pub fn nearest_side(diff_lower: f64, diff_upper: f64, max_diff: f64) -> Option<N
 /// `f64`, the offset already added) of the stamp nearest `t` by [`nearest_side`] (of several equal
 /// stamps `≤ t` the last), or `None` when it is more than `max_diff` away.
 pub fn nearest_index(stamps: &[f64], t: f64, max_diff: f64) -> Option<usize> {
+    nearest_index_by(stamps, t, max_diff, |stamps| stamps.partition_point(|&s| s <= t))
+}
+
+/// [`nearest_index`] with `count_le(stamps)`, the number of stamps `≤ t` (the partition point),
+/// computed by the caller.
+#[inline]
+fn nearest_index_by(stamps: &[f64], t: f64, max_diff: f64, count_le: impl FnOnce(&[f64]) -> usize) -> Option<usize> {
     let (&first, &last) = (stamps.first()?, stamps.last()?);
     if t < first - max_diff || t > last + max_diff {
         return None;
     }
-    let upper = stamps.partition_point(|&s| s <= t).min(stamps.len() - 1);
+    let upper = count_le(stamps).min(stamps.len() - 1);
     let diff_upper = stamps[upper] - t;
     let diff_lower = if upper > 0 { t - stamps[upper - 1] } else { f64::INFINITY };
     match nearest_side(diff_lower, diff_upper, max_diff)? {
         NearestSide::Upper => Some(upper),
         NearestSide::Lower => Some(upper - 1),
+    }
+}
+
+/// [`nearest_index`] for a walk of query stamps over one searched trajectory: when the stamps are
+/// sorted and the queries do not decrease (the association walks a trajectory in stamp order),
+/// the partition point only moves forward, so it is found by stepping on from the previous one
+/// instead of a binary search per query; any other query falls back to the binary search. Both
+/// give the same index: for sorted stamps the partition point is the count of stamps `≤ t`.
+struct NearestWalk<'a> {
+    stamps: &'a [f64],
+    sorted: bool,
+    /// Count of stamps `≤ last_t`.
+    count: usize,
+    last_t: f64,
+}
+
+impl<'a> NearestWalk<'a> {
+    fn new(stamps: &'a [f64]) -> Self {
+        Self { stamps, sorted: stamps.is_sorted(), count: 0, last_t: f64::NEG_INFINITY }
+    }
+
+    fn nearest(&mut self, t: f64, max_diff: f64) -> Option<usize> {
+        nearest_index_by(self.stamps, t, max_diff, |stamps| {
+            if !self.sorted {
+                return stamps.partition_point(|&s| s <= t);
+            }
+            if t >= self.last_t {
+                while self.count < stamps.len() && stamps[self.count] <= t {
+                    self.count += 1;
+                }
+            } else {
+                self.count = stamps.partition_point(|&s| s <= t);
+            }
+            self.last_t = t;
+            self.count
+        })
     }
 }
 
@@ -265,8 +308,9 @@ fn associate_nearest(
         out.pairs.reserve(est.len());
         out.reference_poses.reserve(est.len());
         out.estimate_poses.reserve(est.len());
+        let mut walk = NearestWalk::new(&ref_s);
         for (i, &t) in est_stamps.iter().enumerate() {
-            match nearest_index(&ref_s, ns_to_s(t), max_diff) {
+            match walk.nearest(ns_to_s(t), max_diff) {
                 Some(j) => {
                     out.pairs.push(MatchedPair { stamp_ns: Some(shifted(t)), est_index: i, ref_index: j });
                     out.estimate_poses.push(est.poses[i]);
@@ -285,8 +329,9 @@ fn associate_nearest(
         let est_s = seconds(est_stamps, offset);
         let est_own = if interpolate { seconds(est_stamps, 0.0) } else { Vec::new() };
         let mut used = vec![false; est.len()];
+        let mut walk = NearestWalk::new(&est_s);
         for (j, &t) in ref_stamps.iter().enumerate() {
-            if let Some(i) = nearest_index(&est_s, ns_to_s(t), max_diff) {
+            if let Some(i) = walk.nearest(ns_to_s(t), max_diff) {
                 used[i] = true;
                 out.reference_poses.push(reference.poses[j]);
                 if interpolate {
@@ -299,9 +344,10 @@ fn associate_nearest(
             }
         }
         let ref_s = seconds(ref_stamps, 0.0);
+        let mut walk = NearestWalk::new(&ref_s);
         for (i, &t) in est_stamps.iter().enumerate() {
             if !used[i] {
-                if nearest_index(&ref_s, est_s[i], max_diff).is_some() {
+                if walk.nearest(est_s[i], max_diff).is_some() {
                     out.unmatched.not_nearest += 1;
                 } else {
                     classify_unmatched(&mut out.unmatched, ref_stamps, shifted(t), opts);
@@ -409,6 +455,41 @@ mod tests {
         assert_eq!(nearest_index(&s, 99.0, 10.0), None);
         assert_eq!(nearest_index(&s, 25.0, 4.9), None);
         assert_eq!(nearest_index(&[], 1.0, 1.0), None);
+    }
+
+    #[test]
+    fn the_forward_walk_finds_the_index_of_the_binary_search() {
+        let mut state = 0x9e37_79b9_7f4a_7c15_u64;
+        let mut next = move || {
+            state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            state >> 33
+        };
+        for round in 0..200 {
+            let n = (next() % 64) as usize;
+            // Sorted stamps with ties (a step of 0) and gaps; every fifth round unsorted.
+            let mut stamps: Vec<f64> = Vec::with_capacity(n);
+            let mut t = 0.0;
+            for _ in 0..n {
+                t += [0.0, 0.01, 0.01, 0.02, 0.5][(next() % 5) as usize];
+                stamps.push(t);
+            }
+            if round % 5 == 4 {
+                stamps.reverse();
+                stamps.rotate_left(n / 3);
+            }
+            let mut walk = NearestWalk::new(&stamps);
+            let mut q = -0.1;
+            for k in 0..150 {
+                // Mostly increasing queries, some repeated, some going back.
+                q += match next() % 10 {
+                    0 => 0.0,
+                    1 => -0.3,
+                    _ => (next() % 30) as f64 * 0.001,
+                };
+                let max_diff = [0.0, 0.005, 0.01, 1.0][k % 4];
+                assert_eq!(walk.nearest(q, max_diff), nearest_index(&stamps, q, max_diff), "{round} {k} {q}");
+            }
+        }
     }
 
     fn traj(stamps: &[i64]) -> Trajectory {

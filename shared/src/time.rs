@@ -105,17 +105,7 @@ fn general_seconds_ns(token: &str) -> Result<i64, SecondsParseError> {
             return Err(SecondsParseError::Invalid);
         }
         i += 1;
-        let exp_negative = match b.get(i) {
-            Some(b'-') => {
-                i += 1;
-                true
-            }
-            Some(b'+') => {
-                i += 1;
-                false
-            }
-            _ => false,
-        };
+        let exp_negative = scan_sign(b, &mut i);
         let start = i;
         while i < b.len() && b[i].is_ascii_digit() {
             exponent = (exponent * 10 + (b[i] - b'0') as i64).min(100_000);
@@ -152,6 +142,18 @@ fn general_seconds_ns(token: &str) -> Result<i64, SecondsParseError> {
     i64::try_from(ns).map_err(|_| SecondsParseError::OutOfRange)
 }
 
+/// Skips a leading `-` or `+` at `b[*i]`; true for `-`.
+#[inline]
+pub(crate) fn scan_sign(b: &[u8], i: &mut usize) -> bool {
+    match b.get(*i) {
+        Some(&c @ (b'-' | b'+')) => {
+            *i += 1;
+            c == b'-'
+        }
+        _ => false,
+    }
+}
+
 /// The common case of [`parse_seconds_ns`] in `i64` arithmetic: `[+-]digits[.digits]` with at
 /// most nine decimals, where no rounding happens and the value is `int·10⁹ + frac·10^(9−decimals)`
 /// exactly (what the general path computes in `i128` for these tokens). `None` for anything else,
@@ -168,17 +170,7 @@ fn plain_seconds_ns(b: &[u8]) -> Option<i64> {
 /// the end of the line), [`parse_seconds_ns`] of the token is exactly this value.
 #[inline]
 pub(crate) fn scan_plain_seconds_ns(b: &[u8], mut i: usize) -> Option<(i64, usize)> {
-    let negative = match b.get(i) {
-        Some(b'-') => {
-            i += 1;
-            true
-        }
-        Some(b'+') => {
-            i += 1;
-            false
-        }
-        _ => false,
-    };
+    let negative = scan_sign(b, &mut i);
     let start = i;
     let mut whole = 0i64;
     while let Some(&c) = b.get(i).filter(|c| c.is_ascii_digit()) {

@@ -22,6 +22,12 @@ impl<R: BufRead> DataLines<R> {
 
     /// The next data line, `None` at the end of the file. After an I/O error the file is done.
     pub(super) fn next_data(&mut self) -> Option<Result<&str, ReadErrorKind>> {
+        Some(self.next_data_bytes()?.and_then(|(bytes, start)| utf8_line(bytes, start)))
+    }
+
+    /// [`next_data`](Self::next_data) before the UTF-8 check: the bytes of the next data line and
+    /// where they start in the raw line (for [`utf8_line`]).
+    pub(super) fn next_data_bytes(&mut self) -> Option<Result<(&[u8], usize), ReadErrorKind>> {
         let range = loop {
             if self.finished {
                 return None;
@@ -44,11 +50,14 @@ impl<R: BufRead> DataLines<R> {
             }
         };
         let start = range.start;
-        Some(
-            std::str::from_utf8(&self.buf[range])
-                .map_err(|e| ReadErrorKind::NonUtf8 { byte: start + e.valid_up_to() + 1 }),
-        )
+        Some(Ok((&self.buf[range], start)))
     }
+}
+
+/// A data line as text, or the error naming its first byte that is not UTF-8 (1-based, counted
+/// in the raw line, whose data starts at byte `start`).
+pub(super) fn utf8_line(bytes: &[u8], start: usize) -> Result<&str, ReadErrorKind> {
+    std::str::from_utf8(bytes).map_err(|e| ReadErrorKind::NonUtf8 { byte: start + e.valid_up_to() + 1 })
 }
 
 /// The byte range of the data in a raw line, or `None` for a blank or comment line.

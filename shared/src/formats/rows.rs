@@ -6,11 +6,11 @@ use std::path::{Path, PathBuf};
 use nalgebra::{Matrix3, Vector3};
 
 use super::hints::{StampSource, header_excerpt, is_decimal_number, looks_like_header, out_of_range_advice};
-use super::lines::{DataLines, split_commas_into, split_whitespace_into};
+use super::lines::{DataLines, split_commas_into, split_whitespace_into, utf8_line};
 use crate::input::builder::unit_quaternion_pose;
 use crate::input::{Format, ReadError, ReadErrorKind};
 use crate::pose::Pose;
-use crate::time::{SecondsParseError, parse_seconds_ns};
+use crate::time::{SecondsParseError, parse_seconds_ns, scan_plain_seconds_ns, scan_sign};
 use crate::trajectory::ROTATION_TOLERANCE;
 
 /// What a TUM line holds.
@@ -57,6 +57,175 @@ pub(super) fn parse_number(token: &str, column: usize) -> Result<f64, LineError>
             column,
             ReadErrorKind::BadNumber { token: token.to_owned(), expected: "a decimal number" },
         )),
+    }
+}
+
+/// `10^k` for `k ≤ 22`: every one is an `f64` exactly (`5^22 < 2^53`).
+const POW10: [f64; 23] = [
+    1e0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9, 1e10, 1e11, 1e12, 1e13, 1e14, 1e15, 1e16, 1e17, 1e18, 1e19, 1e20,
+    1e21, 1e22,
+];
+
+/// The common case of a number token, `[+-]digits[.digits]` whose digits (leading zeros
+/// included, at most 19) form an integer `m ≤ 2^53`, read from `b[i]` on by Clinger's fast path:
+/// `m` and `10^k` (`k ≤ 19` decimals) are both exact doubles, so the one IEEE division `m / 10^k`
+/// is the correctly rounded value of the decimal, the same double `str::parse::<f64>` gives
+/// (which takes this very path for these tokens). Returns the value and the index just past the
+/// token (the first byte that cannot continue `[+-]digits[.digits]`); `None` for anything else
+/// (exponents, more digits, `inf`, `.5`, `1.`), which `str::parse` then decides. The caller
+/// checks that the byte at that index ends the token (a separator, the end of the line).
+#[inline]
+pub(super) fn scan_plain_f64(b: &[u8], mut i: usize) -> Option<(f64, usize)> {
+    let negative = scan_sign(b, &mut i);
+    let start = i;
+    // More than 19 digits is refused below; wrapping keeps the loops cheap until then.
+    let mut m: u64 = 0;
+    i = accumulate_digits(b, i, &mut m);
+    let int_len = i - start;
+    let mut decimals = 0;
+    if b.get(i) == Some(&b'.') {
+        i += 1;
+        let fraction = i;
+        i = accumulate_digits(b, i, &mut m);
+        decimals = i - fraction;
+        if decimals == 0 {
+            return None;
+        }
+    }
+    if int_len == 0 || int_len + decimals > 19 || m > 1 << 53 {
+        return None;
+    }
+    let v = m as f64 / POW10[decimals];
+    Some((if negative { -v } else { v }, i))
+}
+
+/// Appends the decimal digits of `b` from `i` on to `m` (`m·10 + d` for each, wrapping) and
+/// returns the index of the first byte that is not a digit: eight digits at a time while eight
+/// bytes are all digits (SWAR: the same sum, `m·10⁸ + d₁…d₈`), then one at a time.
+#[inline]
+fn accumulate_digits(b: &[u8], mut i: usize, m: &mut u64) -> usize {
+    while let Some(chunk) = b.get(i..i + 8) {
+        let v = u64::from_le_bytes(chunk.try_into().unwrap_or([0; 8]));
+        // Every byte is 0x30..=0x39: its high nibble is 3, and adding 6 keeps it 3.
+        let digits =
+            (v & 0xF0F0_F0F0_F0F0_F0F0) | ((v.wrapping_add(0x0606_0606_0606_0606) & 0xF0F0_F0F0_F0F0_F0F0) >> 4);
+        if digits != 0x3333_3333_3333_3333 {
+            break;
+        }
+        // Pairs, then quadruples, then the eight digits (first byte most significant).
+        let v = v - 0x3030_3030_3030_3030;
+        let v = v.wrapping_mul(10).wrapping_add(v >> 8);
+        let v = ((v & 0x0000_00FF_0000_00FF)
+            .wrapping_mul(100 + (1_000_000 << 32))
+            .wrapping_add(((v >> 16) & 0x0000_00FF_0000_00FF).wrapping_mul(1 + (10_000 << 32))))
+            >> 32;
+        *m = m.wrapping_mul(100_000_000).wrapping_add(v);
+        i += 8;
+    }
+    while let Some(&c) = b.get(i).filter(|c| c.is_ascii_digit()) {
+        *m = m.wrapping_mul(10).wrapping_add(u64::from(c - b'0'));
+        i += 1;
+    }
+    i
+}
+
+/// Whether `b[i]` ends a whitespace-separated token (a separator, or the end of the line), as
+/// [`split_whitespace_into`] splits.
+#[inline]
+fn ends_token(b: &[u8], i: usize) -> bool {
+    b.get(i).is_none_or(u8::is_ascii_whitespace)
+}
+
+/// Index of the first byte from `i` on that is not ASCII whitespace.
+#[inline]
+fn skip_space(b: &[u8], mut i: usize) -> usize {
+    while b.get(i).is_some_and(u8::is_ascii_whitespace) {
+        i += 1;
+    }
+    i
+}
+
+/// The `N` whitespace-separated plain numbers of a line from byte `i` on, or `None`
+/// when the line is anything else (another field count, a token [`scan_plain_f64`] leaves to
+/// `str::parse`): the fast path of the TUM and KITTI readers, equal field for field to
+/// [`split_whitespace_into`] then [`parse_number`] wherever it answers.
+#[inline]
+fn scan_whitespace_fields<const N: usize>(b: &[u8], mut i: usize) -> Option<[f64; N]> {
+    let mut v = [0.0; N];
+    for slot in &mut v {
+        // A field starts after at least one separator (or at the line's first token).
+        i = skip_space(b, i);
+        let (x, end) = scan_plain_f64(b, i)?;
+        if !ends_token(b, end) {
+            return None;
+        }
+        *slot = x;
+        i = end;
+    }
+    (skip_space(b, i) == b.len()).then_some(v)
+}
+
+/// The fast path of [`parse_tum`] for a whitespace-separated line of plain numbers: the stamp
+/// and the seven values, or `None` to leave the line to [`parse_tum`] (commas, exponents, more
+/// digits, a wrong field count, anything unusual).
+#[inline]
+fn scan_tum(b: &[u8]) -> Option<(i64, [f64; 7])> {
+    let i = skip_space(b, 0);
+    let (stamp, end) = scan_plain_seconds_ns(b, i)?;
+    if !ends_token(b, end) || end == b.len() {
+        return None;
+    }
+    Some((stamp, scan_whitespace_fields::<7>(b, end)?))
+}
+
+/// The fast path of [`parse_euroc`]: `[+-]digits` integer nanoseconds and seven plain numbers,
+/// comma-separated with ASCII whitespace around the fields (as [`split_commas_into`] trims it),
+/// then the end of the line or a comma (the columns after the eighth are not parsed, only checked
+/// to be ASCII); `None` to leave the line to [`parse_euroc`].
+#[inline]
+fn scan_euroc(b: &[u8]) -> Option<(i64, [f64; 7])> {
+    let mut i = skip_space(b, 0);
+    let negative = scan_sign(b, &mut i);
+    let start = i;
+    let mut ns: i64 = 0;
+    while let Some(&c) = b.get(i).filter(|c| c.is_ascii_digit()) {
+        // At most 18 digits (below 10^18, no overflow); longer stamps take the general path.
+        if i - start == 18 {
+            return None;
+        }
+        ns = ns * 10 + i64::from(c - b'0');
+        i += 1;
+    }
+    if i == start {
+        return None;
+    }
+    let stamp = if negative { -ns } else { ns };
+    let mut v = [0.0; 7];
+    for slot in &mut v {
+        i = skip_space(b, i);
+        if b.get(i) != Some(&b',') {
+            return None;
+        }
+        i = skip_space(b, i + 1);
+        let (x, end) = scan_plain_f64(b, i)?;
+        *slot = x;
+        i = end;
+    }
+    i = skip_space(b, i);
+    // The columns after the eighth are not parsed, but the line must still be text (UTF-8, as
+    // the general path checks first): ASCII is, anything else is left to the general path.
+    (i == b.len() || (b[i] == b',' && b[i..].is_ascii())).then_some((stamp, v))
+}
+
+/// The fast path of [`parse_line`] on the raw bytes of a data line: `None` when the line is not
+/// one of plain numbers or when it fails a check, and then [`parse_line`] decides it (and words
+/// its error) exactly as before. Every byte it accepts is ASCII, so the line is valid UTF-8.
+#[inline]
+pub(super) fn parse_line_fast(format: Format, b: &[u8]) -> Option<Parsed> {
+    match format {
+        Format::Tum => scan_tum(b).and_then(|(stamp, v)| finish_tum(stamp, v).ok()),
+        Format::Kitti => scan_whitespace_fields::<12>(b, 0).and_then(|v| finish_kitti(v).ok()),
+        Format::Euroc => scan_euroc(b).and_then(|(stamp, v)| finish_euroc(stamp, v).ok()),
     }
 }
 
@@ -123,6 +292,12 @@ pub(super) fn parse_tum(line: &str) -> Result<Parsed, LineError> {
     for (k, token) in f[1..].iter().enumerate() {
         v[k] = parse_number(token, k + 2)?;
     }
+    finish_tum(stamp, v)
+}
+
+/// The TUM row of a stamp and `tx ty tz qx qy qz qw`.
+#[inline]
+fn finish_tum(stamp: i64, v: [f64; 7]) -> Result<Parsed, LineError> {
     let translation = Vector3::new(v[0], v[1], v[2]);
     let (pose, norm) = quaternion_pose(translation, [v[3], v[4], v[5], v[6]], 5)?;
     Ok((Some(stamp), pose, Some(norm)))
@@ -138,6 +313,12 @@ pub(super) fn parse_kitti(line: &str) -> Result<Parsed, LineError> {
     for (k, token) in f.iter().enumerate() {
         v[k] = parse_number(token, k + 1)?;
     }
+    finish_kitti(v)
+}
+
+/// The KITTI row of its twelve numbers: the 3×3 block must be a rotation.
+#[inline]
+fn finish_kitti(v: [f64; 12]) -> Result<Parsed, LineError> {
     let rotation = Matrix3::new(v[0], v[1], v[2], v[4], v[5], v[6], v[8], v[9], v[10]);
     let orthogonality_error = (rotation.transpose() * rotation - Matrix3::identity()).norm();
     let determinant = rotation.determinant();
@@ -158,6 +339,12 @@ pub(super) fn parse_euroc(line: &str) -> Result<Parsed, LineError> {
     for (k, token) in f[1..].iter().enumerate() {
         v[k] = parse_number(token, k + 2)?;
     }
+    finish_euroc(stamp, v)
+}
+
+/// The EuRoC row of a stamp and `px py pz qw qx qy qz`.
+#[inline]
+fn finish_euroc(stamp: i64, v: [f64; 7]) -> Result<Parsed, LineError> {
     let translation = Vector3::new(v[0], v[1], v[2]);
     // The file has w x y z; the pose takes x y z w.
     let (pose, norm) = quaternion_pose(translation, [v[4], v[5], v[6], v[3]], 5)?;
@@ -213,8 +400,14 @@ impl<R: BufRead> Iterator for RecordReader<R> {
 
     fn next(&mut self) -> Option<Self::Item> {
         let first = std::mem::replace(&mut self.first, false);
-        let parsed = match self.lines.next_data()? {
-            Ok(text) => parse_line(self.format, text).map_err(|e| header_error(first, text).unwrap_or(e)),
+        let parsed = match self.lines.next_data_bytes()? {
+            Ok((bytes, start)) => match parse_line_fast(self.format, bytes) {
+                Some(parsed) => Ok(parsed),
+                None => match utf8_line(bytes, start) {
+                    Ok(text) => parse_line(self.format, text).map_err(|e| header_error(first, text).unwrap_or(e)),
+                    Err(kind) => Err(LineError { column: None, kind }),
+                },
+            },
             Err(kind) => Err(LineError { column: None, kind }),
         };
         let line = self.lines.line;
@@ -239,6 +432,162 @@ mod tests {
     use crate::time::NANOS_PER_SEC;
     use crate::trajectory::InputStats;
     use std::io::{self, BufReader, Cursor};
+
+    /// Every number of a parsed row, as bits (so that `-0.0` and `0.0` differ).
+    fn row_bits(parsed: &Parsed) -> (Option<i64>, Vec<u64>, Option<u64>) {
+        let (stamp, pose, norm) = parsed;
+        let values = pose.rotation.iter().chain(pose.translation.iter()).map(|v| v.to_bits()).collect();
+        (*stamp, values, norm.map(f64::to_bits))
+    }
+
+    #[test]
+    fn the_fused_line_parser_agrees_with_the_general_one_wherever_it_answers() {
+        let mut rng = crate::rng::SplitMix64::new(16);
+        let number = |rng: &mut crate::rng::SplitMix64| -> String {
+            let r = rng.next_u64();
+            let x = (rng.next_u64() >> 11) as f64 / (1u64 << 53) as f64 * POW10[(r >> 4) as usize % 8];
+            let x = if r & 1 == 0 { x } else { -x };
+            match (r >> 8) % 12 {
+                0..=5 => format!("{x:.9}"),
+                6 => format!("{x:.18e}"),
+                7 => format!("{x}"),
+                8 => format!("{:.0}", x),
+                9 => format!("+{:.6}", x.abs()),
+                10 => format!("{x:.19}"),
+                _ => ["0", "-0", "1.", ".5", "1e3", "nan", "-inf", "0x1", "1,5", "12345678901234567890.5"]
+                    [(r >> 16) as usize % 10]
+                    .to_string(),
+            }
+        };
+        let seps = [" ", "\t", "  ", " \t "];
+        let mut lines: Vec<(Format, String)> = Vec::new();
+        for k in 0..6000 {
+            let r = rng.next_u64();
+            let sep = seps[(r % 4) as usize];
+            let stamp = match (r >> 4) % 5 {
+                0 => format!("{}.{:06}", 1_600_000_000 + k, k % 1_000_000),
+                1 => format!("{}.{:09}e0", 1_600_000_000 + k, k),
+                2 => format!("{}", k),
+                3 => format!("-{}.{:09}", k, k),
+                _ => number(&mut rng),
+            };
+            let fields = if (r >> 8) % 13 == 0 { 7 + (r >> 12) as usize % 3 } else { 8 };
+            let mut tum = stamp.clone();
+            for _ in 1..fields {
+                tum.push_str(sep);
+                tum.push_str(&number(&mut rng));
+            }
+            if (r >> 16) % 5 == 0 {
+                tum.push_str(sep);
+            }
+            lines.push((Format::Tum, tum));
+            let mut kitti = number(&mut rng);
+            for _ in 1..(if fields == 8 { 12 } else { 11 + fields % 3 }) {
+                kitti.push_str(sep);
+                kitti.push_str(&number(&mut rng));
+            }
+            lines.push((Format::Kitti, kitti));
+            let ns = match (r >> 20) % 4 {
+                0 => format!("{}", 1_403_715_524_907_143_168i64 + k),
+                1 => format!("-{k}"),
+                2 => format!("+{k}"),
+                _ => number(&mut rng),
+            };
+            let mut euroc = ns;
+            for i in 1..(if fields == 8 { 8 + (r >> 24) as usize % 10 } else { fields - 1 }) {
+                euroc.push_str([",", ", ", " ,", " , "][(r >> (28 + i % 8)) as usize % 4]);
+                euroc.push_str(&number(&mut rng));
+            }
+            lines.push((Format::Euroc, euroc));
+        }
+        for k in 0..2000 {
+            let (sin, cos) = (k as f64 * 1e-3).sin_cos();
+            let t = number(&mut rng);
+            let row = format!("{cos:.9} {:.9} 0 {t} {sin:.9} {cos:.9} -0 1.5 0 0.0 1 -2", -sin);
+            lines.push((Format::Kitti, if k % 2 == 0 { row } else { row.replace(' ', "\t") }));
+        }
+        lines.push((Format::Kitti, KITTI_IDENTITY.to_string()));
+        lines.push((Format::Tum, format!("1 {IDENTITY_TAIL}")));
+        lines.push((Format::Euroc, format!("1,{EUROC_IDENTITY_TAIL}")));
+        lines.push((Format::Euroc, format!("1,{EUROC_IDENTITY_TAIL},caf\u{e9}")));
+        let mut answered = 0;
+        for (format, line) in &lines {
+            let general = parse_line(*format, line);
+            if let Some(fast) = parse_line_fast(*format, line.as_bytes()) {
+                answered += 1;
+                let general = general.as_ref().unwrap_or_else(|e| panic!("{format:?} {line:?}: {:?}", e.kind));
+                assert_eq!(row_bits(&fast), row_bits(general), "{format:?} {line:?}");
+            }
+        }
+        assert!(answered > lines.len() / 10, "{answered} of {}", lines.len());
+    }
+
+    /// [`scan_plain_f64`] of a whole token.
+    fn parse_plain_f64(b: &[u8]) -> Option<f64> {
+        scan_plain_f64(b, 0).and_then(|(v, end)| (end == b.len()).then_some(v))
+    }
+
+    #[test]
+    fn the_plain_float_fast_path_gives_the_bits_of_str_parse() {
+        let mut rng = crate::rng::SplitMix64::new(15);
+        let mut tokens: Vec<String> = [
+            "0",
+            "-0",
+            "+0",
+            "-0.0",
+            "1",
+            "0.1",
+            "0.3",
+            "-2.5",
+            "9007199254740992",
+            "9007199254740993",
+            "0.9007199254740993",
+            "1234567890.123456789",
+            "0.0000000000000000001",
+            "12345678901234567890",
+            "1.",
+            ".5",
+            "1e5",
+            "inf",
+            "-nan",
+            "1.2.3",
+            "-",
+            "",
+            "+.",
+            "0x1",
+            "1_0",
+            "00000000000000000001",
+            "0.00000000000000000001",
+        ]
+        .map(String::from)
+        .to_vec();
+        for _ in 0..50_000 {
+            let r = rng.next_u64();
+            let x = (rng.next_u64() >> 11) as f64 / (1u64 << 53) as f64
+                * POW10[(r >> 4) as usize % 12]
+                * if r & 1 == 0 { 1.0 } else { -1.0 };
+            let decimals = (r >> 8) as usize % 20;
+            tokens.push(format!("{x:.decimals$}"));
+            let digits = (r >> 16) as u32 % 20 + 1;
+            let m = rng.next_u64() % 10u64.pow(digits.min(19));
+            let point = (r >> 24) as usize % (digits as usize + 1);
+            let text = format!("{m:0width$}", width = digits as usize);
+            tokens.push(if point == 0 { text } else { format!("{}.{}", &text[..point], &text[point..]) });
+        }
+        let mut fast_hits = 0;
+        for token in &tokens {
+            let std = token.parse::<f64>().ok();
+            if let Some(fast) = parse_plain_f64(token.as_bytes()) {
+                fast_hits += 1;
+                assert_eq!(Some(fast.to_bits()), std.map(f64::to_bits), "{token}");
+            }
+            match parse_number(token, 1) {
+                Ok(v) => assert_eq!(Some(v.to_bits()), std.map(f64::to_bits), "{token}"),
+                Err(_) => assert!(std.is_none_or(|v| !v.is_finite()), "{token}"),
+            }
+        }
+        assert!(fast_hits > tokens.len() / 2, "{fast_hits} of {}", tokens.len());
+    }
 
     #[test]
     fn tum_reader_parses_scientific_notation_stamps_exactly() {
@@ -368,6 +717,16 @@ mod tests {
         // A comment line is skipped unread, whatever its encoding, also by format detection.
         let latin1 = TempFile::new("latin1-comment.txt", b"# caf\xe9\n1 0 0 0 0 0 0 1\n");
         assert_eq!(read(&latin1.path, &ReadOptions::default()).len(), 1);
+    }
+
+    #[test]
+    fn a_euroc_line_that_is_not_utf8_past_its_eighth_column_is_still_an_error() {
+        let mut bytes = format!("1,{EUROC_IDENTITY_TAIL},0.5\n2,{EUROC_IDENTITY_TAIL},").into_bytes();
+        bytes.extend_from_slice(b"\xff\n");
+        let euroc = ReadOptions { format: Some(Format::Euroc), ..ReadOptions::default() };
+        let e = read_err("latin1.csv", &bytes, &euroc);
+        assert_eq!(e.line, Some(2));
+        assert!(matches!(e.kind, ReadErrorKind::NonUtf8 { .. }), "{e:?}");
     }
 
     #[test]
