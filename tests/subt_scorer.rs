@@ -62,11 +62,6 @@ fn pinned_values_on_three_real_pairs() {
     }
 }
 
-/// A uniform draw in `[−1, 1)`.
-fn unit(rng: &mut SplitMix64) -> f64 {
-    (rng.next_u64() >> 11) as f64 / (1u64 << 52) as f64 - 1.0
-}
-
 /// A generated pair for `seed`: a reference at 40–100 Hz on a smooth 3-D path, an estimate at
 /// 10–30 Hz with jittered stamps starting up to 2 s later or earlier, and noise whose size puts
 /// the per-frame errors across the scorer's thresholds.
@@ -86,13 +81,13 @@ fn generated_pair(dir: &common::Scratch, seed: u64) -> (PathBuf, PathBuf) {
         common::tum_line(&mut reference, t_ns, p, ypr);
     }
     let est_period_ns = 33_000_000 + (rng.next_u64() % 66_000_000) as i64;
-    let est_start_ns = start_ns + (unit(&mut rng) * 2e9) as i64;
-    let noise = 0.02 + 0.2 * (unit(&mut rng) + 1.0);
+    let est_start_ns = start_ns + (common::unit(&mut rng) * 2e9) as i64;
+    let noise = 0.02 + 0.2 * (common::unit(&mut rng) + 1.0);
     for k in 0..(35_000_000_000 / est_period_ns) {
-        let t_ns = est_start_ns + k * est_period_ns + (unit(&mut rng) * 3e6) as i64;
+        let t_ns = est_start_ns + k * est_period_ns + (common::unit(&mut rng) * 3e6) as i64;
         let (mut p, mut ypr) = motion((t_ns - start_ns) as f64 * 1e-9);
         for v in p.iter_mut().chain(ypr.iter_mut()) {
-            *v += noise * unit(&mut rng);
+            *v += noise * common::unit(&mut rng);
         }
         common::tum_line(&mut estimate, t_ns, p, ypr);
     }

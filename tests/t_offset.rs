@@ -9,11 +9,6 @@ use posegauge_shared::rng::SplitMix64;
 use serde_json::Value;
 use std::path::PathBuf;
 
-/// A uniform draw in `[−1, 1)`.
-fn unit(rng: &mut SplitMix64) -> f64 {
-    (rng.next_u64() >> 11) as f64 / (1u64 << 52) as f64 - 1.0
-}
-
 /// Yaw, pitch and roll of a motion with rotation at several frequencies (timing information).
 fn attitude(t: f64, phase: f64) -> [f64; 3] {
     [
@@ -28,7 +23,7 @@ fn attitude(t: f64, phase: f64) -> [f64; 3] {
 /// its positions in a world frame moved by 3 m; 40 s of motion.
 fn pair(dir: &common::Scratch, seed: u64, offset_s: f64, rotating: bool) -> (PathBuf, PathBuf) {
     let mut rng = SplitMix64::new(seed);
-    let phase = unit(&mut rng) * 3.0;
+    let phase = common::unit(&mut rng) * 3.0;
     let motion = |t: f64| {
         let p = [2.0 * (0.3 * t).sin(), 1.5 * (0.2 * t).cos(), 0.1 * t];
         (p, if rotating { attitude(t, phase) } else { [0.3, 0.1, 0.0] })
@@ -43,13 +38,13 @@ fn pair(dir: &common::Scratch, seed: u64, offset_s: f64, rotating: bool) -> (Pat
     let period_ns = 25_000_000 + (rng.next_u64() % 25_000_000) as i64;
     let offset_ns = (offset_s * 1e9).round() as i64;
     for k in 0..(36_000_000_000 / period_ns) {
-        let true_ns = t0 + 2_000_000_000 + k * period_ns + (unit(&mut rng) * 3e6) as i64;
+        let true_ns = t0 + 2_000_000_000 + k * period_ns + (common::unit(&mut rng) * 3e6) as i64;
         let (mut p, mut ypr) = motion((true_ns - t0) as f64 * 1e-9);
         for v in &mut ypr {
-            *v += 0.002 * unit(&mut rng);
+            *v += 0.002 * common::unit(&mut rng);
         }
         for v in &mut p {
-            *v += 3.0 + 0.005 * unit(&mut rng);
+            *v += 3.0 + 0.005 * common::unit(&mut rng);
         }
         common::tum_line(&mut estimate, true_ns - offset_ns, p, ypr);
     }

@@ -459,11 +459,8 @@ mod tests {
 
     #[test]
     fn the_forward_walk_finds_the_index_of_the_binary_search() {
-        let mut state = 0x9e37_79b9_7f4a_7c15_u64;
-        let mut next = move || {
-            state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-            state >> 33
-        };
+        let mut rng = posegauge_shared::rng::SplitMix64::new(0x9e37_79b9_7f4a_7c15);
+        let mut next = move || rng.next_u64();
         for round in 0..200 {
             let n = (next() % 64) as usize;
             // Sorted stamps with ties (a step of 0) and gaps; every fifth round unsorted.

@@ -122,6 +122,11 @@ impl Drop for Scratch {
     }
 }
 
+/// A uniform draw in `[−1, 1)` from the project's one generator.
+pub fn unit(rng: &mut posegauge_shared::rng::SplitMix64) -> f64 {
+    (rng.next_u64() >> 11) as f64 / (1u64 << 52) as f64 - 1.0
+}
+
 /// Appends a TUM line to `out`: the stamp exact to the ns, the position, and the quaternion
 /// `x y z w` of intrinsic yaw, pitch, roll angles `ypr` (radians).
 pub fn tum_line(out: &mut String, t_ns: i64, p: [f64; 3], ypr: [f64; 3]) {
