@@ -1117,7 +1117,7 @@ fn batch_poses(r: &mut Rng, n: usize) -> Vec<Pose> {
 
 /// A trajectory as a reader returns it: `n` poses, lines 1..=n, stamps or none.
 fn batch_trajectory(stamps: Option<Vec<i64>>, poses: Vec<Pose>) -> Trajectory {
-    let lines = (1..=poses.len() as u64).collect();
+    let lines = (1..=poses.len() as u32).collect();
     Trajectory { stamps_ns: stamps, poses, lines, input: Default::default() }
 }
 

@@ -414,7 +414,7 @@ fn stamped(n: usize, shift: impl Fn(usize) -> i64) -> Trajectory {
     Trajectory {
         stamps_ns: Some(stamps),
         poses: vec![Pose::IDENTITY; n],
-        lines: (1..=n as u64).collect(),
+        lines: (1..=n as u32).collect(),
         input: Default::default(),
     }
 }

@@ -168,8 +168,8 @@ fn stamp_info(t: &Trajectory, stamps: &[i64], factor: f64) -> StampInfo {
             duration_s: ns_to_s(stamps[i + 1] - stamps[i]),
             from_s: ns_to_s(stamps[i]),
             to_s: ns_to_s(stamps[i + 1]),
-            from_line: t.lines[i],
-            to_line: t.lines[i + 1],
+            from_line: t.lines[i].into(),
+            to_line: t.lines[i + 1].into(),
             index: i,
         });
     StampInfo {
@@ -204,7 +204,7 @@ fn file_info(
         format_reason,
         topic,
         poses: t.len(),
-        lines: [t.lines.first().copied().unwrap_or(0), t.lines.last().copied().unwrap_or(0)],
+        lines: [t.lines.first().map_or(0, |&l| l.into()), t.lines.last().map_or(0, |&l| l.into())],
         stamps: t.stamps_ns.as_deref().filter(|s| !s.is_empty()).map(|s| stamp_info(t, s, factor)),
         path_length_m: t.path_length_m(),
         duplicate_stamps: DuplicateInfo {

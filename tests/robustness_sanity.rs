@@ -66,7 +66,7 @@ fn secs(t_ns: i64) -> f64 {
 /// A trajectory sampling `motion` (a function of seconds) at `stamps_ns`.
 fn trajectory(stamps_ns: Vec<i64>, motion: impl Fn(f64) -> Pose) -> Trajectory {
     let poses = stamps_ns.iter().map(|&t| motion(secs(t))).collect();
-    let lines = (1..=stamps_ns.len() as u64).collect();
+    let lines = (1..=stamps_ns.len() as u32).collect();
     Trajectory { stamps_ns: Some(stamps_ns), poses, lines, input: Default::default() }
 }
 

@@ -367,7 +367,7 @@ mod tests {
         Trajectory {
             stamps_ns: Some(stamps.to_vec()),
             poses: stamps.iter().map(|&t| Pose::new(Matrix3::identity(), Vector3::new(t as f64, 0.0, 0.0))).collect(),
-            lines: (1..=stamps.len() as u64).collect(),
+            lines: (1..=stamps.len() as u32).collect(),
             input: Default::default(),
         }
     }

@@ -492,7 +492,7 @@ fn reference_trajectory(name: ScenarioName, clock: &SampleClock) -> Trajectory {
         let stamp = clock.stamp_ns(i);
         stamps.push(stamp);
         poses.push(name.reference_pose(stamp));
-        lines.push(i as u64 + 1);
+        lines.push(u32::try_from(i + 1).unwrap_or(u32::MAX));
     }
     Trajectory { stamps_ns: Some(stamps), poses, lines, input: Default::default() }
 }
@@ -612,7 +612,7 @@ fn estimate_trajectory(cfg: &ScenarioConfig, clock: &SampleClock) -> (Trajectory
         }
         stamps.push(stamp);
         poses.push(Pose::from_unit_quaternion(position, &attitude));
-        lines.push(poses.len() as u64);
+        lines.push(u32::try_from(poses.len()).unwrap_or(u32::MAX));
     }
     (Trajectory { stamps_ns: Some(stamps), poses, lines, input: Default::default() }, confidence)
 }
@@ -1057,7 +1057,7 @@ mod tests {
             for t in [&s.reference, &s.estimate] {
                 assert!(stamps(t).windows(2).all(|w| w[0] < w[1]), "{name}");
                 assert!(stamps(t).iter().all(|&x| (0..=60 * SECOND_NS).contains(&x)));
-                assert_eq!(t.lines, (1..=t.len() as u64).collect::<Vec<_>>());
+                assert_eq!(t.lines, (1..=t.len() as u32).collect::<Vec<_>>());
                 for p in &t.poses {
                     let r = p.rotation;
                     assert!((r.transpose() * r - nalgebra::Matrix3::identity()).norm() < 1e-12);

@@ -13,7 +13,7 @@ pub struct Trajectory {
     pub poses: Vec<Pose>,
     /// 1-based line in the source file of each pose; for a ROS 2 bag, the 1-based index of its
     /// message within the topic (the poses of one `TFMessage` share it).
-    pub lines: Vec<u64>,
+    pub lines: Vec<u32>,
     /// What the reader counted while reading (warnings that are not errors).
     pub input: InputStats,
 }
@@ -82,7 +82,7 @@ impl Trajectory {
         Some(Trajectory {
             stamps_ns: Some(kept.iter().map(|&i| stamps[i]).collect()),
             poses: kept.iter().map(|&i| self.poses[i]).collect(),
-            lines: kept.iter().map(|&i| self.lines.get(i).copied().unwrap_or(i as u64 + 1)).collect(),
+            lines: kept.iter().map(|&i| self.lines.get(i).copied().unwrap_or(i as u32 + 1)).collect(),
             input: self.input.clone(),
         })
     }

@@ -428,7 +428,7 @@ mod tests {
         let stamps = t.stamps_ns.as_ref().expect("stamps");
         for (i, ((&stamp, &line), pose)) in stamps.iter().zip(&t.lines).zip(&t.poses).enumerate() {
             assert_eq!(stamp, base_ns + i as i64 * step_ns, "stamp {i}");
-            assert_eq!(line, i as u64 + 2);
+            assert_eq!(u64::from(line), i as u64 + 2);
             let (tr, _, a) = pose_of(i);
             // Shortest round-trip and 18 significant digits both parse back exactly.
             assert_eq!(pose.translation, tr);

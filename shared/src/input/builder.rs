@@ -72,7 +72,7 @@ impl StampOrder {
 /// sorts on request and records duplicate stamps.
 pub(crate) struct TrajectoryBuilder {
     poses: Vec<Pose>,
-    lines: Vec<u64>,
+    lines: Vec<u32>,
     stamps: Vec<i64>,
     input: InputStats,
     order: StampOrder,
@@ -98,6 +98,9 @@ impl TrajectoryBuilder {
         pose: Pose,
         quaternion_norm: Option<f64>,
     ) -> Result<(), ReadErrorKind> {
+        let Ok(kept_line) = u32::try_from(line) else {
+            return Err(ReadErrorKind::BeyondLastLine);
+        };
         if let Some(stamp_ns) = stamp_ns {
             self.order.check(stamp_ns, line)?;
         }
@@ -116,7 +119,7 @@ impl TrajectoryBuilder {
             }
         }
         self.poses.push(pose);
-        self.lines.push(line);
+        self.lines.push(kept_line);
         Ok(())
     }
 
@@ -143,13 +146,13 @@ pub(crate) fn finish_stamps(trajectory: &mut Trajectory, sort: bool) {
             .windows(2)
             .zip(trajectory.lines.windows(2))
             .filter(|(s, _)| s[0] == s[1])
-            .map(|(_, l)| (l[0], l[1]))
+            .map(|(_, l)| (l[0].into(), l[1].into()))
             .collect();
     }
 }
 
 /// Sorts the samples stably by stamp; returns whether anything moved.
-fn sort_by_stamp(stamps: &mut Vec<i64>, poses: &mut Vec<Pose>, lines: &mut Vec<u64>) -> bool {
+fn sort_by_stamp(stamps: &mut Vec<i64>, poses: &mut Vec<Pose>, lines: &mut Vec<u32>) -> bool {
     if stamps.is_sorted() {
         return false;
     }

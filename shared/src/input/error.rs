@@ -252,6 +252,9 @@ pub enum ReadErrorKind {
         /// The component, m.
         value: f64,
     },
+    /// A row beyond line (or message) 2^32 − 1: trajectories keep their source lines as `u32`.
+    #[error("the row is beyond line 4294967295 (2^32 - 1), the last one posegauge reads: split the file")]
+    BeyondLastLine,
     /// A KITTI times file holds a different number of times than the pose file has poses.
     #[error(
         "{poses} poses in {} but {times} times in {} (expected one time per pose)",
