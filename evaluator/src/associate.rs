@@ -6,6 +6,7 @@
 //! and KITTI's line index. The decisions are taken in evo's own `f64` arithmetic on seconds
 //! ([`ns_to_s`]), so posegauge gives evo's pairs bit for bit, ties included.
 
+use crate::poses::Poses;
 use nalgebra::Vector3;
 use posegauge_shared::time::ns_to_s;
 use posegauge_shared::{Pose, Trajectory};
@@ -54,12 +55,13 @@ pub struct MatchedPair {
     pub stamp_ns: Option<i64>,
     /// Index of the estimate pose in its file (with `Interpolate`, when the estimate is the
     /// interpolated trajectory, the one `Nearest` pairs: its pose is in
-    /// [`Association::estimate_poses`]).
-    pub est_index: usize,
+    /// [`Association::estimate`]). `u32`, as trajectories hold fewer than 2^32 poses
+    /// ([`AssociateError::TooManyPoses`]): a pair takes 24 bytes instead of 32.
+    pub est_index: u32,
     /// Index of the reference pose in its file (with `Interpolate`, when the reference is the
     /// interpolated trajectory, the one `Nearest` pairs: its pose is in
-    /// [`Association::reference_poses`]).
-    pub ref_index: usize,
+    /// [`Association::reference`]).
+    pub ref_index: u32,
 }
 
 /// Why estimate poses found no reference pose, by reason.
@@ -91,35 +93,111 @@ impl Unmatched {
     }
 }
 
-/// Result of associating two trajectories.
+/// Result of associating two trajectories: the matched pairs, and their poses through
+/// [`Association::reference`] and [`Association::estimate`]. Those are read from the two
+/// trajectories in place, so matching costs no copy of a pose, except on the side that
+/// `Interpolate` resamples, whose poses are held here.
 #[derive(Debug, Clone)]
-pub struct Association {
+pub struct Association<'t> {
     /// Matched pairs, in the order evo would list them.
     pub pairs: Vec<MatchedPair>,
-    /// The reference pose of each pair (interpolated for `Interpolate` when the reference is the
-    /// longer trajectory), parallel to `pairs`.
-    pub reference_poses: Vec<Pose>,
-    /// The estimate pose of each pair (interpolated for `Interpolate` when the estimate is the
-    /// longer trajectory; otherwise `est.poses[pair.est_index]`), parallel to `pairs`.
-    pub estimate_poses: Vec<Pose>,
     /// Unmatched estimate poses by reason.
     pub unmatched: Unmatched,
     /// True when evo's rule made posegauge walk the reference (the estimate had more poses).
     pub walked_reference: bool,
     /// The method actually used (`Index` for files without stamps, whatever was asked).
     pub method: AssociationMethod,
+    reference_poses: &'t [Pose],
+    estimate_poses: &'t [Pose],
+    /// `Interpolate`'s resampled poses, parallel to `pairs`: the estimate's when
+    /// `walked_reference`, the reference's otherwise; empty for the other methods.
+    interpolated: Vec<Pose>,
 }
 
-impl Association {
-    fn empty(method: AssociationMethod) -> Self {
+impl<'t> Association<'t> {
+    fn empty(method: AssociationMethod, reference: &'t Trajectory, est: &'t Trajectory) -> Self {
         Self {
             pairs: Vec::new(),
-            reference_poses: Vec::new(),
-            estimate_poses: Vec::new(),
             unmatched: Unmatched::default(),
             walked_reference: false,
             method,
+            reference_poses: &reference.poses,
+            estimate_poses: &est.poses,
+            interpolated: Vec::new(),
         }
+    }
+
+    /// Number of matched pairs.
+    pub fn len(&self) -> usize {
+        self.pairs.len()
+    }
+
+    /// Whether nothing matched.
+    pub fn is_empty(&self) -> bool {
+        self.pairs.is_empty()
+    }
+
+    /// The reference pose of each pair (interpolated for `Interpolate` when the reference is the
+    /// longer trajectory).
+    pub fn reference(&self) -> Matched<'_> {
+        let resampled = self.method == AssociationMethod::Interpolate && !self.walked_reference;
+        Matched {
+            pairs: &self.pairs,
+            poses: self.reference_poses,
+            interpolated: resampled.then_some(&self.interpolated[..]),
+            of_reference: true,
+        }
+    }
+
+    /// The estimate pose of each pair (interpolated for `Interpolate` when the estimate is the
+    /// longer trajectory; otherwise `est.poses[pair.est_index]`).
+    pub fn estimate(&self) -> Matched<'_> {
+        let resampled = self.method == AssociationMethod::Interpolate && self.walked_reference;
+        Matched {
+            pairs: &self.pairs,
+            poses: self.estimate_poses,
+            interpolated: resampled.then_some(&self.interpolated[..]),
+            of_reference: false,
+        }
+    }
+}
+
+/// One side of an [`Association`]: its pose in each matched pair, in pair order.
+#[derive(Debug, Clone, Copy)]
+pub struct Matched<'a> {
+    pairs: &'a [MatchedPair],
+    poses: &'a [Pose],
+    interpolated: Option<&'a [Pose]>,
+    of_reference: bool,
+}
+
+impl<'a> Matched<'a> {
+    /// The pose of pair `k`.
+    #[inline]
+    pub fn get(&self, k: usize) -> &'a Pose {
+        match self.interpolated {
+            Some(poses) => &poses[k],
+            None if self.of_reference => &self.poses[self.pairs[k].ref_index as usize],
+            None => &self.poses[self.pairs[k].est_index as usize],
+        }
+    }
+
+    /// The poses of every pair, in pair order.
+    pub fn iter(&self) -> impl ExactSizeIterator<Item = &'a Pose> + Clone + 'a {
+        let side = *self;
+        (0..self.pairs.len()).map(move |k| side.get(k))
+    }
+}
+
+impl Poses for Matched<'_> {
+    #[inline]
+    fn len(&self) -> usize {
+        self.pairs.len()
+    }
+
+    #[inline]
+    fn pose(&self, i: usize) -> Pose {
+        *self.get(i)
     }
 }
 
@@ -131,6 +209,12 @@ pub enum AssociateError {
         "one trajectory has stamps and the other has none: give KITTI files a times file (--kitti-times) or use two KITTI files"
     )]
     MixedStamps,
+    /// A trajectory with 2^32 poses or more (pair indices are `u32`).
+    #[error("a trajectory of {poses} poses: association takes fewer than 2^32 = 4294967296 poses a trajectory")]
+    TooManyPoses {
+        /// Pose count of the longer trajectory.
+        poses: usize,
+    },
     /// Index association needs equal lengths.
     #[error("KITTI files pair by line index, but the reference has {reference} poses and the estimate {estimate}")]
     LengthMismatch {
@@ -142,11 +226,15 @@ pub enum AssociateError {
 }
 
 /// Associates `est` with `reference`.
-pub fn associate(
-    reference: &Trajectory,
-    est: &Trajectory,
+pub fn associate<'t>(
+    reference: &'t Trajectory,
+    est: &'t Trajectory,
     opts: &AssociationOptions,
-) -> Result<Association, AssociateError> {
+) -> Result<Association<'t>, AssociateError> {
+    let poses = reference.len().max(est.len());
+    if u32::try_from(poses).is_err() {
+        return Err(AssociateError::TooManyPoses { poses });
+    }
     match (&reference.stamps_ns, &est.stamps_ns) {
         (None, None) => associate_by_index(reference, est),
         (Some(rs), Some(es)) => Ok(associate_nearest(reference, rs, est, es, opts)),
@@ -154,13 +242,13 @@ pub fn associate(
     }
 }
 
-fn associate_by_index(reference: &Trajectory, est: &Trajectory) -> Result<Association, AssociateError> {
+fn associate_by_index<'t>(reference: &'t Trajectory, est: &'t Trajectory) -> Result<Association<'t>, AssociateError> {
     if reference.len() != est.len() {
         return Err(AssociateError::LengthMismatch { reference: reference.len(), estimate: est.len() });
     }
-    let pairs = (0..est.len()).map(|i| MatchedPair { stamp_ns: None, est_index: i, ref_index: i }).collect();
-    let (reference_poses, estimate_poses) = (reference.poses.clone(), est.poses.clone());
-    Ok(Association { pairs, reference_poses, estimate_poses, ..Association::empty(AssociationMethod::Index) })
+    let pairs =
+        (0..est.len()).map(|i| MatchedPair { stamp_ns: None, est_index: i as u32, ref_index: i as u32 }).collect();
+    Ok(Association { pairs, ..Association::empty(AssociationMethod::Index, reference, est) })
 }
 
 /// Which of the two candidates of one nearest-stamp decision evo picks.
@@ -287,16 +375,16 @@ fn classify_unmatched(unmatched: &mut Unmatched, ref_stamps: &[i64], t: i64, opt
 /// with `Interpolate` the longer trajectory is then resampled at the shorter one's matched stamps
 /// `±offset` (evo's `associate_trajectories`: the query stamp is `f64` seconds of the shorter
 /// trajectory plus the offset in `f64`, searched in the longer one's unshifted stamps).
-fn associate_nearest(
-    reference: &Trajectory,
+fn associate_nearest<'t>(
+    reference: &'t Trajectory,
     ref_stamps: &[i64],
-    est: &Trajectory,
+    est: &'t Trajectory,
     est_stamps: &[i64],
     opts: &AssociationOptions,
-) -> Association {
+) -> Association<'t> {
     let interpolate = opts.method == AssociationMethod::Interpolate;
-    let mut out =
-        Association::empty(if interpolate { AssociationMethod::Interpolate } else { AssociationMethod::Nearest });
+    let method = if interpolate { AssociationMethod::Interpolate } else { AssociationMethod::Nearest };
+    let mut out = Association::empty(method, reference, est);
     let max_diff = ns_to_s(opts.max_dt_ns);
     let offset = ns_to_s(opts.t_offset_ns);
     let seconds = |stamps: &[i64], off: f64| -> Vec<f64> { stamps.iter().map(|&t| ns_to_s(t) + off).collect() };
@@ -306,19 +394,21 @@ fn associate_nearest(
         let ref_s = seconds(ref_stamps, -offset);
         let ref_own = if interpolate { seconds(ref_stamps, 0.0) } else { Vec::new() };
         out.pairs.reserve(est.len());
-        out.reference_poses.reserve(est.len());
-        out.estimate_poses.reserve(est.len());
+        if interpolate {
+            out.interpolated.reserve(est.len());
+        }
         let mut walk = NearestWalk::new(&ref_s);
         for (i, &t) in est_stamps.iter().enumerate() {
             match walk.nearest(ns_to_s(t), max_diff) {
                 Some(j) => {
-                    out.pairs.push(MatchedPair { stamp_ns: Some(shifted(t)), est_index: i, ref_index: j });
-                    out.estimate_poses.push(est.poses[i]);
-                    out.reference_poses.push(if interpolate {
-                        interpolate_evo_at(&ref_own, &reference.poses, ns_to_s(t) + offset)
-                    } else {
-                        reference.poses[j]
+                    out.pairs.push(MatchedPair {
+                        stamp_ns: Some(shifted(t)),
+                        est_index: i as u32,
+                        ref_index: j as u32,
                     });
+                    if interpolate {
+                        out.interpolated.push(interpolate_evo_at(&ref_own, &reference.poses, ns_to_s(t) + offset));
+                    }
                 }
                 None => classify_unmatched(&mut out.unmatched, ref_stamps, shifted(t), opts),
             }
@@ -333,13 +423,15 @@ fn associate_nearest(
         for (j, &t) in ref_stamps.iter().enumerate() {
             if let Some(i) = walk.nearest(ns_to_s(t), max_diff) {
                 used[i] = true;
-                out.reference_poses.push(reference.poses[j]);
                 if interpolate {
-                    out.pairs.push(MatchedPair { stamp_ns: Some(t), est_index: i, ref_index: j });
-                    out.estimate_poses.push(interpolate_evo_at(&est_own, &est.poses, ns_to_s(t) - offset));
+                    out.pairs.push(MatchedPair { stamp_ns: Some(t), est_index: i as u32, ref_index: j as u32 });
+                    out.interpolated.push(interpolate_evo_at(&est_own, &est.poses, ns_to_s(t) - offset));
                 } else {
-                    out.pairs.push(MatchedPair { stamp_ns: Some(shifted(est_stamps[i])), est_index: i, ref_index: j });
-                    out.estimate_poses.push(est.poses[i]);
+                    out.pairs.push(MatchedPair {
+                        stamp_ns: Some(shifted(est_stamps[i])),
+                        est_index: i as u32,
+                        ref_index: j as u32,
+                    });
                 }
             }
         }
@@ -496,7 +588,7 @@ mod tests {
                 .iter()
                 .map(|&t| Pose::new(nalgebra::Matrix3::identity(), nalgebra::Vector3::new(t as f64, 0.0, 0.0)))
                 .collect(),
-            lines: (1..=stamps.len() as u64).collect(),
+            lines: (1..=stamps.len() as u32).collect(),
             input: Default::default(),
         }
     }
@@ -549,20 +641,21 @@ mod tests {
         assert_eq!(a.pairs, b.pairs);
         assert_eq!(a.unmatched, b.unmatched);
         assert_eq!(b.method, AssociationMethod::Interpolate);
-        let xs: Vec<f64> = b.reference_poses.iter().map(|p| p.translation.x).collect();
+        let xs: Vec<f64> = b.reference().iter().map(|p| p.translation.x).collect();
         // −1 is before the span: evo clamps frac to 0 and takes the first pose.
         assert_eq!(xs.len(), 4);
         assert_eq!(xs[0], 0.0);
         assert!((xs[1] - 5.0).abs() <= 1e-12, "{xs:?}");
         assert_eq!(xs[2], 10.0);
         assert!((xs[3] - 101.0).abs() <= 1e-12, "{xs:?}");
-        assert_eq!(b.estimate_poses, a.estimate_poses);
+        assert!(b.estimate().iter().eq(a.estimate().iter()));
 
         // With an offset the reference is interpolated at estimate stamp + offset.
         let off = AssociationOptions { t_offset_ns: 3, ..interp };
-        let c = associate(&reference, &traj(&[2, 7]), &off).unwrap();
+        let short = traj(&[2, 7]);
+        let c = associate(&reference, &short, &off).unwrap();
         assert_eq!(c.pairs.iter().map(|p| p.stamp_ns).collect::<Vec<_>>(), vec![Some(5), Some(10)]);
-        assert!((c.reference_poses[0].translation.x - 5.0).abs() <= 1e-12);
+        assert!((c.reference().get(0).translation.x - 5.0).abs() <= 1e-12);
 
         // The estimate is the longer one: the estimate is interpolated at the walked reference
         // stamps minus the offset, and the pair's stamp is the reference stamp.
@@ -580,9 +673,9 @@ mod tests {
             a.pairs.iter().map(|p| (p.est_index, p.ref_index, p.stamp_ns)).collect::<Vec<_>>(),
             vec![(1, 0, Some(100)), (3, 1, Some(200))]
         );
-        let xs: Vec<f64> = a.estimate_poses.iter().map(|p| p.translation.x).collect();
+        let xs: Vec<f64> = a.estimate().iter().map(|p| p.translation.x).collect();
         assert!((xs[0] - 98.0).abs() <= 1e-12 && (xs[1] - 198.0).abs() <= 1e-12, "{xs:?}");
-        assert_eq!(a.reference_poses.iter().map(|p| p.translation.x).collect::<Vec<_>>(), vec![100.0, 200.0]);
+        assert_eq!(a.reference().iter().map(|p| p.translation.x).collect::<Vec<_>>(), vec![100.0, 200.0]);
     }
 
     fn rz(deg: f64, x: f64) -> Pose {

@@ -11,9 +11,9 @@
 //!   `0.2·d`; errors are the translation norm (m and % of d) and rotation angle (deg) of
 //!   `(Qᵢ⁻¹Qⱼ)⁻¹(Pᵢ⁻¹Pⱼ)`.
 
+use crate::poses::Poses;
 use crate::stats::ErrorStats;
 use nalgebra::Matrix3;
-use posegauge_shared::Pose;
 use serde::Serialize;
 
 /// KITTI's segment lengths, metres.
@@ -53,19 +53,19 @@ pub struct KittiDrift {
     pub segments: u64,
 }
 
-fn accumulated(poses: &[Pose]) -> Vec<f64> {
+fn accumulated(poses: &(impl Poses + ?Sized)) -> Vec<f64> {
     let mut d = Vec::with_capacity(poses.len());
     let mut total = 0.0;
     d.push(0.0);
-    for w in poses.windows(2) {
-        total += (w[1].translation - w[0].translation).norm();
+    for i in 1..poses.len() {
+        total += (poses.pose(i).translation - poses.pose(i - 1).translation).norm();
         d.push(total);
     }
     d
 }
 
 /// KITTI drift of `est` against `reference` (matched pose by pose).
-pub fn kitti_drift(reference: &[Pose], est: &[Pose]) -> KittiDrift {
+pub fn kitti_drift(reference: &(impl Poses + ?Sized), est: &(impl Poses + ?Sized)) -> KittiDrift {
     let dist = accumulated(reference);
     let mut lengths = Vec::new();
     let (mut t_all, mut r_all, mut n_all) = (0.0, 0.0, 0u64);
@@ -77,8 +77,8 @@ pub fn kitti_drift(reference: &[Pose], est: &[Pose]) -> KittiDrift {
             if j >= reference.len() {
                 break;
             }
-            let delta_gt = reference[i].between(&reference[j]);
-            let delta_est = est[i].between(&est[j]);
+            let delta_gt = reference.pose(i).between(&reference.pose(j));
+            let delta_est = est.pose(i).between(&est.pose(j));
             let e = delta_est.between(&delta_gt);
             let r = kitti_rotation_error(&e.rotation);
             t_sum += e.translation.norm() / len;
@@ -127,7 +127,7 @@ pub struct RpgLength {
 }
 
 /// rpg sub-trajectory relative errors for every length of [`RPG_FRACTIONS`].
-pub fn rpg_relative_errors(reference: &[Pose], est: &[Pose]) -> Vec<RpgLength> {
+pub fn rpg_relative_errors(reference: &(impl Poses + ?Sized), est: &(impl Poses + ?Sized)) -> Vec<RpgLength> {
     let dist = accumulated(reference);
     let total = dist.last().copied().unwrap_or(0.0);
     let mut out = Vec::new();
@@ -148,7 +148,7 @@ pub fn rpg_relative_errors(reference: &[Pose], est: &[Pose]) -> Vec<RpgLength> {
                 }
             }
             let Some(j) = best.filter(|&j| (dist[j] - target).abs() < tol) else { continue };
-            let e = reference[i].between(&reference[j]).between(&est[i].between(&est[j]));
+            let e = reference.pose(i).between(&reference.pose(j)).between(&est.pose(i).between(&est.pose(j)));
             let tn = e.translation.norm();
             t.push(tn);
             tp.push(100.0 * tn / d);
@@ -168,6 +168,7 @@ pub fn rpg_relative_errors(reference: &[Pose], est: &[Pose]) -> Vec<RpgLength> {
 mod tests {
     use super::*;
     use nalgebra::{Matrix3, Vector3};
+    use posegauge_shared::Pose;
 
     fn straight(n: usize, step: f64, scale: f64) -> Vec<Pose> {
         (0..n).map(|i| Pose::new(Matrix3::identity(), Vector3::new(i as f64 * step * scale, 0.0, 0.0))).collect()

@@ -7,9 +7,12 @@ use crate::associate::{Association, AssociationOptions, associate};
 use crate::drift::{KittiDrift, RpgLength, kitti_drift, rpg_relative_errors};
 use crate::offset::{OffsetOptions, estimate_offset, preferred_offset};
 pub use crate::options::{CURVE_STEP, CURVE_STEPS, EvalOptions, OptionsError, RobustnessAlign};
-use crate::relative::{DeltaUnit, ape_errors, pairs_from_delta, rpe_errors};
+use crate::poses::{Aligned, Poses};
+use crate::relative::{DeltaUnit, ape_errors, for_each_pair, rpe_errors};
 use crate::report::*;
-use crate::robustness::{KnotState, RobustnessOptions, Thresholds, discrete_auc, f_score, knot_states};
+use crate::robustness::{
+    KnotState, RobustnessOptions, Thresholds, discrete_auc, f_score, knot_states, knot_states_shifted,
+};
 use crate::series::{
     Abscissa, ApeSample, MotionSample, PlotSeries, PositionSample, RelativeSeries, RpeSample, SplineSeries,
     VelocityErrorSample,
@@ -101,10 +104,11 @@ fn run(
         return Err(EvalError::NoMatches(stages::explain_unmatched(&association.unmatched, &opts.association, 0)));
     }
     let alignment = fit_alignment(&association, opts)?;
-    let refs = &association.reference_poses;
     let robustness_alignment = match opts.robustness_align {
         RobustnessAlign::None => None,
-        RobustnessAlign::Origin => Some(origin_alignment(&association.estimate_poses[0], &refs[0])),
+        RobustnessAlign::Origin => {
+            Some(origin_alignment(association.estimate().get(0), association.reference().get(0)))
+        }
         RobustnessAlign::Se3 => Some(umeyama_sums(&association, opts.n_to_align).solve(AlignMethod::Se3)?.alignment),
     };
     // Robustness and motion are independent of APE/RPE: they run on a second thread, and so do
@@ -201,17 +205,18 @@ fn relative_metrics(
     opts: &EvalOptions,
     series: Option<&mut RelativeSeries>,
 ) -> Result<RelativeSections, EvalError> {
-    let refs = &association.reference_poses;
-    let aligned: Vec<Pose> = association.estimate_poses.iter().map(|p| alignment.alignment.apply(p)).collect();
-    let (mut ape_t, mut ape_r): (Vec<f64>, Vec<f64>) = refs.iter().zip(&aligned).map(|(q, p)| ape_errors(q, p)).unzip();
+    let refs = association.reference();
+    let aligned = Aligned { poses: association.estimate(), alignment: &alignment.alignment };
+    let (mut ape_t, mut ape_r): (Vec<f64>, Vec<f64>) =
+        (0..refs.len()).map(|k| ape_errors(refs.get(k), &aligned.pose(k))).unzip();
     // Copied before the statistics reorder them.
-    let at = |k: usize| association.pairs[k].stamp_ns.unwrap_or(association.pairs[k].est_index as i64);
+    let at = |k: usize| association.pairs[k].stamp_ns.unwrap_or(i64::from(association.pairs[k].est_index));
     let mut series = series;
     if let Some(s) = series.as_deref_mut() {
-        s.ape = (0..aligned.len())
+        s.ape = (0..refs.len())
             .map(|k| ApeSample {
                 at: at(k),
-                position_m: aligned[k].translation,
+                position_m: aligned.pose(k).translation,
                 translation_m: ape_t[k],
                 rotation_deg: ape_r[k],
             })
@@ -222,41 +227,57 @@ fn relative_metrics(
         rotation_deg: ErrorStats::from_errors(&mut ape_r),
         translation_sse_closed_form: alignment.closed_form_sse,
     };
-    let stamps: Option<Vec<i64>> = association.pairs.iter().map(|p| p.stamp_ns).collect();
-    let pair_source = if opts.pairs_from_reference { refs } else { &aligned };
-    let ids = pairs_from_delta(pair_source, stamps.as_deref(), &opts.rpe)?;
-    if ids.is_empty() && opts.require_pairs {
-        return Err(EvalError::NoPairs(no_rpe_pair(pair_source, stamps.as_deref(), opts)));
+    // The error vectors are sorted by now; they go before RPE's are filled.
+    drop((ape_t, ape_r));
+    let stamps = association.pairs.iter().all(|p| p.stamp_ns.is_some());
+    let stamp_ns = stamps.then_some(|k: usize| association.pairs[k].stamp_ns.unwrap_or_default());
+    let (mut rpe_t, mut rpe_r) = (Vec::new(), Vec::new());
+    let mut samples = series.is_some().then(Vec::new);
+    let on_pair = |i: usize, j: usize| {
+        let (t, r) = rpe_errors(refs.get(i), refs.get(j), &aligned.pose(i), &aligned.pose(j));
+        rpe_t.push(t);
+        rpe_r.push(r);
+        if let Some(s) = samples.as_mut() {
+            s.push(RpeSample { from: at(i), at: at(j), translation_m: t, rotation_deg: r });
+        }
+    };
+    if opts.pairs_from_reference {
+        for_each_pair(&refs, stamp_ns, &opts.rpe, on_pair)?;
+    } else {
+        for_each_pair(&aligned, stamp_ns, &opts.rpe, on_pair)?;
     }
-    let (mut rpe_t, mut rpe_r): (Vec<f64>, Vec<f64>) =
-        ids.iter().map(|&(i, j)| rpe_errors(&refs[i], &refs[j], &aligned[i], &aligned[j])).unzip();
-    if let Some(s) = series {
-        s.rpe = ids
-            .iter()
-            .zip(rpe_t.iter().zip(&rpe_r))
-            .map(|(&(i, j), (&t, &r))| RpeSample { from: at(i), at: at(j), translation_m: t, rotation_deg: r })
-            .collect();
+    if rpe_t.is_empty() && opts.require_pairs {
+        let source: Vec<Pose> = if opts.pairs_from_reference {
+            refs.iter().copied().collect()
+        } else {
+            (0..aligned.len()).map(|k| aligned.pose(k)).collect()
+        };
+        let stamps: Option<Vec<i64>> = association.pairs.iter().map(|p| p.stamp_ns).collect();
+        return Err(EvalError::NoPairs(no_rpe_pair(&source, stamps.as_deref(), opts)));
+    }
+    if let (Some(s), Some(samples)) = (series, samples) {
+        s.rpe = samples;
     }
     let rpe = stages::rpe_section(opts, ErrorStats::from_errors(&mut rpe_t), ErrorStats::from_errors(&mut rpe_r));
-    let kitti = opts.kitti.then(|| kitti_drift(refs, &aligned));
+    let kitti = opts.kitti.then(|| kitti_drift(&refs, &aligned));
     if let Some(k) = &kitti
         && k.segments == 0
         && opts.require_pairs
     {
         return Err(EvalError::NoPairs(format!(
             "--kitti: the matched reference path is {:.3} m over {} poses, shorter than KITTI's shortest segment (100 m): no segment to score; leave out --kitti, or use --rpg (10-50 % of the path) or --delta D --delta-unit meters",
-            path_length(refs),
+            path_length(refs.iter()),
             refs.len()
         )));
     }
-    let rpg = opts.rpg.then(|| rpg_relative_errors(refs, &aligned));
+    let rpg = opts.rpg.then(|| rpg_relative_errors(&refs, &aligned));
     if let Some(r) = &rpg
         && r.iter().all(|l| l.translation_m.is_none())
         && opts.require_pairs
     {
         return Err(EvalError::NoPairs(format!(
             "--rpg: the matched reference path is {:.3} m over {} poses: its sub-trajectories of 10-50 % of the path (whole metres, ending within 20 % of their length) give no pair; rpg needs at least 2 m of path, or use --delta D --delta-unit meters",
-            path_length(refs),
+            path_length(refs.iter()),
             refs.len()
         )));
     }
@@ -283,9 +304,8 @@ fn robustness_and_motion(
     };
     let est_poses = est.poses.iter().map(|p| isometry_from_pose(&g.map_or(*p, |g| g.apply(p))));
     let ref_poses = reference.poses.iter().map(isometry_from_pose);
-    let est_shifted: Vec<i64> = es.iter().map(|&t| t.saturating_add(opts.association.t_offset_ns)).collect();
     let ref_knots = knot_states(rs, ref_poses, &opts.robustness);
-    let est_knots = knot_states(&est_shifted, est_poses, &opts.robustness);
+    let est_knots = knot_states_shifted(es, opts.association.t_offset_ns, est_poses, &opts.robustness);
     let mut series = series;
     let robustness = robustness_section(&ref_knots, &est_knots, opts, series.as_deref_mut())
         .ok_or_else(|| no_reference_velocity(reference, rs, &opts.robustness));
@@ -306,14 +326,14 @@ struct FittedAlignment {
 fn umeyama_sums(association: &Association, n: Option<usize>) -> UmeyamaSums {
     let mut sums = UmeyamaSums::default();
     let take = n.unwrap_or(usize::MAX);
-    for (p, q) in association.estimate_poses.iter().zip(&association.reference_poses).take(take) {
+    for (p, q) in association.estimate().iter().zip(association.reference().iter()).take(take) {
         sums.push(&p.translation, &q.translation);
     }
     sums
 }
 
 fn fit_alignment(association: &Association, opts: &EvalOptions) -> Result<FittedAlignment, EvalError> {
-    let first = (&association.estimate_poses[0], &association.reference_poses[0]);
+    let first = (association.estimate().get(0), association.reference().get(0));
     let sums = umeyama_sums(association, opts.n_to_align);
     let (alignment, sse) = stages::fit_alignment(opts.align, first, &sums)?;
     // The closed form describes the fitted pairs; it equals the APE SSE when all are fitted.
@@ -410,13 +430,13 @@ fn input_hints(reference: &Trajectory, est: &Trajectory) -> Vec<Hint> {
     out
 }
 
-fn path_length(poses: &[Pose]) -> f64 {
-    poses.windows(2).map(|w| (w[1].translation - w[0].translation).norm()).sum()
+fn path_length<'a>(poses: impl Iterator<Item = &'a Pose> + Clone) -> f64 {
+    poses.clone().zip(poses.skip(1)).map(|(a, b)| (b.translation - a.translation).norm()).sum()
 }
 
 /// Diagonal of the bounding box of `poses`' positions, metres.
-fn extent(poses: &[Pose]) -> f64 {
-    let Some(first) = poses.first() else { return 0.0 };
+fn extent<'a>(poses: impl Iterator<Item = &'a Pose> + Clone) -> f64 {
+    let Some(first) = poses.clone().next() else { return 0.0 };
     let (mut lo, mut hi) = (first.translation, first.translation);
     for p in poses {
         lo = lo.inf(&p.translation);
@@ -437,7 +457,7 @@ fn frame_check(association: &Association, fitted: &Alignment) -> Option<FrameWar
         }
     };
     let n = association.pairs.len() as f64;
-    let centroid = association.estimate_poses.iter().map(|p| p.translation).sum::<nalgebra::Vector3<f64>>() / n;
+    let centroid = association.estimate().iter().map(|p| p.translation).sum::<nalgebra::Vector3<f64>>() / n;
     let moved = a.scale * (a.rotation * centroid) + a.translation - centroid;
     let rotation_deg = rotation_angle_rad(&a.rotation).to_degrees();
     let translation_m = moved.norm();
@@ -478,9 +498,8 @@ fn plausibility_checks(
     opts: &EvalOptions,
 ) -> Vec<Hint> {
     let mut out = Vec::new();
-    let refs = &association.reference_poses;
-    let matched_est = &association.estimate_poses;
-    let size = extent(refs);
+    let (refs, matched_est) = (association.reference(), association.estimate());
+    let size = extent(refs.iter());
     if let (Some(r), Some(t)) = (&ape.rotation_deg, &ape.translation_m)
         && let Some(median) = r.median
         && median > W_FIRST_MEDIAN_DEG
@@ -489,7 +508,7 @@ fn plausibility_checks(
         let median_with = |est_reread: bool| {
             median_of(
                 refs.iter()
-                    .zip(matched_est)
+                    .zip(matched_est.iter())
                     .map(|(q, p)| {
                         let (q, p) = if est_reread {
                             (*q, Pose::new(w_first_reread(&p.rotation), p.translation))
@@ -522,7 +541,7 @@ fn plausibility_checks(
         });
     }
     if !matches!(opts.align, AlignMethod::Sim3 | AlignMethod::Scale) {
-        let (le, lr) = (path_length(matched_est), path_length(refs));
+        let (le, lr) = (path_length(matched_est.iter()), path_length(refs.iter()));
         if lr > 0.0 && le > 0.0 {
             let ratio = le / lr;
             if !(1.0 / UNIT_RATIO..=UNIT_RATIO).contains(&ratio) {
@@ -568,7 +587,7 @@ fn no_rpe_pair(poses: &[Pose], stamps: Option<&[i64]>, opts: &EvalOptions) -> St
     let (what, largest) = match unit {
         DeltaUnit::Frames => (format!("{n} matched poses"), (n > 1).then(|| format!("{}", n - 1))),
         DeltaUnit::Meters => {
-            let l = path_length(poses);
+            let l = path_length(poses.iter());
             (format!("a path of {l:.6} m over {n} poses"), (l > 0.0).then(|| format!("{}", floor_sig(l))))
         }
         DeltaUnit::Degrees | DeltaUnit::Radians => {
@@ -691,7 +710,7 @@ mod tests {
                 Pose::new(r, Vector3::new(2.0 * a.cos() + offset * a.sin(), 2.0 * a.sin(), 0.1 * a))
             })
             .collect();
-        Trajectory { lines: (1..=stamps.len() as u64).collect(), stamps_ns: Some(stamps), poses, ..Default::default() }
+        Trajectory { lines: (1..=stamps.len() as u32).collect(), stamps_ns: Some(stamps), poses, ..Default::default() }
     }
 
     #[test]

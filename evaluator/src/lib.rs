@@ -20,6 +20,7 @@ pub mod live;
 pub mod names;
 pub mod offset;
 pub mod options;
+pub mod poses;
 pub mod relative;
 pub mod report;
 mod ring;

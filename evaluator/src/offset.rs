@@ -761,7 +761,7 @@ mod tests {
     }
 
     fn traj(stamps: Vec<i64>, poses: Vec<Pose>) -> Trajectory {
-        Trajectory { lines: (1..=stamps.len() as u64).collect(), stamps_ns: Some(stamps), poses, ..Default::default() }
+        Trajectory { lines: (1..=stamps.len() as u32).collect(), stamps_ns: Some(stamps), poses, ..Default::default() }
     }
 
     /// Reference at 200 Hz over 40 s of `truth`; estimate at ~30 Hz with ±5 ms jitter over 36 s of
@@ -851,12 +851,14 @@ mod tests {
         let mismatch = |t_offset_ns: i64| {
             let opts = AssociationOptions { t_offset_ns, ..Default::default() };
             let a = associate(&reference, &est, &opts).unwrap();
-            let (er, rr) = (&a.estimate_poses, &a.reference_poses);
-            let n = er.len() - 1;
+            let (er, rr) = (a.estimate(), a.reference());
+            let n = a.len() - 1;
             let sum: f64 = (0..n)
                 .map(|i| {
-                    (er[i].between(&er[i + 1]).rotation_angle_rad() - rr[i].between(&rr[i + 1]).rotation_angle_rad())
-                        .abs()
+                    let angle = |side: &crate::associate::Matched<'_>| {
+                        side.get(i).between(side.get(i + 1)).rotation_angle_rad()
+                    };
+                    (angle(&er) - angle(&rr)).abs()
                 })
                 .sum();
             (sum / n as f64, a.pairs.len())

@@ -10,6 +10,7 @@
 //!   `tⱼ − tᵢ ≥ delta`, kept when `tⱼ − tᵢ ≤ delta · (1 + 0.1)`.
 
 pub use crate::options::{DELTA_REL_TOL, Delta, DeltaUnit, PairError, PairOptions};
+use crate::poses::Poses;
 use crate::stages::pairs::{PairRule, PairSelector};
 use posegauge_shared::Pose;
 
@@ -17,31 +18,46 @@ use posegauge_shared::Pose;
 /// `PairSelector` (`stages::pairs`) over every pose, but for all-pairs angles (batch only, every pose against
 /// every later one).
 pub fn pairs_from_delta(
-    poses: &[Pose],
+    poses: &(impl Poses + ?Sized),
     stamps_ns: Option<&[i64]>,
     opts: &PairOptions,
 ) -> Result<Vec<(usize, usize)>, PairError> {
-    opts.delta.check()?;
-    let stamps = match (opts.delta, stamps_ns) {
-        (Delta::Seconds { .. }, None) => return Err(PairError::NoStamps),
-        (_, stamps) => stamps,
-    };
-    let Some(rule) = PairRule::of(opts) else {
-        return Ok(pairs_by_angle(poses, opts.delta.radians().unwrap_or_default()));
-    };
     let mut out = Vec::new();
+    for_each_pair(poses, stamps_ns.map(|s| |i: usize| s[i]), opts, |i, j| out.push((i, j)))?;
+    Ok(out)
+}
+
+/// [`pairs_from_delta`] handing each pair to `emit` as it is found, in the same order, with the
+/// stamp of pose `i` from `stamp_ns(i)`: the batch computes each pair's errors there instead of
+/// keeping a vector of index pairs.
+pub(crate) fn for_each_pair(
+    poses: &(impl Poses + ?Sized),
+    stamp_ns: Option<impl Fn(usize) -> i64>,
+    opts: &PairOptions,
+    mut emit: impl FnMut(usize, usize),
+) -> Result<(), PairError> {
+    opts.delta.check()?;
+    if matches!(opts.delta, Delta::Seconds { .. }) && stamp_ns.is_none() {
+        return Err(PairError::NoStamps);
+    }
+    let Some(rule) = PairRule::of(opts) else {
+        pairs_by_angle(poses, opts.delta.radians().unwrap_or_default()).into_iter().for_each(|(i, j)| emit(i, j));
+        return Ok(());
+    };
     let mut selector = PairSelector::new(rule, Vec::new());
-    let mut emit = |&i: &usize, &j: &usize| out.push((i, j));
-    for (i, pose) in poses.iter().enumerate() {
-        selector.push(stamps.map_or(0, |s| s[i]), pose, i, &mut emit);
+    let mut emit = |&i: &usize, &j: &usize| emit(i, j);
+    for i in 0..poses.len() {
+        selector.push(stamp_ns.as_ref().map_or(0, |s| s(i)), &poses.pose(i), i, &mut emit);
     }
     selector.end_segment(&mut emit);
-    Ok(out)
+    Ok(())
 }
 
 /// evo's all-pairs angle rule: every `(i, j > i)` whose relative rotation is within the
 /// tolerance of the delta (batch only: O(n²)).
-fn pairs_by_angle(poses: &[Pose], delta_rad: f64) -> Vec<(usize, usize)> {
+fn pairs_by_angle(poses: &(impl Poses + ?Sized), delta_rad: f64) -> Vec<(usize, usize)> {
+    // Each pose is read n times: read them once.
+    let poses: Vec<Pose> = (0..poses.len()).map(|i| poses.pose(i)).collect();
     let angle = |a: &Pose, b: &Pose| a.between(b).rotation_angle_rad();
     let tol = delta_rad * DELTA_REL_TOL;
     let mut out = Vec::new();

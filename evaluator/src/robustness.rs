@@ -189,15 +189,32 @@ where
     I: IntoIterator,
     I::Item: Borrow<Isometry3<f64>>,
 {
+    knot_states_shifted(stamps_ns, 0, poses, opts)
+}
+
+/// [`knot_states`] with `offset_ns` added (saturating) to every stamp.
+pub(crate) fn knot_states_shifted<I>(
+    stamps_ns: &[i64],
+    offset_ns: i64,
+    poses: I,
+    opts: &RobustnessOptions,
+) -> Vec<KnotState>
+where
+    I: IntoIterator,
+    I::Item: Borrow<Isometry3<f64>>,
+{
     let mut sampler = KnotSampler::new(opts.knot_spacing_ns, opts.knot_max_gap_ns);
     let mut window = SplineWindow::new(opts.spline, opts.knot_spacing_ns, opts.angular_frame);
+    let shifted = |t: i64| t.saturating_add(offset_ns);
     let span = match (stamps_ns.first(), stamps_ns.last()) {
-        (Some(a), Some(b)) => (b.saturating_sub(*a) / opts.knot_spacing_ns.max(1)).clamp(0, 1 << 24) as usize + 1,
+        (Some(&a), Some(&b)) => {
+            (shifted(b).saturating_sub(shifted(a)) / opts.knot_spacing_ns.max(1)).clamp(0, 1 << 24) as usize + 1
+        }
         _ => 0,
     };
     let mut out = Vec::with_capacity(span);
     for (&t, p) in stamps_ns.iter().zip(poses) {
-        sampler.push(t, p.borrow(), |j, c| out.extend(window.push(j, c)));
+        sampler.push(shifted(t), p.borrow(), |j, c| out.extend(window.push(j, c)));
     }
     out
 }

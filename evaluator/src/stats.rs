@@ -31,34 +31,42 @@ pub struct ErrorStats {
 
 /// numpy's pairwise summation (`pairwise_sum_DOUBLE`).
 pub fn pairwise_sum(a: &[f64]) -> f64 {
+    pairwise_sum_of(a, |x| x)
+}
+
+/// [`pairwise_sum`] of `f(x)` for each `x` of `a`, in numpy's order: the sum numpy gives over the
+/// array of `f(a)`, without that array.
+fn pairwise_sum_of(a: &[f64], f: impl Fn(f64) -> f64 + Copy) -> f64 {
     const BLOCK: usize = 128;
     let n = a.len();
     if n < 8 {
         let mut res = 0.0;
         for &x in a {
-            res += x;
+            res += f(x);
         }
         res
     } else if n <= BLOCK {
         let mut r = [0.0f64; 8];
-        r.copy_from_slice(&a[..8]);
+        for (r, &x) in r.iter_mut().zip(&a[..8]) {
+            *r = f(x);
+        }
         let mut i = 8;
         while i < n - n % 8 {
             for j in 0..8 {
-                r[j] += a[i + j];
+                r[j] += f(a[i + j]);
             }
             i += 8;
         }
         let mut res = ((r[0] + r[1]) + (r[2] + r[3])) + ((r[4] + r[5]) + (r[6] + r[7]));
         while i < n {
-            res += a[i];
+            res += f(a[i]);
             i += 1;
         }
         res
     } else {
         let mut n2 = n / 2;
         n2 -= n2 % 8;
-        pairwise_sum(&a[..n2]) + pairwise_sum(&a[n2..])
+        pairwise_sum_of(&a[..n2], f) + pairwise_sum_of(&a[n2..], f)
     }
 }
 
@@ -70,11 +78,9 @@ impl ErrorStats {
         if n == 0 {
             return None;
         }
-        let squares: Vec<f64> = errors.iter().map(|e| e * e).collect();
-        let sse = pairwise_sum(&squares);
+        let sse = pairwise_sum_of(errors, |e| e * e);
         let mean = pairwise_sum(errors) / n as f64;
-        let deviations: Vec<f64> = errors.iter().map(|e| (e - mean) * (e - mean)).collect();
-        let std = (pairwise_sum(&deviations) / n as f64).sqrt();
+        let std = (pairwise_sum_of(errors, |e| (e - mean) * (e - mean)) / n as f64).sqrt();
         let (mut min, mut max) = (f64::INFINITY, f64::NEG_INFINITY);
         for &e in errors.iter() {
             min = min.min(e);

@@ -41,6 +41,9 @@ pub enum SubtError {
         /// Pairs found.
         matched: usize,
     },
+    /// The association refused the trajectories.
+    #[error("--subt-scorer: {0}")]
+    Associate(AssociateError),
 }
 
 /// `torch.exp(torch.tensor(x))`: `x` rounded to float32, its exponential in float32.
@@ -73,16 +76,17 @@ pub fn subt_scorer(reference: &Trajectory, est: &Trajectory) -> Result<SubtScore
     };
     let association = associate(reference, est, &opts).map_err(|e| match e {
         AssociateError::MixedStamps | AssociateError::LengthMismatch { .. } => SubtError::NoStamps,
+        AssociateError::TooManyPoses { .. } => SubtError::Associate(e),
     })?;
-    let (q, p) = (&association.reference_poses, &association.estimate_poses);
-    let matched = q.len();
+    let (q, p) = (association.reference(), association.estimate());
+    let matched = association.len();
     if matched < 2 {
         return Err(SubtError::TooFewMatched { matched });
     }
     // evo's RPE with delta 1 frame on the (SE(3)-aligned) estimate; a rigid alignment cancels in
     // (Qᵢ⁻¹Qⱼ)⁻¹(Pᵢ⁻¹Pⱼ), so it is not applied. Rotation: evo's degrees, then np.radians.
     let (mut e_t, mut e_r): (Vec<f64>, Vec<f64>) = (1..matched)
-        .map(|j| rpe_errors(&q[j - 1], &q[j], &p[j - 1], &p[j]))
+        .map(|j| rpe_errors(q.get(j - 1), q.get(j), p.get(j - 1), p.get(j)))
         .map(|(t, deg)| (t, deg.to_radians()))
         .unzip();
     e_t.sort_by(f64::total_cmp);
@@ -123,7 +127,7 @@ mod tests {
     use posegauge_shared::Pose;
 
     fn trajectory(stamps_ns: Vec<i64>, poses: Vec<Pose>) -> Trajectory {
-        let lines = (1..=poses.len() as u64).collect();
+        let lines = (1..=poses.len() as u32).collect();
         Trajectory { stamps_ns: Some(stamps_ns), poses, lines, input: Default::default() }
     }
 

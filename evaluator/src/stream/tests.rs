@@ -22,7 +22,7 @@ fn trajectory(stamps: &[i64], pose: impl Fn(i64, u64) -> Pose) -> Trajectory {
     Trajectory {
         stamps_ns: Some(stamps.to_vec()),
         poses: stamps.iter().zip(0u64..).map(|(&t, k)| pose(t, k)).collect(),
-        lines: (1..=stamps.len() as u64).collect(),
+        lines: (1..=stamps.len() as u32).collect(),
         input: Default::default(),
     }
 }
