@@ -2,8 +2,10 @@
 //! estimate), every sample validated and fed to the [`StreamEngine`], a reporter thread that prints
 //! the status line and publishes [`MetricsSnapshot`]s, and the final report at end of stream.
 //!
-//! Hot path (per sample): receive → [`StreamValidator::check`] → engine push → timing record
-//! ([`ListenTiming`]: transport, compute, end-to-end, estimator and inter-arrival histograms).
+//! Hot path (per sample): receive → [`StreamValidator::check`] → engine push and health monitor →
+//! update time → timing records ([`ListenTiming`]: transport, compute, end-to-end, estimator and
+//! inter-arrival histograms), the latency window and the release of the shared-memory chunk, all
+//! after the update time so that they are not on the receive → updated path.
 //! Nothing on it allocates or prints; everything that is not per sample (status line, snapshot
 //! publishing, JSON, the interval log's encoding and writing) happens on the reporter or log
 //! thread or after the stream, fed through bounded crossbeam channels that the hot path never
@@ -187,6 +189,8 @@ const STATUS_PERIOD_NS: i64 = 1_000_000_000;
 /// How many times in a row one stream's held sample may wait for the other's (a pose buffer).
 const MAX_PASSED_OVER: u32 = posegauge_shared::wire::POSE_BUFFER as u32;
 const SNAPSHOT_PERIOD_NS: i64 = 100_000_000;
+/// Busy-polling reads the clock on one empty pass in this many (and after every sample).
+const IDLE_CLOCK_EVERY: u32 = 64;
 
 fn fmt_opt(v: Option<f64>, digits: usize) -> String {
     v.map_or("-".to_string(), |v| format!("{v:.digits$}"))
@@ -341,6 +345,7 @@ impl StampSpan {
 }
 
 type Listener = iceoryx2::port::listener::Listener<ipc::Service>;
+type PoseChunk = iceoryx2::sample::Sample<ipc::Service, PoseSample, ()>;
 
 /// The subscriber side of one stream, and its listener (kept apart: the WaitSet borrows it).
 fn open_inlet(node: &Node<ipc::Service>, topic: &str, stream: Stream) -> Result<(Inlet, Listener), ListenError> {
@@ -390,7 +395,7 @@ pub fn listen(opts: &ListenOptions) -> Result<ListenOutcome, ListenError> {
         .signal_handling_mode(SignalHandlingMode::HandleTerminationRequests)
         .create::<ipc::Service>()
         .map_err(|e| ipc("create the waitset", e))?;
-    let _guards = match opts.wait {
+    let guards = match opts.wait {
         WaitMode::Event => Some((
             waitset.attach_notification(&listeners[0]).map_err(|e| ipc("attach listener", e))?,
             waitset.attach_notification(&listeners[1]).map_err(|e| ipc("attach listener", e))?,
@@ -409,17 +414,32 @@ pub fn listen(opts: &ListenOptions) -> Result<ListenOutcome, ListenError> {
     // One received sample held per stream: (sample, receive time, segment). A segment is what
     // lies between two resets of that stream.
     let mut held: [Option<(PoseSample, i64, u64)>; 2] = [None, None];
+    // The shared-memory chunk of each held sample (the sample is validated and used as a copy):
+    // it goes back to the producer once the sample is processed and its update time taken, off
+    // the receive -> updated path.
+    let mut chunks: [Option<PoseChunk>; 2] = [None, None];
     let mut segments = [0u64; 2];
     let mut passed_over = [0u32; 2];
     let end_reason = loop {
         match opts.wait {
             WaitMode::Event => {
+                let mut woke = [false; 2];
                 let result = waitset.wait_and_process_once_with_timeout(
-                    |_| CallbackProgression::Continue,
+                    |id| {
+                        if let Some((reference, estimate, _)) = &guards {
+                            woke[0] |= id.has_event_from(reference);
+                            woke[1] |= id.has_event_from(estimate);
+                        }
+                        CallbackProgression::Continue
+                    },
                     Duration::from_nanos(SNAPSHOT_PERIOD_NS as u64),
                 );
-                for listener in &listeners {
-                    let _ = listener.try_wait(|_| {});
+                // Only the listeners that fired are drained (each `try_wait` is a system call on
+                // the receive path). One notified after the wait returned wakes the next wait.
+                for (listener, woke) in listeners.iter().zip(woke) {
+                    if woke {
+                        let _ = listener.try_wait(|_| {});
+                    }
                 }
                 match result {
                     Ok(WaitSetRunResult::TerminationRequest | WaitSetRunResult::Interrupt) => {
@@ -441,7 +461,7 @@ pub fn listen(opts: &ListenOptions) -> Result<ListenOutcome, ListenError> {
         // buffers filled; draining one buffer first would put one stream up to a buffer ahead.
         let mut received_any = false;
         loop {
-            for (i, (slot, inlet)) in held.iter_mut().zip(inlets.iter()).enumerate() {
+            for (i, ((slot, chunk), inlet)) in held.iter_mut().zip(chunks.iter_mut()).zip(inlets.iter()).enumerate() {
                 if slot.is_none() {
                     match inlet.subscriber.receive() {
                         Ok(Some(sample)) => {
@@ -449,6 +469,7 @@ pub fn listen(opts: &ListenOptions) -> Result<ListenOutcome, ListenError> {
                                 segments[i] += 1;
                             }
                             *slot = Some((*sample, monotonic_now_ns(), segments[i]));
+                            *chunk = Some(sample);
                         }
                         Ok(None) => {}
                         Err(e) => return Err(ipc("receive", e)),
@@ -485,13 +506,7 @@ pub fn listen(opts: &ListenOptions) -> Result<ListenOutcome, ListenError> {
             let was_ended = inlet.validator.ended;
             let backwards_before = inlet.validator.rejected.stamp_decreasing;
             let verdict = inlet.validator.check(&s);
-            if !matches!(verdict, Verdict::EndOfStream) {
-                timing.record_received(&s, received_ns);
-                if s.publish_ns > 0 {
-                    // Both positive (the receive time a clock reading): the difference fits.
-                    health.on_latency(received_ns, received_ns - s.publish_ns);
-                }
-            }
+            let counted = !matches!(verdict, Verdict::EndOfStream);
             match verdict {
                 Verdict::Pose { stamp_ns, pose, reset } => {
                     inlet.span.push(stamp_ns, reset);
@@ -547,6 +562,21 @@ pub fn listen(opts: &ListenOptions) -> Result<ListenOutcome, ListenError> {
                 }
                 Verdict::EndOfStream => simulate_load(opts.simulate_load_ns),
             }
+            // Bookkeeping after the update time: the transport record and the latency window (read
+            // on the tick only) are not metrics of this sample, and the chunk goes back now.
+            if counted {
+                timing.record_received(&s, received_ns);
+                if s.publish_ns > 0 {
+                    // Both positive (the receive time a clock reading): the difference fits.
+                    health.on_latency(received_ns, received_ns - s.publish_ns);
+                }
+            }
+            chunks[k] = None;
+        }
+        // Busy-polling: an empty pass reads no clock (the tick is 100 ms, this is a few hundred
+        // nanoseconds); one in IDLE_CLOCK_EVERY does, for the tick and the timeouts.
+        if !received_any && opts.wait == WaitMode::Spin && spins % IDLE_CLOCK_EVERY != 0 {
+            continue;
         }
         let now = monotonic_now_ns();
         if received_any {

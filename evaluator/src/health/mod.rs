@@ -27,7 +27,7 @@ mod section;
 mod window;
 
 use crate::drift::kitti_rotation_error;
-use crate::ring::Ring;
+use crate::ring::{Ring, StampRing, Stamped};
 use crate::stream::{Decided, Matched, StreamEngine};
 pub use config::{HealthConfig, HealthConfigError, LOW_IS_BAD, RuleConfig};
 use nalgebra::{Matrix3, Vector3};
@@ -103,6 +103,31 @@ struct KnotPoint {
     errors: Option<(f64, f64)>,
 }
 
+// The windowed rules search these by stamp ([`StampRing`]).
+impl Stamped for EstPoint {
+    fn stamp_ns(&self) -> i64 {
+        self.stamp_ns
+    }
+}
+
+impl Stamped for DriftPoint {
+    fn stamp_ns(&self) -> i64 {
+        self.stamp_ns
+    }
+}
+
+impl Stamped for KnotPoint {
+    fn stamp_ns(&self) -> i64 {
+        self.ns
+    }
+}
+
+impl Stamped for Matched {
+    fn stamp_ns(&self) -> i64 {
+        self.stamp_ns
+    }
+}
+
 /// Running sums of a Pearson correlation.
 #[derive(Debug, Clone, Copy, Default)]
 struct Correlation {
@@ -138,10 +163,10 @@ pub struct HealthMonitor {
     cfg: HealthConfig,
     kappa: f64,
     rules: [RuleState; RULES],
-    estimates: Ring<EstPoint, ESTIMATES>,
-    pairs: Ring<Matched, PAIRS>,
-    drifts: Ring<DriftPoint, DRIFTS>,
-    knots: Ring<KnotPoint, KNOTS>,
+    estimates: StampRing<EstPoint, ESTIMATES>,
+    pairs: StampRing<Matched, PAIRS>,
+    drifts: StampRing<DriftPoint, DRIFTS>,
+    knots: StampRing<KnotPoint, KNOTS>,
     latencies: Ring<(i64, i64), LATENCIES>,
     backwards: Ring<i64, 64>,
     events: Ring<HealthEvent, EVENT_QUEUE>,
@@ -214,10 +239,10 @@ impl HealthMonitor {
             cfg: cfg.clone(),
             kappa,
             rules: [RuleState::default(); RULES],
-            estimates: Ring::new(est),
-            pairs: Ring::new(pair),
-            drifts: Ring::new(DriftPoint { stamp_ns: 0, translation: 0.0, rotation_deg: 0.0 }),
-            knots: Ring::new(KnotPoint { ns: 0, errors: None }),
+            estimates: StampRing::new(est),
+            pairs: StampRing::new(pair),
+            drifts: StampRing::new(DriftPoint { stamp_ns: 0, translation: 0.0, rotation_deg: 0.0 }),
+            knots: StampRing::new(KnotPoint { ns: 0, errors: None }),
             latencies: Ring::new((0, 0)),
             backwards: Ring::new(0),
             events: Ring::new(HealthEvent::new(0, 0, 0, 0)),
@@ -290,7 +315,12 @@ impl HealthMonitor {
     /// Takes what `engine` decided since the last call (its tap, [`StreamEngine::enable_tap`]),
     /// with the engine's alignment of now: the translation rules use it, and it is handed over
     /// with every sample because a replay at full speed passes seconds of stream between ticks.
+    /// Nothing decided, nothing to do: the alignment only moves with a decided pair
+    /// ([`StreamEngine::has_decided`]), so the one handed over last is still the engine's.
     pub fn take_decided(&mut self, engine: &mut StreamEngine, mono_ns: i64) {
+        if !engine.has_decided() {
+            return;
+        }
         let (rotation, scale, fitted) = engine.running_alignment();
         self.set_alignment(rotation, scale, fitted);
         engine.drain_decided(|d| match d {

@@ -85,7 +85,7 @@ impl HealthMonitor {
         let baseline = ns(self.cfg.motion_baseline_s);
         let (p, r) = (pose.translation, pose.rotation);
         let mut v = None;
-        let back = self.estimates.iter().rev().find(|e| stamp_ns.saturating_sub(e.stamp_ns) >= baseline).copied();
+        let back = self.estimates.newest_where(|s| stamp_ns.saturating_sub(s) >= baseline).copied();
         if let Some(b) = back
             && stamp_ns.saturating_sub(b.stamp_ns) <= baseline.saturating_mul(2)
         {
@@ -178,7 +178,7 @@ impl HealthMonitor {
         }
         // The drift pair: the newest pair at least the drift delta back (at most twice it).
         let delta = ns(self.cfg.drift_delta_s);
-        let back = self.pairs.iter().rev().find(|a| stamp_ns.saturating_sub(a.stamp_ns) >= delta).copied();
+        let back = self.pairs.newest_where(|s| stamp_ns.saturating_sub(s) >= delta).copied();
         if let Some(a) = back
             && stamp_ns.saturating_sub(a.stamp_ns) <= delta.saturating_mul(2)
             && judged
@@ -240,7 +240,7 @@ impl HealthMonitor {
     /// `now`.
     fn drift_rms(&self, now: i64, window: i64) -> Option<(f64, f64)> {
         let (mut n, mut st, mut sr) = (0usize, 0.0, 0.0);
-        for d in self.drifts.iter().rev().take_while(|d| now.saturating_sub(d.stamp_ns) < window) {
+        for d in self.drifts.newest_while(|s| now.saturating_sub(s) < window) {
             n += 1;
             st += d.translation * d.translation;
             sr += d.rotation_deg * d.rotation_deg;
@@ -252,7 +252,7 @@ impl HealthMonitor {
     /// `newest_ns` (as many as the scratch holds, newest first).
     fn knot_median(&mut self, newest_ns: i64, window: i64, pick: fn(f64, f64) -> f64) -> Option<f64> {
         let mut n = 0;
-        for k in self.knots.iter().rev().take_while(|k| newest_ns.saturating_sub(k.ns) < window) {
+        for k in self.knots.newest_while(|s| newest_ns.saturating_sub(s) < window) {
             if let Some((dv, dw)) = k.errors
                 && n < self.scratch.len()
             {
@@ -274,7 +274,7 @@ impl HealthMonitor {
             let window = ns(self.cfg.rate_window_s);
             let started = self.first_estimate_ns.is_some_and(|f| now.saturating_sub(f) >= window);
             if started && self.expected_rate_hz.is_some() {
-                let count = self.estimates.iter().rev().take_while(|e| now.saturating_sub(e.stamp_ns) < window).count();
+                let count = self.estimates.count_while(|s| now.saturating_sub(s) < window);
                 self.update(health_rules::ESTIMATE_RATE, count as f64 / self.cfg.rate_window_s, now);
             }
         }
@@ -322,7 +322,7 @@ impl HealthMonitor {
         // Knots: medians of both errors, and R_p, R_r over the window's knots.
         let (mut g, mut e, mut sum_v, mut sum_w) = (0u64, 0u64, 0.0, 0.0);
         let newest_knot = self.knots.back().map_or(now, |k| k.ns);
-        for k in self.knots.iter().rev().take_while(|k| newest_knot.saturating_sub(k.ns) < window) {
+        for k in self.knots.newest_while(|s| newest_knot.saturating_sub(s) < window) {
             g += 1;
             if let Some((dv, dw)) = k.errors {
                 e += 1;
@@ -342,7 +342,7 @@ impl HealthMonitor {
         }
         // Estimates: rate, longest gap and lowest confidence over the window.
         let (mut count, mut longest, mut newer, mut min_conf) = (0u64, 0i64, None::<i64>, f64::NAN);
-        for p in self.estimates.iter().rev().take_while(|p| now.saturating_sub(p.stamp_ns) < window) {
+        for p in self.estimates.newest_while(|s| now.saturating_sub(s) < window) {
             count += 1;
             if let Some(n) = newer {
                 longest = longest.max(n.saturating_sub(p.stamp_ns));

@@ -336,6 +336,15 @@ impl StreamEngine {
         }
     }
 
+    /// Whether a tap holds something for [`StreamEngine::drain_decided`]. The running alignment
+    /// only moves when a pair is decided (and tapped), so nothing new is there to hand over
+    /// while this is false.
+    #[inline]
+    pub fn has_decided(&self) -> bool {
+        self.pair_tap.as_ref().is_some_and(|t| !t.is_empty())
+            || self.merge.counters.tap.as_ref().is_some_and(|t| !t.is_empty())
+    }
+
     /// The running alignment of the estimate to the reference: rotation, scale (1 without
     /// sim3/scale) and the pairs it was fitted on (identity, 1 and 0 before the first solve).
     pub fn running_alignment(&self) -> (Matrix3<f64>, f64, u64) {
