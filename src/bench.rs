@@ -11,6 +11,13 @@
 //! Both run busy-polling (`spin`) and event-driven (`event`). Then a lossless replay at full speed
 //! gives the sustained throughput. With `--pin`, subscribers and evaluators run on core 1 and
 //! producers on core 0 (`taskset`), as IPC-NOTES.md recommends for spinning.
+//!
+//! Beside that default the bench reports the best configuration measured on the 2-core VM
+//! (`best`): busy-polling with the consumer pinned to core 1 and the producer to core 0, where
+//! two busy-polling processes do not compete for one core with the scheduler (unpinned, the
+//! ratio has a floor from that contention; BENCHMARKS.md). Without `--pin` it is one more bare
+//! and pipeline pair, pinned; with `--pin` it is the default's busy-polling pair. `--no-best`
+//! skips it.
 
 use anyhow::{Context as _, bail};
 use iceoryx2::prelude::*;
@@ -182,7 +189,12 @@ pub struct BenchOptions {
     pub pin: bool,
     /// Where to write the JSON result.
     pub json: Option<PathBuf>,
+    /// Also measure (or, with `pin`, report) the best configuration: busy-polling, pinned.
+    pub best: bool,
 }
+
+/// The configuration `best` reports.
+const BEST_CONFIG: &str = "spin, consumers pinned to core 1, producers to core 0";
 
 fn command(exe: &Path, pin: Option<u32>) -> Command {
     match pin {
@@ -203,9 +215,9 @@ fn wait_success(mut child: Child, what: &str) -> anyhow::Result<()> {
     Ok(())
 }
 
-fn bare_run(exe: &Path, opts: &BenchOptions, wait: PeerWait, dir: &Path) -> anyhow::Result<Percentiles> {
-    let topic = format!("bench-bare-{}-{}", std::process::id(), wait.name());
-    let out = dir.join(format!("bare-{}.json", wait.name()));
+fn bare_run(exe: &Path, opts: &BenchOptions, wait: PeerWait, dir: &Path, name: &str) -> anyhow::Result<Percentiles> {
+    let topic = format!("bench-bare-{}-{name}", std::process::id());
+    let out = dir.join(format!("bare-{name}.json"));
     let sub = command(exe, opts.pin.then_some(1))
         .args(["bench-peer", "--role", "bare-sub", "--topic", &topic, "--wait", wait.name()])
         .arg("--out")
@@ -260,10 +272,35 @@ fn series(report: &Value, name: &str) -> Percentiles {
     Percentiles::from_json(&report["timing"][name], ["p50", "p99", "p999", "count"])
 }
 
+/// `p50 / p99` of `a` over `b` (NaN where `b` is 0).
+fn ratios(pipeline: &Percentiles, bare: &Percentiles) -> (f64, f64) {
+    let ratio = |a: u64, b: u64| if b == 0 { f64::NAN } else { a as f64 / b as f64 };
+    (ratio(pipeline.p50_ns, bare.p50_ns), ratio(pipeline.p99_ns, bare.p99_ns))
+}
+
+/// One side-by-side pair: bare iceoryx2, then the pipeline, in mode `wait`; the pipeline's
+/// `end_to_end` and `compute` (engine update) series.
+fn latency_pair(
+    exe: &Path,
+    opts: &BenchOptions,
+    wait: PeerWait,
+    dir: &Path,
+    paced: &[String],
+    name: &str,
+) -> anyhow::Result<(Percentiles, Percentiles, Percentiles)> {
+    let bare = bare_run(exe, opts, wait, dir, name)?;
+    let report = listen_report(exe, opts, wait, dir, paced, name)?;
+    Ok((bare, series(&report, "end_to_end"), series(&report, "compute")))
+}
+
+fn has_taskset() -> bool {
+    Command::new("taskset").arg("--version").stdout(Stdio::null()).status().is_ok_and(|s| s.success())
+}
+
 /// Runs the whole benchmark, prints it, and returns the JSON result.
 pub fn run(opts: &BenchOptions) -> anyhow::Result<Value> {
     let exe = std::env::current_exe().context("locating the posegauge executable")?;
-    if opts.pin && Command::new("taskset").arg("--version").stdout(Stdio::null()).status().is_err() {
+    if opts.pin && !has_taskset() {
         bail!("--pin needs taskset (util-linux)");
     }
     let dir = std::env::temp_dir().join(format!("posegauge-bench-{}", std::process::id()));
@@ -282,31 +319,67 @@ pub fn run(opts: &BenchOptions) -> anyhow::Result<Value> {
         if opts.pin { ", consumers pinned to core 1, producers to core 0" } else { ", unpinned" }
     )?;
     let mut result = serde_json::json!({});
-    let mut engine = None;
+    let mut engine = Percentiles::default();
+    let mut spin = None;
     for wait in [PeerWait::Spin, PeerWait::Event] {
-        let bare = bare_run(&exe, opts, wait, &dir)?;
-        let report = listen_report(&exe, opts, wait, &dir, &paced, wait.name())?;
-        let pipeline = series(&report, "end_to_end");
-        if wait == PeerWait::Event {
-            engine = Some(series(&report, "compute"));
-        }
-        let ratio = |a: u64, b: u64| if b == 0 { f64::NAN } else { a as f64 / b as f64 };
-        let (p50, p99) = (ratio(pipeline.p50_ns, bare.p50_ns), ratio(pipeline.p99_ns, bare.p99_ns));
         let w = wait.name();
+        let (bare, pipeline, compute) = latency_pair(&exe, opts, wait, &dir, &paced, w)?;
+        let (p50, p99) = ratios(&pipeline, &bare);
         crate::out::outln!("  {w:<5} bare     {}", bare.text())?;
         crate::out::outln!("  {w:<5} pipeline {}  ratio p50 {p50:.2}  p99 {p99:.2}", pipeline.text())?;
         result["bare"][w] = serde_json::to_value(bare)?;
         result["pipeline"][w] = serde_json::to_value(pipeline)?;
         result["ratio"][format!("{w}_p50")] = serde_json::json!(p50);
         result["ratio"][format!("{w}_p99")] = serde_json::json!(p99);
+        result["engine"]["update_ns_by_mode"][w] = serde_json::json!({ "p50": compute.p50_ns, "p99": compute.p99_ns });
+        match wait {
+            PeerWait::Event => engine = compute,
+            PeerWait::Spin => spin = Some((bare, pipeline, compute)),
+        }
     }
-    let engine = engine.unwrap_or_default();
+    // `update_ns` is the event-driven run's (one sample per wake-up, caches cold after the wait).
     result["engine"]["update_ns"] = serde_json::json!({ "p50": engine.p50_ns, "p99": engine.p99_ns });
     crate::out::outln!(
         "  engine update (receive -> every metric updated): p50 {} ns  p99 {} ns",
         engine.p50_ns,
         engine.p99_ns
     )?;
+    if let Some((_, _, compute)) = spin {
+        crate::out::outln!(
+            "  engine update, busy-polling (caches warm): p50 {} ns  p99 {} ns",
+            compute.p50_ns,
+            compute.p99_ns
+        )?;
+    }
+    // The best configuration beside the default: busy-polling, pinned.
+    let best = match (opts.best, opts.pin, spin) {
+        (false, _, _) => None,
+        (true, true, Some(pair)) => Some(pair),
+        (true, false, _) if has_taskset() => {
+            let pinned = BenchOptions { pin: true, ..opts.clone() };
+            Some(latency_pair(&exe, &pinned, PeerWait::Spin, &dir, &paced, "spin-best")?)
+        }
+        (true, _, _) => {
+            crate::out::outln!("  best ({BEST_CONFIG}): not measured, taskset (util-linux) is missing")?;
+            None
+        }
+    };
+    if let Some((bare, pipeline, compute)) = best {
+        let (p50, p99) = ratios(&pipeline, &bare);
+        crate::out::outln!("  best ({BEST_CONFIG}):")?;
+        crate::out::outln!("  spin  bare     {}", bare.text())?;
+        crate::out::outln!("  spin  pipeline {}  ratio p50 {p50:.2}  p99 {p99:.2}", pipeline.text())?;
+        crate::out::outln!("  engine update, best: p50 {} ns  p99 {} ns", compute.p50_ns, compute.p99_ns)?;
+        result["best"] = serde_json::json!({
+            "config": BEST_CONFIG,
+            "wait": PeerWait::Spin.name(),
+            "pinned": true,
+            "bare": bare,
+            "pipeline": pipeline,
+            "ratio": { "p50": p50, "p99": p99 },
+            "engine": { "update_ns": { "p50": compute.p50_ns, "p99": compute.p99_ns } },
+        });
+    }
     // Throughput: a lossless replay as fast as possible.
     let flat_out: Vec<String> = ["--scenario", "corridor", "--seed", "1", "--duration", "2000", "--max"]
         .iter()

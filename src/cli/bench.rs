@@ -23,6 +23,10 @@ pub(crate) struct BenchArgs {
     /// Write the results as JSON to FILE.
     #[arg(long, value_name = "FILE")]
     json: Option<PathBuf>,
+    /// Skip the best configuration (busy-polling, consumers on core 1 and producers on core 0)
+    /// that is otherwise reported beside the default (one more pinned pair without --pin).
+    #[arg(long)]
+    no_best: bool,
 }
 
 #[derive(Args, Debug)]
@@ -48,6 +52,7 @@ pub(crate) fn run(args: &BenchArgs) -> Result<ExitCode, Failure> {
         rate_hz: args.rate,
         pin: args.pin,
         json: args.json.clone(),
+        best: !args.no_best,
     })
     .map(|_| ExitCode::SUCCESS)
     .map_err(other)
