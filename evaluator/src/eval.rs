@@ -99,31 +99,44 @@ fn run(
         }
         None => opts,
     };
-    let association = associate(reference, est, &opts.association)?;
-    if association.pairs.is_empty() {
-        return Err(EvalError::NoMatches(stages::explain_unmatched(&association.unmatched, &opts.association, 0)));
-    }
-    let alignment = fit_alignment(&association, opts)?;
-    let robustness_alignment = match opts.robustness_align {
-        RobustnessAlign::None => None,
-        RobustnessAlign::Origin => {
-            Some(origin_alignment(association.estimate().get(0), association.reference().get(0)))
-        }
-        RobustnessAlign::Se3 => Some(umeyama_sums(&association, opts.n_to_align).solve(AlignMethod::Se3)?.alignment),
-    };
     // Robustness and motion are independent of APE/RPE: they run on a second thread, and so do
-    // the released scorer and the clock-offset check.
-    let (relative, spline, side) = std::thread::scope(|s| {
-        let spline =
-            s.spawn(|| robustness_and_motion(reference, est, robustness_alignment.as_ref(), opts, spline_series));
+    // the released scorer and the clock-offset check. Robustness without an alignment (the
+    // default) starts before the association, on the core that the association and the
+    // alignment fit leave idle.
+    let (association, alignment, relative, spline, side) = std::thread::scope(|s| {
         let side = s.spawn(|| {
             let subt = opts.subt_scorer.then(|| subt_scorer(reference, est)).transpose();
             let offset = t_offset_estimate.is_none().then(|| offset_warning(reference, est, opts)).flatten();
             (subt, offset)
         });
+        let mut spline_series = spline_series;
+        let early = (opts.robustness_align == RobustnessAlign::None).then(|| {
+            let series = spline_series.take();
+            s.spawn(move || robustness_and_motion(reference, est, None, opts, series))
+        });
+        let association = associate(reference, est, &opts.association)?;
+        if association.pairs.is_empty() {
+            return Err(EvalError::NoMatches(stages::explain_unmatched(&association.unmatched, &opts.association, 0)));
+        }
+        let alignment = fit_alignment(&association, opts)?;
+        let spline = match early {
+            Some(spline) => spline,
+            None => {
+                let g = match opts.robustness_align {
+                    RobustnessAlign::None => None,
+                    RobustnessAlign::Origin => {
+                        Some(origin_alignment(association.estimate().get(0), association.reference().get(0)))
+                    }
+                    RobustnessAlign::Se3 => {
+                        Some(umeyama_sums(&association, opts.n_to_align).solve(AlignMethod::Se3)?.alignment)
+                    }
+                };
+                s.spawn(move || robustness_and_motion(reference, est, g.as_ref(), opts, spline_series))
+            }
+        };
         let relative = relative_metrics(&association, &alignment, opts, relative_series);
-        (relative, spline.join(), side.join())
-    });
+        Ok((association, alignment, relative, spline.join(), side.join()))
+    })?;
     let (subt_scorer, offset_warning) = side.unwrap_or_else(|panic| std::panic::resume_unwind(panic));
     let subt_scorer = subt_scorer?;
     let (ape, rpe, kitti, rpg) = relative?;
