@@ -4,6 +4,8 @@
 //! Exit status: 0 success; 2 bad usage or bad input (with the message); 1 any other failure.
 
 mod bench;
+#[cfg(feature = "bridge")]
+mod bridge;
 mod cli;
 mod doctor;
 mod info;
@@ -50,6 +52,9 @@ enum Command {
     Monitor(cli::monitor::MonitorArgs),
     /// Measure the pipeline's latency against bare iceoryx2, side by side, and its throughput.
     Bench(cli::bench::BenchArgs),
+    /// Carry topics between hosts over Zenoh: `export` on the robot, `import` on the station.
+    #[cfg(feature = "bridge")]
+    Bridge(cli::bridge::BridgeArgs),
     /// One side of `posegauge bench`'s bare iceoryx2 measurement (started by `bench`).
     #[command(hide = true)]
     BenchPeer(cli::bench::BenchPeerArgs),
@@ -69,6 +74,8 @@ fn main() -> ExitCode {
         Command::Monitor(args) => cli::monitor::run(args),
         Command::Bench(args) => cli::bench::run(args),
         Command::BenchPeer(args) => cli::bench::run_peer(args),
+        #[cfg(feature = "bridge")]
+        Command::Bridge(args) => cli::bridge::run(args),
     };
     match result {
         Ok(code) => code,

@@ -21,6 +21,10 @@ use iceoryx2::port::event_id::EventId;
 use iceoryx2::prelude::*;
 use iceoryx2::service::attribute::{AttributeKey, AttributeValue};
 use iceoryx2::service::port_factory::{event as event_factory, publish_subscribe as pubsub_factory};
+// The bytes of a wire type off shared memory (`posegauge bridge` carries them across hosts):
+// zerocopy proves at compile time that every type has no padding and that every bit pattern is a
+// value, so reading one from bytes needs no `unsafe`.
+use zerocopy::{FromBytes, Immutable, IntoBytes, KnownLayout};
 
 /// Version of the wire types; bumped whenever a field, its meaning or the layout changes
 /// (2: windowed metrics and the health level in [`MetricsSnapshot`], the health service, 8
@@ -137,7 +141,7 @@ pub mod events {
 }
 
 /// One pose of one stream, as the producer publishes it.
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, FromBytes, IntoBytes, Immutable, KnownLayout)]
 #[repr(C)]
 #[type_name("posegauge::PoseSample")]
 pub struct PoseSample {
@@ -188,7 +192,7 @@ impl PoseSample {
 
 /// The evaluator's live results, published on `posegauge/T/metrics` for onboard monitors.
 /// Unknown values are NaN (floats) or zero (counts).
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, FromBytes, IntoBytes, Immutable, KnownLayout)]
 #[repr(C)]
 #[type_name("posegauge::MetricsSnapshot")]
 pub struct MetricsSnapshot {
@@ -382,7 +386,7 @@ pub mod health_rules {
 }
 
 /// One change of a health rule's level, published on `posegauge/T/health` by the evaluator.
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, FromBytes, IntoBytes, Immutable, KnownLayout)]
 #[repr(C)]
 #[type_name("posegauge::HealthEvent")]
 pub struct HealthEvent {

@@ -8,6 +8,8 @@
 
 pub(crate) mod args;
 pub(crate) mod bench;
+#[cfg(feature = "bridge")]
+pub(crate) mod bridge;
 pub(crate) mod demo;
 pub(crate) mod doctor;
 pub(crate) mod eval;

@@ -2,6 +2,7 @@
 #![allow(dead_code)]
 
 pub mod compare;
+pub mod domain;
 pub mod schema;
 
 use std::path::PathBuf;
