@@ -124,7 +124,17 @@ fn a_real_pair_through_two_bridges_gives_the_batch_report_on_the_station() {
         assert_eq!(code(p), Some(0), "{name}: robot publish: {}", publish.stderr());
         assert!(publish.stderr().contains("evaluator confirmed end of stream"), "{name}: {}", publish.stderr());
         let batch = eval(reference, estimate, &station.path(&format!("batch-{name}.json")));
-        assert_bridged(name, &batch, &json(&live_json));
+        let live = json(&live_json);
+        assert_bridged(name, &batch, &live);
+        // The link's own latency, on no mixed clocks: every sample measured, with the bound.
+        let link = &live["timing"]["link"];
+        let received = |s: &str| live["stream"]["transport"][s]["received"].as_u64().unwrap_or(0);
+        assert!(
+            link["count"].as_u64().is_some_and(|n| n > 0 && n <= received("reference") + received("estimate") + 2),
+            "{name}: {link}"
+        );
+        assert!(link["p50"].as_u64().is_some(), "{name}: {link}");
+        assert!(link["note"].as_str().is_some_and(|n| n.contains("round trip")), "{name}: {link}");
     }
     stop(exporter);
     stop(importer);
@@ -241,6 +251,61 @@ fn with_await_reconnect_a_restarted_robot_bridge_lets_the_station_stream_go_on()
     assert_eq!(code(l), Some(3), "{}", listen.stderr());
     stop(exporter);
     stop(importer);
+}
+
+#[test]
+fn bytes_on_the_link_that_are_not_samples_are_rejected_and_bad_numbers_reach_the_evaluator() {
+    use posegauge_shared::wire::{POSE_MAGIC, PoseSample, WIRE_VERSION};
+    use zenoh::Wait as _;
+    let station = Domain::new("bridge-bytes-station");
+    let topic = unique_topic("bridge-bytes");
+    let port = free_port();
+    let import_json = station.path("import.json");
+    let importer = import(&station, "import", &[&topic], port, &["--json", &import_json.display().to_string()]);
+    let (mut listen, live_json) = station.listen(&topic, "listen", &["--idle-timeout", "60"]);
+    // This test is the robot: a raw Zenoh peer that speaks the bridge's keys (WIRE.md §14).
+    let mut config = zenoh::Config::default();
+    config.insert_json5("scouting/multicast/enabled", "false").expect("config");
+    config.insert_json5("connect/endpoints", &format!("[\"tcp/127.0.0.1:{port}\"]")).expect("config");
+    let session = zenoh::open(config).wait().expect("zenoh session");
+    let _alive = session.liveliness().declare_token(format!("posegauge-bridge/{topic}/export")).wait().expect("token");
+    let _present =
+        session.liveliness().declare_token(format!("posegauge-bridge/{topic}/estimate")).wait().expect("token");
+    let publisher = session.declare_publisher(format!("posegauge/{topic}/estimate")).wait().expect("publisher");
+    let start = Instant::now();
+    while !publisher.matching_status().wait().expect("matching").matching() {
+        assert!(start.elapsed() < REACT_GUARD, "the import never subscribed for the station's evaluator");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let put = |bytes: &[u8]| publisher.put(bytes.to_vec()).wait().expect("put");
+    put(&[1, 2, 3]);
+    let foreign = PoseSample { magic: 0x1234_5678, ..PoseSample::new(0, 0, [0.0; 3], [0.0, 0.0, 0.0, 1.0]) };
+    put(zerocopy::IntoBytes::as_bytes(&foreign));
+    let n = 50u64;
+    for k in 0..n {
+        let mut sample = PoseSample::new(k, k as i64 * 10_000_000, [k as f64 * 0.01, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0]);
+        if k == 20 {
+            sample.position[1] = f64::NAN;
+        }
+        assert_eq!((sample.magic, sample.version), (POSE_MAGIC, WIRE_VERSION));
+        put(zerocopy::IntoBytes::as_bytes(&sample));
+    }
+    put(zerocopy::IntoBytes::as_bytes(&PoseSample::end_of_stream(n)));
+    let l = listen.wait(HANG_GUARD);
+    drop(publisher);
+    let live = json(&live_json);
+    let t = &live["stream"]["transport"]["estimate"];
+    assert_eq!(t["received"], n, "{t}\n{}", listen.stderr());
+    assert_eq!(t["rejected"]["non_finite"], 1, "the evaluator counts the NaN pose by reason: {t}");
+    assert_eq!(t["lost"], 0, "{t}");
+    assert_eq!(code(l), Some(0), "{}", listen.stderr());
+    stop(importer);
+    let counts: Value =
+        serde_json::from_str(&std::fs::read_to_string(&import_json).expect("import json")).expect("json");
+    let e = &counts["topics"][0]["estimate"];
+    assert_eq!(e["rejected"], 2, "not samples: too short, foreign magic: {counts}");
+    assert_eq!(e["invalid"], 1, "{counts}");
+    assert_eq!(e["republished"], n + 1, "{counts}");
 }
 
 /// Waits until the station's evaluator of `topic` has a publisher (the import's, which exists once

@@ -29,8 +29,8 @@ use iceoryx2::waitset::WaitSetRunResult;
 use posegauge_shared::clock::monotonic_now_ns;
 use posegauge_shared::timing::TimingWriteError;
 use posegauge_shared::wire::{
-    HealthEvent, MetricsSnapshot, PoseSample, Stream, WireError, create_node, flags, health_channel, health_levels,
-    health_rules, metrics_channel, metrics_flags, pose_channel,
+    HealthEvent, LinkSnapshot, MetricsSnapshot, PoseSample, Stream, WireError, create_node, flags, health_channel,
+    health_levels, health_rules, metrics_channel, metrics_flags, open_link_channel, pose_channel,
 };
 use std::io::Write as _;
 use std::path::PathBuf;
@@ -420,6 +420,9 @@ pub fn listen(opts: &ListenOptions) -> Result<ListenOutcome, ListenError> {
     let mut chunks: [Option<PoseChunk>; 2] = [None, None];
     let mut segments = [0u64; 2];
     let mut passed_over = [0u32; 2];
+    // A stream that came across hosts: the bridge import's link measurements (`timing.link`),
+    // looked for once a second until found, the latest kept.
+    let mut link = LinkInlet::default();
     let end_reason = loop {
         match opts.wait {
             WaitMode::Event => {
@@ -601,6 +604,7 @@ pub fn listen(opts: &ListenOptions) -> Result<ListenOutcome, ListenError> {
             if let Err(TrySendError::Disconnected(_)) = tx.try_send(ReporterMessage::Status(status)) {
                 break EndReason::Interrupted;
             }
+            link.poll(&node, &opts.topic, now);
             // A producer that vanished without end of stream: its stale resources are removed
             // and the stream is over.
             let _ = node.try_cleanup_dead_nodes();
@@ -653,7 +657,9 @@ pub fn listen(opts: &ListenOptions) -> Result<ListenOutcome, ListenError> {
     let (health_section, failure_awareness) = health.finish();
     // The files are written before the report; a failure is returned once the report is out.
     let timing_written = timing.finish(end_ns, opts.hgrm.as_deref());
-    let timing_section = timing.section();
+    link.poll(&node, &opts.topic, i64::MAX);
+    let mut timing_section = timing.section();
+    timing_section.link = link.latest.as_ref().and_then(crate::timing::link_stats);
     let t = &timing_section.transport.summary;
     let transport_latency_ns =
         LatencySummary { p50: t.p50.unwrap_or(0), p99: t.p99.unwrap_or(0), max: t.max.unwrap_or(0), count: t.count };
@@ -695,6 +701,32 @@ pub fn listen(opts: &ListenOptions) -> Result<ListenOutcome, ListenError> {
     timing_written?;
     let publisher_seen = inlets.iter().any(|i| i.seen_publisher);
     Ok(ListenOutcome { report, transport, publisher_seen })
+}
+
+/// The subscriber of a bridged topic's link measurements, and the latest one received.
+#[derive(Default)]
+struct LinkInlet {
+    subscriber: Option<iceoryx2::port::subscriber::Subscriber<ipc::Service, LinkSnapshot, ()>>,
+    next_open_ns: i64,
+    latest: Option<LinkSnapshot>,
+}
+
+impl LinkInlet {
+    /// Opens the link service once it exists (tried once a second), then keeps the newest
+    /// snapshot. Off the receive path: on the status tick and at the end.
+    fn poll(&mut self, node: &Node<ipc::Service>, topic: &str, now: i64) {
+        if self.subscriber.is_none() && now >= self.next_open_ns {
+            self.next_open_ns = now.saturating_add(1_000_000_000);
+            if let Ok(Some(channel)) = open_link_channel(node, topic) {
+                self.subscriber = channel.pubsub.subscriber_builder().create().ok();
+            }
+        }
+        if let Some(subscriber) = &self.subscriber {
+            while let Ok(Some(sample)) = subscriber.receive() {
+                self.latest = Some(*sample.payload());
+            }
+        }
+    }
 }
 
 /// Hands the health changes to the reporter (which publishes them); never blocks: a full

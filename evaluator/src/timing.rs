@@ -22,8 +22,9 @@
 //! an index computation and an increment (twice with an interval log); nothing allocates.
 
 use crate::report::{SeriesStats, TimingSection};
+use posegauge_shared::timing::SeriesSummary;
 use posegauge_shared::timing::{IntervalLog, Series, TimingWriteError, write_hgrm};
-use posegauge_shared::wire::{PoseSample, flags};
+use posegauge_shared::wire::{LINK_MAGIC, LinkSnapshot, PoseSample, WIRE_VERSION, flags};
 use std::path::Path;
 
 const TRANSPORT: usize = 0;
@@ -49,6 +50,44 @@ pub const SERIES: [(&str, &str); 7] = [
 /// From which instant to which the series `name` measures.
 fn measures(name: &str) -> &'static str {
     SERIES.iter().find(|(n, _)| *n == name).map_or("", |(_, m)| m)
+}
+
+/// What `timing.link` measures.
+const LINK_MEASURES: &str = "robot bridge send -> station bridge import receive (posegauge bridge), the robot's CLOCK_MONOTONIC carried over to this host by the shortest of the last 32 clock round trips";
+
+/// `timing.link` from the bridge import's latest [`LinkSnapshot`]; `None` for one that is not a
+/// snapshot of this version (it came from shared memory: untrusted).
+pub fn link_stats(s: &LinkSnapshot) -> Option<SeriesStats> {
+    if s.magic != LINK_MAGIC || s.version != WIRE_VERSION {
+        return None;
+    }
+    let value = |v: u64| (v != u64::MAX).then_some(v);
+    let summary = SeriesSummary {
+        p50: value(s.p50_ns),
+        p90: value(s.p90_ns),
+        p99: value(s.p99_ns),
+        p999: value(s.p999_ns),
+        max: value(s.max_ns),
+        mean: s.mean_ns.is_finite().then_some(s.mean_ns),
+        count: s.count,
+        skipped: s.skipped,
+        saturated: s.saturated,
+        synthetic: None,
+    };
+    let clock = if s.clock_rtt_ns >= 0 {
+        format!(
+            "the clock estimate's round trip is {} ns, so each value is within ±{} ns",
+            s.clock_rtt_ns,
+            s.clock_rtt_ns / 2
+        )
+    } else {
+        "no clock round trip was answered: nothing measured".to_string()
+    };
+    let note = format!(
+        "{clock}; the import rejected {} messages that were not samples and dropped {} on a full queue",
+        s.rejected, s.dropped
+    );
+    Some(SeriesStats { note: Some(note), ..SeriesStats::of(&summary, LINK_MEASURES) })
 }
 
 const CO_NOTE: &str = "corrected for coordinated omission; expected interval: the stamp delta to the previous pose of the same stream (assumes real-time publishing)";
@@ -184,6 +223,7 @@ impl ListenTiming {
             inter_arrival: corrected(INTER_ARRIVAL),
             inter_arrival_reference: corrected(INTER_ARRIVAL_OF),
             inter_arrival_estimate: corrected(INTER_ARRIVAL_OF + 1),
+            link: None,
         }
     }
 

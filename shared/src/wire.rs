@@ -36,6 +36,8 @@ pub const POSE_MAGIC: u32 = 0x5350_4750;
 pub const METRICS_MAGIC: u32 = 0x534D_4750;
 /// `"PGHE"`: marks a [`HealthEvent`].
 pub const HEALTH_MAGIC: u32 = 0x4548_4750;
+/// `"PGLK"`: marks a [`LinkSnapshot`].
+pub const LINK_MAGIC: u32 = 0x4B4C_4750;
 /// Attribute key carrying the wire version.
 pub const VERSION_ATTRIBUTE: &str = "posegauge.wire_version";
 
@@ -46,6 +48,8 @@ pub const METRICS_BUFFER: usize = 8;
 /// Subscriber buffer of the health service: state changes a slow monitor can fall behind by
 /// before the oldest are overwritten (it sees the gap in [`HealthEvent::sequence`]).
 pub const HEALTH_BUFFER: usize = 64;
+/// Subscriber buffer of the link service (latest value, like the metrics).
+pub const LINK_BUFFER: usize = 8;
 /// Publishers per pose service (the producer, a restarted producer whose dead predecessor is not
 /// yet cleaned up, and room for a second source).
 pub const MAX_PUBLISHERS: usize = 4;
@@ -433,6 +437,73 @@ impl HealthEvent {
     }
 }
 
+/// What a station's `posegauge bridge import` measured of the link from a robot, published on
+/// `posegauge/T/link` (latest value) for the evaluator's report (`timing.link`). The latency runs
+/// from the robot bridge's send to the import's receive, the robot's clock carried over to this
+/// host by round trips (WIRE.md §14); every value is HdrHistogram's. A percentile is `u64::MAX`
+/// and `mean_ns` NaN before the first value.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, FromBytes, IntoBytes, Immutable, KnownLayout)]
+#[repr(C)]
+#[type_name("posegauge::LinkSnapshot")]
+pub struct LinkSnapshot {
+    /// [`LINK_MAGIC`].
+    pub magic: u32,
+    /// [`WIRE_VERSION`].
+    pub version: u32,
+    /// Reserved, zero.
+    pub flags: u32,
+    /// Reserved, zero.
+    pub reserved: u32,
+    /// Median link latency, ns.
+    pub p50_ns: u64,
+    /// 90th percentile, ns.
+    pub p90_ns: u64,
+    /// 99th percentile, ns.
+    pub p99_ns: u64,
+    /// 99.9th percentile, ns.
+    pub p999_ns: u64,
+    /// Largest, ns.
+    pub max_ns: u64,
+    /// Mean, ns.
+    pub mean_ns: f64,
+    /// Samples measured.
+    pub count: u64,
+    /// Samples not measured (no clock estimate yet, or no send time).
+    pub skipped: u64,
+    /// Values above the histogram's range, recorded as its highest.
+    pub saturated: u64,
+    /// The shortest clock round trip of the estimate, ns (-1: none yet): every latency is within
+    /// half of it.
+    pub clock_rtt_ns: i64,
+    /// Bytes off the link that were not a sample of this version (dropped by the import).
+    pub rejected: u64,
+    /// Samples the import dropped on a full queue (lossy; the evaluator sees them as gaps).
+    pub dropped: u64,
+}
+
+impl Default for LinkSnapshot {
+    fn default() -> Self {
+        Self {
+            magic: LINK_MAGIC,
+            version: WIRE_VERSION,
+            flags: 0,
+            reserved: 0,
+            p50_ns: u64::MAX,
+            p90_ns: u64::MAX,
+            p99_ns: u64::MAX,
+            p999_ns: u64::MAX,
+            max_ns: u64::MAX,
+            mean_ns: f64::NAN,
+            count: 0,
+            skipped: 0,
+            saturated: 0,
+            clock_rtt_ns: -1,
+            rejected: 0,
+            dropped: 0,
+        }
+    }
+}
+
 /// Which pose stream of a topic.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum Stream {
@@ -677,6 +748,24 @@ pub fn health_channel(node: &Node<ipc::Service>, topic: &str) -> Result<Channel<
     open_channel(node, service_name(topic, "health"), HEALTH_BUFFER, Overflow::OverwriteOldest)
 }
 
+/// Opens (or creates) the link services of `topic` (the bridge import publishes them).
+pub fn link_channel(node: &Node<ipc::Service>, topic: &str) -> Result<Channel<LinkSnapshot>, WireError> {
+    validate_topic(topic)?;
+    open_channel(node, service_name(topic, "link"), LINK_BUFFER, Overflow::OverwriteOldest)
+}
+
+/// Opens the link services of `topic` when a bridge import created them; `Ok(None)` otherwise
+/// (an evaluator on a host without a bridge creates nothing it does not use).
+pub fn open_link_channel(node: &Node<ipc::Service>, topic: &str) -> Result<Option<Channel<LinkSnapshot>>, WireError> {
+    validate_topic(topic)?;
+    let name = service_name(topic, "link");
+    let service: ServiceName = name.as_str().try_into().map_err(|e| ipc_error("service name", &name, e))?;
+    match node.service_builder(&service).publish_subscribe::<LinkSnapshot>().open() {
+        Ok(_) => link_channel(node, topic).map(Some),
+        Err(_) => Ok(None),
+    }
+}
+
 /// Opens (or creates) the metrics services of `topic`.
 pub fn metrics_channel(node: &Node<ipc::Service>, topic: &str) -> Result<Channel<MetricsSnapshot>, WireError> {
     validate_topic(topic)?;
@@ -722,6 +811,7 @@ mod tests {
         assert_eq!(core::mem::align_of::<PoseSample>(), 8);
         assert_eq!(core::mem::size_of::<MetricsSnapshot>(), 256);
         assert_eq!(core::mem::size_of::<HealthEvent>(), 64);
+        assert_eq!(core::mem::size_of::<LinkSnapshot>(), 112);
         assert_eq!(health_rules::NAMES.len(), health_rules::VELOCITY_ERROR as usize + 1);
     }
 }

@@ -18,7 +18,8 @@ use iceoryx2::prelude::*;
 use posegauge_shared::clock::monotonic_now_ns;
 use posegauge_shared::timing::{Series, SeriesSummary};
 use posegauge_shared::wire::{
-    self, Channel, HealthEvent, MetricsSnapshot, POSE_MAGIC, PoseSample, Stream, WIRE_VERSION, events, flags,
+    self, Channel, HealthEvent, LinkSnapshot, MetricsSnapshot, POSE_MAGIC, PoseSample, Stream, WIRE_VERSION, events,
+    flags,
 };
 use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -38,6 +39,8 @@ const PRESENCE_GRACE_NS: i64 = 300_000_000;
 const CLOCK_BURST_PERIOD_NS: i64 = 50_000_000;
 const CLOCK_BURST: u32 = 8;
 const CLOCK_PERIOD_NS: i64 = 1_000_000_000;
+/// How often the link's measurements are published for the evaluator, ns.
+const LINK_PERIOD_NS: i64 = 100_000_000;
 /// How often dead local nodes are cleaned up, ns.
 const CLEANUP_PERIOD_NS: i64 = 100_000_000;
 
@@ -130,6 +133,11 @@ struct ImportTopic {
     clock_queries: u32,
     next_clock_ns: i64,
     link: Series,
+    /// The link's measurements for this host's evaluator (`timing.link` of its report).
+    link_out: (Channel<LinkSnapshot>, IoxPublisher<ipc::Service, LinkSnapshot, ()>),
+    next_link_ns: i64,
+    /// Rejected and dropped counts when the current evaluator came: its report counts from there.
+    link_base: (u64, u64),
     /// The station's verdicts, sent back (a robot that asked republishes them).
     metrics: (Subscriber<ipc::Service, MetricsSnapshot, ()>, zenoh::pubsub::Publisher<'static>),
     health: (Subscriber<ipc::Service, HealthEvent, ()>, zenoh::pubsub::Publisher<'static>),
@@ -295,6 +303,9 @@ impl Import<'_> {
         };
         let metrics = wire::metrics_channel(&self.node, topic)?;
         let health = wire::health_channel(&self.node, topic)?;
+        let link = wire::link_channel(&self.node, topic)?;
+        let link_publisher =
+            link.pubsub.publisher_builder().create().map_err(|e| port_error("create publisher", &link.name, e))?;
         let subscriber = |name: &str, e| port_error("create subscriber", name, e);
         let metrics_sub = metrics.pubsub.subscriber_builder().create().map_err(|e| subscriber(&metrics.name, e))?;
         let health_sub = health.pubsub.subscriber_builder().create().map_err(|e| subscriber(&health.name, e))?;
@@ -306,6 +317,9 @@ impl Import<'_> {
             clock_queries: 0,
             next_clock_ns: 0,
             link: Series::new("link"),
+            link_out: (link, link_publisher),
+            next_link_ns: 0,
+            link_base: (0, 0),
             metrics: (metrics_sub, back("metrics")?),
             health: (health_sub, back("health")?),
         });
@@ -329,6 +343,11 @@ impl Import<'_> {
             return Ok(());
         }
         let end_of_stream = sample.flags & flags::END_OF_STREAM != 0;
+        if end_of_stream {
+            // The evaluator may finish on this sample: the link's last measurements go first.
+            publish_link(topic)?;
+        }
+        let s = &mut topic.streams[incoming.stream];
         if sample.flags & !flags::KNOWN != 0
             || (!end_of_stream
                 && wire::check_pose(sample.stamp_ns, &sample.position, &sample.orientation_xyzw).is_err())
@@ -379,6 +398,12 @@ impl Import<'_> {
     /// Subscriptions in step with the local evaluators, streams ended, clocks asked, verdicts back.
     fn tick(&mut self, now: i64) -> Result<(), BridgeError> {
         for (index, topic) in self.topics.iter_mut().enumerate() {
+            // A new evaluator (no subscription before): its `timing.link` starts now.
+            let idle = topic.streams.iter().all(|s| s.subscription.is_none());
+            if idle && topic.streams.iter().any(|s| s.channel.pubsub.dynamic_config().number_of_subscribers() > 0) {
+                topic.link = Series::new("link");
+                topic.link_base = link_counts(topic);
+            }
             for (k, s) in topic.streams.iter_mut().enumerate() {
                 if s.end_at_ns.is_some_and(|t| now >= t) {
                     // A robot bridge that died takes its presence tokens with it: awaiting its
@@ -438,6 +463,10 @@ impl Import<'_> {
                     })
                     .wait();
             }
+            if now >= topic.next_link_ns {
+                topic.next_link_ns = now + LINK_PERIOD_NS;
+                publish_link(topic)?;
+            }
             while let Ok(Some(m)) = topic.metrics.0.receive() {
                 let _ = topic.metrics.1.put(m.payload().as_bytes()).wait();
             }
@@ -447,6 +476,37 @@ impl Import<'_> {
         }
         Ok(())
     }
+}
+
+/// Publishes the topic's link measurements (latest value) for this host's evaluator.
+fn publish_link(topic: &ImportTopic) -> Result<(), BridgeError> {
+    let summary = topic.link.summary();
+    let none = u64::MAX;
+    let (rejected, dropped) = link_counts(topic);
+    let snapshot = LinkSnapshot {
+        p50_ns: summary.p50.unwrap_or(none),
+        p90_ns: summary.p90.unwrap_or(none),
+        p99_ns: summary.p99.unwrap_or(none),
+        p999_ns: summary.p999.unwrap_or(none),
+        max_ns: summary.max.unwrap_or(none),
+        mean_ns: summary.mean.unwrap_or(f64::NAN),
+        count: summary.count,
+        skipped: summary.skipped,
+        saturated: summary.saturated,
+        clock_rtt_ns: topic.clock.offset().map_or(-1, |o| o.rtt_ns),
+        rejected: rejected - topic.link_base.0,
+        dropped: dropped - topic.link_base.1,
+        ..LinkSnapshot::default()
+    };
+    let (channel, publisher) = &topic.link_out;
+    let loan = publisher.loan_uninit().map_err(|e| port_error("loan", &channel.name, e))?;
+    loan.write_payload(snapshot).send().map_err(|e| port_error("send", &channel.name, e))?;
+    Ok(())
+}
+
+/// Rejected and dropped samples of both streams of `topic` so far.
+fn link_counts(topic: &ImportTopic) -> (u64, u64) {
+    topic.streams.iter().fold((0, 0), |(r, d), s| (r + s.counts.rejected, d + s.dropped.load(Ordering::Relaxed)))
 }
 
 /// The stream's publisher on this host, created when its robot producer appears.

@@ -68,6 +68,11 @@ pub struct TimingSection {
     pub inter_arrival_reference: SeriesStats,
     /// `inter_arrival` of the estimate stream alone.
     pub inter_arrival_estimate: SeriesStats,
+    /// Robot bridge send → station bridge import receive (`posegauge bridge`), when the stream
+    /// came across hosts: the robot's clock carried over by round trips, so no latency here mixes
+    /// two hosts' clocks. Absent for a stream from this host.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub link: Option<SeriesStats>,
 }
 
 impl TimingSection {

@@ -3,8 +3,8 @@
 //! every opener that is refused ([`crate::wire::WireError::Incompatible`]) explains itself with it.
 
 use crate::wire::{
-    HEALTH_BUFFER, HealthEvent, MAX_LISTENERS, MAX_NODES, MAX_NOTIFIERS, MAX_PUBLISHERS, MAX_SUBSCRIBERS,
-    METRICS_BUFFER, MetricsSnapshot, POSE_BUFFER, PoseSample, VERSION_ATTRIBUTE, WIRE_VERSION, events,
+    HEALTH_BUFFER, HealthEvent, LINK_BUFFER, LinkSnapshot, MAX_LISTENERS, MAX_NODES, MAX_NOTIFIERS, MAX_PUBLISHERS,
+    MAX_SUBSCRIBERS, METRICS_BUFFER, MetricsSnapshot, POSE_BUFFER, PoseSample, VERSION_ATTRIBUTE, WIRE_VERSION, events,
 };
 use iceoryx2::node::{NodeState, NodeView as _};
 use iceoryx2::prelude::*;
@@ -125,6 +125,13 @@ pub fn expected_pubsub(name: &str) -> Option<PubSubInfo> {
             core::mem::size_of::<MetricsSnapshot>(),
             core::mem::align_of::<MetricsSnapshot>(),
             METRICS_BUFFER,
+            true,
+        ),
+        "link" => (
+            "posegauge::LinkSnapshot",
+            core::mem::size_of::<LinkSnapshot>(),
+            core::mem::align_of::<LinkSnapshot>(),
+            LINK_BUFFER,
             true,
         ),
         "health" => (
