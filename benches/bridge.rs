@@ -7,8 +7,9 @@
 //! 2. Latency at 1 kHz: the link's p50/p99 (the import's `link`: export send → import receive, the
 //!    robot clock carried over by round trips; on one host the estimate's error is below half the
 //!    shortest round trip, printed), beside the station's and the local `timing.transport`.
-//! 3. Memory, lossy at full speed over POSEGAUGE_BENCH_BRIDGE_SAMPLES samples (default
-//!    10 000 000): the resident set of both bridges sampled every 0.5 s, first against last.
+//! 3. Memory, lossless at full speed over POSEGAUGE_BENCH_BRIDGE_SAMPLES samples (default
+//!    10 000 000, every one through both bridges): the resident set of both bridges sampled every
+//!    0.5 s, after the first 10 % of the run against the end.
 //!
 //! The producer is this bench binary run again with `POSEGAUGE_BENCH_BRIDGE_PRODUCE` set (it
 //! links `posegauge-publisher`, so it sends any number of samples without a trajectory in memory).
@@ -41,25 +42,20 @@ fn start(dir: &Path, args: &[&str]) -> Child {
     Command::new(EXE).current_dir(dir).args(args).stdout(Stdio::null()).stderr(Stdio::null()).spawn().expect("start")
 }
 
-/// The producer role: `count` estimate poses (no reference: reference-free monitoring), lossless
-/// or lossy, as fast as possible or at `rate_hz`.
+/// The producer role: `count` estimate poses (no reference: reference-free monitoring), lossless,
+/// as fast as possible or at `rate_hz`.
 fn produce() {
     let var = |k: &str| std::env::var(k).expect(k);
     let (topic, count): (String, u64) =
         (var("POSEGAUGE_BENCH_BRIDGE_TOPIC"), var("POSEGAUGE_BENCH_BRIDGE_COUNT").parse().expect("count"));
     let rate_hz: u64 = var("POSEGAUGE_BENCH_BRIDGE_RATE").parse().expect("rate");
-    let lossless = var("POSEGAUGE_BENCH_BRIDGE_PRODUCE") == "lossless";
     let opts = ProducerOptions {
-        delivery: if lossless { Delivery::Lossless } else { Delivery::Lossy },
+        delivery: Delivery::Lossless,
         connect_timeout_ns: 60_000_000_000,
         node_name: "posegauge-bench-producer".into(),
         ..ProducerOptions::default()
     };
     let mut producer = Producer::open(&topic, Stream::Estimate, opts).expect("producer");
-    if !lossless {
-        // Lossy: start once the chain is up, or every sample goes nowhere.
-        assert!(producer.wait_for_evaluator(60_000_000_000).expect("wait"), "no evaluator");
-    }
     let start = Instant::now();
     for k in 0..count {
         if let Some(offset_ns) = (k * 1_000_000_000).checked_div(rate_hz) {
@@ -76,10 +72,10 @@ fn produce() {
     println!("{}", start.elapsed().as_secs_f64());
 }
 
-fn producer(dir: &Path, topic: &str, count: u64, rate_hz: u64, lossless: bool) -> Child {
+fn producer(dir: &Path, topic: &str, count: u64, rate_hz: u64) -> Child {
     Command::new(std::env::current_exe().expect("bench exe"))
         .current_dir(dir)
-        .env("POSEGAUGE_BENCH_BRIDGE_PRODUCE", if lossless { "lossless" } else { "lossy" })
+        .env("POSEGAUGE_BENCH_BRIDGE_PRODUCE", "1")
         .env("POSEGAUGE_BENCH_BRIDGE_TOPIC", topic)
         .env("POSEGAUGE_BENCH_BRIDGE_COUNT", count.to_string())
         .env("POSEGAUGE_BENCH_BRIDGE_RATE", rate_hz.to_string())
@@ -119,7 +115,7 @@ struct Run {
     rss: Vec<[u64; 2]>,
 }
 
-fn run(root: &Path, name: &str, bridged: bool, count: u64, rate_hz: u64, lossless: bool) -> Run {
+fn run(root: &Path, name: &str, bridged: bool, count: u64, rate_hz: u64) -> Run {
     let (robot, station) = if bridged {
         (domain(root, &format!("{name}r")), domain(root, &format!("{name}s")))
     } else {
@@ -134,17 +130,24 @@ fn run(root: &Path, name: &str, bridged: bool, count: u64, rate_hz: u64, lossles
     if bridged {
         let port = std::net::TcpListener::bind("127.0.0.1:0").expect("port").local_addr().expect("addr").port();
         let endpoint = format!("tcp/127.0.0.1:{port}");
-        let mode: &[&str] = if lossless { &["--lossless"] } else { &[] };
         let import_arg = import_json.display().to_string();
-        let mut import_args =
-            vec!["bridge", "import", "--quiet", "--topic", &topic, "--listen", &endpoint, "--json", &import_arg];
-        import_args.extend_from_slice(mode);
-        let mut export_args =
-            vec!["bridge", "export", "--quiet", "--topic", &topic, "--connect", &endpoint, "--return-health"];
-        export_args.extend_from_slice(mode);
+        let import_args = [
+            "bridge",
+            "import",
+            "--quiet",
+            "--lossless",
+            "--topic",
+            &topic,
+            "--listen",
+            &endpoint,
+            "--json",
+            &import_arg,
+        ];
+        let export_args =
+            ["bridge", "export", "--quiet", "--lossless", "--topic", &topic, "--connect", &endpoint, "--return-health"];
         bridges = Some((start(&robot, &export_args), start(&station, &import_args)));
     }
-    let mut p = producer(&robot, &topic, count, rate_hz, lossless);
+    let mut p = producer(&robot, &topic, count, rate_hz);
     let mut rss = Vec::new();
     let mut next_sample = Instant::now();
     while p.try_wait().expect("producer").is_none() {
@@ -188,8 +191,8 @@ fn main() {
 
     let n = env_u64("POSEGAUGE_BENCH_BRIDGE_THROUGHPUT", 1_000_000);
     println!("bridge on loopback (zenoh tcp/127.0.0.1), side by side with one host");
-    let local = run(&root, "tl", false, n, 0, true);
-    let bridged = run(&root, "tb", true, n, 0, true);
+    let local = run(&root, "tl", false, n, 0);
+    let bridged = run(&root, "tb", true, n, 0);
     let received = |r: &Run| r.report["stream"]["transport"]["estimate"]["received"].as_u64().unwrap_or(0);
     let rate = |r: &Run| received(r) as f64 / r.seconds;
     println!("1. throughput, lossless, {n} samples as fast as possible");
@@ -197,8 +200,8 @@ fn main() {
     println!("   bridged {:>10.0} samples/s ({} received)", rate(&bridged), received(&bridged));
     println!("   bridged / local {:.3}", rate(&bridged) / rate(&local));
 
-    let local = run(&root, "ll", false, 10_000, 1000, true);
-    let bridged = run(&root, "lb", true, 10_000, 1000, true);
+    let local = run(&root, "ll", false, 10_000, 1000);
+    let bridged = run(&root, "lb", true, 10_000, 1000);
     let t = |r: &Run| r.report["timing"]["transport"].clone();
     let link = bridged.import.as_ref().map(|i| i["topics"][0].clone()).unwrap_or_default();
     println!("2. latency at 1 kHz, 10 000 samples, µs");
@@ -212,9 +215,9 @@ fn main() {
     println!("   local transport         p50 {:>8.1}  p99 {:>8.1}", us(&t(&local)["p50"]), us(&t(&local)["p99"]));
 
     let big = env_u64("POSEGAUGE_BENCH_BRIDGE_SAMPLES", 10_000_000);
-    let memory = run(&root, "mb", true, big, 0, false);
+    let memory = run(&root, "mb", true, big, 0);
     let t = &memory.report["stream"]["transport"]["estimate"];
-    println!("3. memory, lossy at full speed, {big} samples in {:.1} s", memory.seconds);
+    println!("3. memory, lossless at full speed, {big} samples in {:.1} s", memory.seconds);
     println!("   station received {} lost {} missed before join {}", t["received"], t["lost"], t["missed_before_join"]);
     let skip = memory.rss.len() / 10;
     if let (Some(first), Some(last)) = (memory.rss.get(skip), memory.rss.last()) {

@@ -18,10 +18,10 @@ use posegauge_evaluator::validate::{RejectCounts, StreamValidator};
 use posegauge_shared::peer;
 use posegauge_shared::trajectory::{QUATERNION_NORM_MIN, QUATERNION_NORM_WARN};
 use posegauge_shared::wire::{
-    self, HEALTH_BUFFER, HEALTH_MAGIC, HealthEvent, MAX_LISTENERS, MAX_NODES, MAX_NOTIFIERS, MAX_POSITION_M,
-    MAX_PUBLISHERS, MAX_STAMP_NS, MAX_SUBSCRIBERS, MAX_TOPIC_LEN, METRICS_BUFFER, METRICS_MAGIC, MetricsSnapshot,
-    POSE_BUFFER, POSE_MAGIC, PoseSample, Stream, VERSION_ATTRIBUTE, WIRE_VERSION, events, flags, health_levels,
-    health_rules, metrics_flags,
+    self, HEALTH_BUFFER, HEALTH_MAGIC, HealthEvent, LINK_BUFFER, LINK_MAGIC, LinkSnapshot, MAX_LISTENERS, MAX_NODES,
+    MAX_NOTIFIERS, MAX_POSITION_M, MAX_PUBLISHERS, MAX_STAMP_NS, MAX_SUBSCRIBERS, MAX_TOPIC_LEN, METRICS_BUFFER,
+    METRICS_MAGIC, MetricsSnapshot, POSE_BUFFER, POSE_MAGIC, PoseSample, Stream, VERSION_ATTRIBUTE, WIRE_VERSION,
+    events, flags, health_levels, health_rules, metrics_flags,
 };
 use std::collections::BTreeSet;
 use std::fmt::Debug;
@@ -405,6 +405,27 @@ fn health_event_fields() -> Vec<Field> {
     })
 }
 
+fn link_snapshot_fields() -> Vec<Field> {
+    fields!(LinkSnapshot {
+        magic,
+        version,
+        flags,
+        reserved,
+        p50_ns,
+        p90_ns,
+        p99_ns,
+        p999_ns,
+        max_ns,
+        mean_ns,
+        count,
+        skipped,
+        saturated,
+        clock_rtt_ns,
+        rejected,
+        dropped,
+    })
+}
+
 /// The field table of `ty` against the struct: the same fields in the same order, each with the
 /// code's offset and type, laid end to end up to the struct's size.
 fn check_layout(doc: &Doc, ty: &str, code: &[Field], size: usize) {
@@ -483,7 +504,10 @@ fn service_names_and_topic_rules_are_the_documented_ones() {
     same(&format!("the payload of {health}"), line, payload.as_str(), "HealthEvent");
     let (publisher, line) = t.get(&health, "published by");
     same(&format!("the publisher of {health}"), line, publisher.as_str(), "the evaluator");
-    t.assert_keys(&[names[0].as_str(), names[1].as_str(), metrics.as_str(), health.as_str()]);
+    let link = wire::service_name(topic, "link");
+    let (payload, line) = t.get(&link, "payload");
+    same(&format!("the payload of {link}"), line, payload.as_str(), "LinkSnapshot");
+    t.assert_keys(&[names[0].as_str(), names[1].as_str(), metrics.as_str(), health.as_str(), link.as_str()]);
 
     let rules = doc.table("Service names", "rule");
     let (len, line) = rules.get("MAX_TOPIC_LEN", "value");
@@ -536,6 +560,7 @@ fn the_qos_tables_are_the_constants_and_what_doctor_expects() {
     let poses = expected(Stream::Estimate.name(), "pose");
     let metrics = expected("metrics", "metrics");
     let health = expected("health", "health");
+    let link = expected("link", "link");
     let reference = peer::expected_pubsub(&wire::service_name("t", Stream::Reference.name()));
     assert_eq!(reference.as_ref(), Some(&poses), "the two pose services must have the same QoS");
 
@@ -563,6 +588,7 @@ fn the_qos_tables_are_the_constants_and_what_doctor_expects() {
             safe_overflow: true,
             doctor: &health,
         },
+        Column { col: "link", what: "the link service", buffer: LINK_BUFFER, safe_overflow: true, doctor: &link },
     ];
 
     let t = doc.table("Publish-subscribe QoS", "setting");
@@ -596,7 +622,7 @@ fn the_qos_tables_are_the_constants_and_what_doctor_expects() {
     t.assert_keys(&keys);
     // The constant column names each column's buffer constant.
     let (constants, line) = t.get("subscriber_max_buffer_size", "constant");
-    for name in ["POSE_BUFFER", "METRICS_BUFFER", "HEALTH_BUFFER"] {
+    for name in ["POSE_BUFFER", "METRICS_BUFFER", "HEALTH_BUFFER", "LINK_BUFFER"] {
         assert!(constants.contains(name), "WIRE.md line {line}: the buffer constants should name {name}");
     }
 
@@ -645,11 +671,12 @@ fn payload_types_have_the_documented_names_sizes_alignments_and_magics() {
     use iceoryx2::service::static_config::message_type_details::{TypeDetail, TypeVariant};
     let doc = Doc::load();
     let t = doc.table("Payloads", "type");
-    t.assert_keys(&["PoseSample", "MetricsSnapshot", "HealthEvent"]);
+    t.assert_keys(&["PoseSample", "MetricsSnapshot", "HealthEvent", "LinkSnapshot"]);
     let types = [
         ("PoseSample", TypeDetail::new::<PoseSample>(TypeVariant::FixedSize), POSE_MAGIC, "POSE_MAGIC"),
         ("MetricsSnapshot", TypeDetail::new::<MetricsSnapshot>(TypeVariant::FixedSize), METRICS_MAGIC, "METRICS_MAGIC"),
         ("HealthEvent", TypeDetail::new::<HealthEvent>(TypeVariant::FixedSize), HEALTH_MAGIC, "HEALTH_MAGIC"),
+        ("LinkSnapshot", TypeDetail::new::<LinkSnapshot>(TypeVariant::FixedSize), LINK_MAGIC, "LINK_MAGIC"),
     ];
     for (ty, detail, magic, magic_name) in types {
         let (name, line) = t.get(ty, "iceoryx2 type name");
@@ -714,6 +741,15 @@ fn health_event_fields_are_the_documented_ones() {
     same("the alignment of HealthEvent", line, int(&align, line), core::mem::align_of::<HealthEvent>() as u64);
     let e = HealthEvent::new(health_rules::LATENCY, health_levels::WARN, health_levels::OK, 7);
     assert_eq!((e.magic, e.version, e.reserved), (HEALTH_MAGIC, WIRE_VERSION, 0), "HealthEvent::new's header");
+}
+
+#[test]
+fn link_snapshot_fields_are_the_documented_ones() {
+    let doc = Doc::load();
+    check_layout(&doc, "LinkSnapshot", &link_snapshot_fields(), core::mem::size_of::<LinkSnapshot>());
+    let d = LinkSnapshot::default();
+    assert_eq!((d.magic, d.version, d.flags, d.reserved), (LINK_MAGIC, WIRE_VERSION, 0, 0), "LinkSnapshot's header");
+    assert!(d.p50_ns == u64::MAX && d.mean_ns.is_nan() && d.clock_rtt_ns == -1, "WIRE.md: unknown values");
 }
 
 #[test]
@@ -940,6 +976,7 @@ fn the_services_posegauge_creates_have_the_documented_qos() {
     let estimate = wire::pose_channel(&node, &topic, Stream::Estimate).expect("estimate services");
     let metrics = wire::metrics_channel(&node, &topic).expect("metrics services");
     let health = wire::health_channel(&node, &topic).expect("health services");
+    let link = wire::link_channel(&node, &topic).expect("link services");
 
     struct Opened<'a> {
         name: &'a str,
@@ -981,6 +1018,14 @@ fn the_services_posegauge_creates_have_the_documented_qos() {
             pubsub: health.pubsub.static_config(),
             event: health.event.static_config(),
             attributes: [health.pubsub.attributes(), health.event.attributes()],
+        },
+        Opened {
+            name: &link.name,
+            col: "link",
+            ty: "LinkSnapshot",
+            pubsub: link.pubsub.static_config(),
+            event: link.event.static_config(),
+            attributes: [link.pubsub.attributes(), link.event.attributes()],
         },
     ];
     for o in &opened {

@@ -123,7 +123,6 @@ pub(crate) fn run(opts: &ExportOptions) -> Result<ExportSummary, BridgeError> {
             let out = session
                 .declare_publisher(channel.name.clone())
                 .congestion_control(congestion)
-                .express(true)
                 .wait()
                 .map_err(|e| zenoh_error(format!("declare the publisher {}", channel.name), e))?;
             Ok(ExportStream {

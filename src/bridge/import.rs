@@ -454,7 +454,7 @@ impl Import<'_> {
                     .session
                     .get(control_key(&topic.topic, "clock"))
                     .payload(t0.to_vec())
-                    .timeout(Duration::from_secs(2))
+                    .timeout(Duration::from_millis(500))
                     .callback(move |reply| {
                         let t3 = monotonic_now_ns();
                         if let Ok(sample) = reply.result() {
