@@ -217,6 +217,9 @@ pub(crate) fn run(opts: &ImportOptions) -> Result<ImportSummary, BridgeError> {
         }
         import.tick(now)?;
     }
+    // A callback blocked on the full queue (lossless) returns once no one receives, so that
+    // undeclaring its subscription below cannot wait on it.
+    drop(data_rx);
     drop(watches);
     let topics = import
         .topics

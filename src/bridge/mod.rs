@@ -72,7 +72,19 @@ pub(crate) enum BridgeError {
 }
 
 pub(crate) fn zenoh_error(what: impl Into<String>, e: impl std::fmt::Display) -> BridgeError {
-    BridgeError::Zenoh { what: what.into(), detail: e.to_string() }
+    BridgeError::Zenoh { what: what.into(), detail: zenoh_message(e) }
+}
+
+/// A Zenoh error's text without the source location Zenoh appends (` at /…/lib.rs:1486.`),
+/// which tells a user nothing.
+fn zenoh_message(e: impl std::fmt::Display) -> String {
+    let text = e.to_string();
+    match text.rfind(" at /") {
+        Some(at) if text.trim_end_matches('.').rsplit(':').next().is_some_and(|l| l.parse::<u32>().is_ok()) => {
+            text[..at].to_string()
+        }
+        _ => text,
+    }
 }
 
 pub(crate) fn port_error(what: &'static str, service: &str, e: impl std::fmt::Debug) -> BridgeError {
@@ -114,11 +126,13 @@ pub(crate) fn topic_pattern(pattern: &str) -> Result<String, String> {
 /// either side may start first and a restarted peer is found again), then the endpoints given.
 pub(crate) fn zenoh_config(link: &Link) -> Result<zenoh::Config, BridgeError> {
     let set = |config: &mut zenoh::Config, key: &str, value: &str| {
-        config.insert_json5(key, value).map_err(|e| BridgeError::Config(format!("{key} = {value}: {e}")))
+        config
+            .insert_json5(key, value)
+            .map_err(|e| BridgeError::Config(format!("{key} = {value}: {}", zenoh_message(e))))
     };
     let mut config = match &link.config {
         Some(path) => zenoh::Config::from_file(path)
-            .map_err(|e| BridgeError::Config(format!("cannot read {}: {e}", path.display())))?,
+            .map_err(|e| BridgeError::Config(format!("cannot read {}: {}", path.display(), zenoh_message(e))))?,
         None => {
             let mut c = zenoh::Config::default();
             set(&mut c, "mode", "\"peer\"")?;
@@ -137,7 +151,10 @@ pub(crate) fn zenoh_config(link: &Link) -> Result<zenoh::Config, BridgeError> {
         }
         for e in endpoints {
             e.parse::<zenoh::config::EndPoint>().map_err(|err| {
-                BridgeError::Config(format!("endpoint {e:?}: {err} (expected e.g. tcp/192.168.1.10:7447)"))
+                BridgeError::Config(format!(
+                    "endpoint {e:?}: {} (expected e.g. tcp/192.168.1.10:7447)",
+                    zenoh_message(err)
+                ))
             })?;
         }
         let list = serde_json::to_string(endpoints).map_err(|e| BridgeError::Config(e.to_string()))?;
@@ -173,6 +190,15 @@ mod tests {
         assert_eq!(topic_of_key("posegauge/a/b/estimate", "posegauge"), None);
         assert_eq!(topic_of_key("posegauge//estimate", "posegauge"), None);
         assert_eq!(topic_of_key("other/r1/estimate", "posegauge"), None);
+    }
+
+    #[test]
+    fn zenoh_errors_lose_their_source_location_only() {
+        assert_eq!(
+            zenoh_message("No such file (os error 2) at /x/zenoh-config/src/lib.rs:1507."),
+            "No such file (os error 2)"
+        );
+        assert_eq!(zenoh_message("bad value at /etc/peers"), "bad value at /etc/peers");
     }
 
     #[test]

@@ -74,7 +74,7 @@ struct ExportArgs {
 }
 
 #[derive(Args, Debug)]
-#[command(after_help = format!("{LINK_HELP}\n\nA stream exists here while its robot producer is connected: a producer that dies, a killed robot bridge or a lost link ends it, and `listen` here reports publisher_died (exit 3). With --await-reconnect the streams stay open through an outage and go on when the robot bridge is back; what was sent meanwhile is counted lost. The report's timing.transport is this host's hop; the link's latency is the import's (--json), on the robot clock carried over by round trips.\n\nExit status: 0 stopped by SIGINT/SIGTERM, 2 bad usage, 1 other failure."))]
+#[command(after_help = format!("{LINK_HELP}\n\nA stream exists here while its robot producer is connected: a producer that dies, a killed robot bridge or a lost link ends it, and `listen` here reports publisher_died (exit 3). With --await-reconnect the streams stay open through an outage and go on when the robot bridge is back; what was sent meanwhile is counted lost. The station report's timing.transport is this host's hop and timing.link the link's (also in --json), on the robot clock carried over by round trips, so no latency mixes two hosts' clocks.\n\nExit status: 0 stopped by SIGINT/SIGTERM, 2 bad usage, 1 other failure."))]
 struct ImportArgs {
     /// Topic to recreate, or a glob (`robot*`, `*`) for every matching robot (repeat for several).
     #[arg(long, value_parser = topic_pattern, required = true)]

@@ -34,7 +34,8 @@ fn us(v: Option<u64>) -> String {
 }
 
 fn timing_lines(out: &mut String, t: &TimingSection) -> fmt::Result {
-    for (i, (name, s)) in t.series().into_iter().enumerate() {
+    let link = t.link.as_ref().map(|l| ("link", l));
+    for (i, (name, s)) in t.series().into_iter().chain(link).enumerate() {
         let head = if i == 0 { "timing" } else { "" };
         if s.comparable == Some(false) {
             writeln!(out, "{head:<12} {name:<23} clocks not comparable ({} samples)", s.not_comparable.unwrap_or(0))?;
