@@ -421,7 +421,7 @@ pub fn listen(opts: &ListenOptions) -> Result<ListenOutcome, ListenError> {
     let mut segments = [0u64; 2];
     let mut passed_over = [0u32; 2];
     // A stream that came across hosts: the bridge import's link measurements (`timing.link`),
-    // looked for once a second until found, the latest kept.
+    // looked for at the first sample and then once a second until found, the latest kept.
     let mut link = LinkInlet::default();
     let end_reason = loop {
         match opts.wait {
@@ -583,6 +583,11 @@ pub fn listen(opts: &ListenOptions) -> Result<ListenOutcome, ListenError> {
         }
         let now = monotonic_now_ns();
         if received_any {
+            if first_sample_ns.is_none() {
+                // A bridge import creates the link service before any of its samples can arrive:
+                // look for it now, once, so that a short run misses none of its snapshots.
+                link.poll(&node, &opts.topic, i64::MAX);
+            }
             first_sample_ns.get_or_insert(now);
             last_activity_ns = now;
             // The samples ran the health rules; their changes go out now (time alone runs them on the tick).
