@@ -6,8 +6,9 @@
 //! 1. A real pair published on the robot, evaluated by `listen` on the station: the report equals
 //!    `posegauge eval` on the same files (METRICS.md section 7), with nothing lost.
 //! 2. Two robots into one station (one import, a topic glob), evaluated side by side.
-//! 3. The robot bridge SIGKILLed mid-stream: the station's `listen` exits 3 with a partial report
-//!    (`publisher_died`); with `--await-reconnect` a restarted bridge lets it go on.
+//! 3. The robot bridge SIGKILLed mid-stream, or frozen (a silent link): the station's `listen`
+//!    exits 3 with a partial report (`publisher_died`); with `--await-reconnect` a restarted
+//!    bridge lets it go on. A slow station never blocks the robot, and counts what it lost.
 //! 4. Bytes on the link that are not a sample: the import rejects and counts them; samples with
 //!    bad numbers reach the evaluator, which rejects them by reason as it does locally.
 #![cfg(feature = "bridge")]
@@ -222,6 +223,67 @@ fn a_robot_bridge_killed_mid_stream_ends_the_station_stream_as_publisher_died() 
     assert!(listen.stderr().is_empty() || !listen.stderr().contains("panicked"));
     stop(importer);
     station.assert_clean("station, after the import stopped");
+}
+
+#[test]
+fn a_silent_link_ends_the_station_stream_within_the_lease() {
+    // SIGSTOP freezes the robot bridge with its TCP connection open: no data, no keep-alive, the
+    // case of a link that drops without either process dying.
+    let (robot, station) = (Domain::new("bridge-silent-robot"), Domain::new("bridge-silent-station"));
+    let topic = unique_topic("bridge-silent");
+    let port = free_port();
+    let importer = import(&station, "import", &[&topic], port, &[]);
+    let exporter = export(&robot, "export", &topic, port, &[]);
+    let (mut listen, live_json) = station.listen(&topic, "listen", &[]);
+    let _publish = robot.publish(&topic, "publish", &PACED_LONG);
+    wait_for(&station, &topic, Duration::from_secs(60));
+    exporter.signal(libc::SIGSTOP);
+    let l = listen.wait(REACT_GUARD);
+    exporter.signal(libc::SIGCONT);
+    assert_eq!(code(l), Some(3), "station listen must exit 3 (None: the hang guard killed it): {}", listen.stderr());
+    let live = json(&live_json);
+    assert_eq!(live["stream"]["transport"]["end_reason"], "publisher_died", "{}", live["stream"]["transport"]);
+    stop(exporter);
+    stop(importer);
+}
+
+#[test]
+fn a_slow_station_never_blocks_the_robot_and_counts_exactly_what_it_lost() {
+    // Lossy bridges, a lossless producer (it blocks if anything on the robot does) and a station
+    // evaluator slowed to 20 µs a sample: the producer finishes, the station counts every loss.
+    let (robot, station) = (Domain::new("bridge-slow-robot"), Domain::new("bridge-slow-station"));
+    let topic = unique_topic("bridge-slow");
+    let port = free_port();
+    let importer = import(&station, "import", &[&topic], port, &[]);
+    let exporter = export(&robot, "export", &topic, port, &[]);
+    let (mut listen, live_json) =
+        station.listen(&topic, "listen", &["--idle-timeout", "30", "--simulate-load-us", "20"]);
+    let mut publish = robot.publish(
+        &topic,
+        "publish",
+        &["--max", "--lossless", "--scenario", "corridor", "--duration", "120", "--seed", "3"],
+    );
+    let p = publish.wait(HANG_GUARD);
+    assert_eq!(code(p), Some(0), "the robot's producer was held up: {}", publish.stderr());
+    let l = listen.wait(HANG_GUARD);
+    assert_eq!(code(l), Some(3), "{}", listen.stderr());
+    let live = json(&live_json);
+    let t = &live["stream"]["transport"];
+    assert_eq!(t["end_reason"], "end_of_stream", "the end of stream crossed the congested link: {t}");
+    let words: Vec<String> = publish.stderr().split_whitespace().map(str::to_string).collect();
+    let at = words.iter().position(|w| w == "published").expect("publisher summary");
+    for (stream, sent) in [("reference", &words[at + 1]), ("estimate", &words[at + 4])] {
+        let sent: u64 = sent.parse().expect("count");
+        let count = |k: &str| t[stream][k].as_u64().unwrap_or(u64::MAX);
+        assert_eq!(
+            count("received") + count("lost") + count("missed_before_join"),
+            sent,
+            "{stream}: every sample is received, lost or missed: {t}"
+        );
+    }
+    assert!(t["reference"]["lost"].as_u64().is_some_and(|n| n > 0), "the slow station lost nothing: no test: {t}");
+    stop(exporter);
+    stop(importer);
 }
 
 #[test]

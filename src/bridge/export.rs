@@ -16,7 +16,7 @@ use iceoryx2::prelude::*;
 use iceoryx2::waitset::WaitSetRunResult;
 use posegauge_shared::clock::monotonic_now_ns;
 use posegauge_shared::wire::{
-    self, Channel, HEALTH_MAGIC, HealthEvent, METRICS_MAGIC, MetricsSnapshot, PoseSample, Stream, WIRE_VERSION,
+    self, Channel, HEALTH_MAGIC, HealthEvent, METRICS_MAGIC, MetricsSnapshot, PoseSample, Stream, WIRE_VERSION, flags,
 };
 use std::time::Duration;
 use zenoh::Wait as _;
@@ -61,6 +61,8 @@ struct ExportStream {
     stream: Stream,
     channel: Channel<PoseSample>,
     out: zenoh::pubsub::Publisher<'static>,
+    /// The same key, never dropping: an end of stream must cross even a congested lossy link.
+    out_end: zenoh::pubsub::Publisher<'static>,
     /// Present while a station evaluator matches `out`.
     subscriber: Option<Subscriber<ipc::Service, PoseSample, ()>>,
     /// The next sample of this stream, waiting for the other stream's to be older.
@@ -120,15 +122,19 @@ pub(crate) fn run(opts: &ExportOptions) -> Result<ExportSummary, BridgeError> {
                     .create()
                     .map_err(|e| port_error("create listener", &channel.name, e))?,
             );
-            let out = session
-                .declare_publisher(channel.name.clone())
-                .congestion_control(congestion)
-                .wait()
-                .map_err(|e| zenoh_error(format!("declare the publisher {}", channel.name), e))?;
+            let publisher = |congestion| {
+                session
+                    .declare_publisher(channel.name.clone())
+                    .congestion_control(congestion)
+                    .wait()
+                    .map_err(|e| zenoh_error(format!("declare the publisher {}", channel.name), e))
+            };
+            let (out, out_end) = (publisher(congestion)?, publisher(CongestionControl::Block)?);
             Ok(ExportStream {
                 stream,
                 channel,
                 out,
+                out_end,
                 subscriber: None,
                 held: None,
                 unmatched_since_ns: None,
@@ -254,7 +260,8 @@ fn forward(t: &mut ExportTopic) -> Result<(), BridgeError> {
         let s = &mut t.streams[next];
         let Some(sample) = s.held.take() else { return Ok(()) };
         let sent_ns = monotonic_now_ns();
-        let put = s.out.put(sample.as_bytes()).attachment(sent_ns.to_le_bytes().to_vec()).wait();
+        let out = if sample.flags & flags::END_OF_STREAM != 0 { &s.out_end } else { &s.out };
+        let put = out.put(sample.as_bytes()).attachment(sent_ns.to_le_bytes().to_vec()).wait();
         if put.is_ok() { s.forwarded += 1 } else { s.refused += 1 }
     }
 }

@@ -39,6 +39,9 @@ const PRESENCE_GRACE_NS: i64 = 300_000_000;
 const CLOCK_BURST_PERIOD_NS: i64 = 50_000_000;
 const CLOCK_BURST: u32 = 8;
 const CLOCK_PERIOD_NS: i64 = 1_000_000_000;
+/// Topics one import recreates at most: each costs services and memory here, and the names come
+/// off the network (a peer declaring endless topics must not exhaust this host).
+const MAX_TOPICS: usize = 64;
 /// How often the link's measurements are published for the evaluator, ns.
 const LINK_PERIOD_NS: i64 = 100_000_000;
 /// How often dead local nodes are cleaned up, ns.
@@ -169,7 +172,8 @@ pub(crate) fn run(opts: &ImportOptions) -> Result<ImportSummary, BridgeError> {
             .callback(move |sample| {
                 if let Some((topic, leaf)) = topic_of_key(sample.key_expr().as_str(), "posegauge-bridge") {
                     let alive = sample.kind() == SampleKind::Put;
-                    // A full queue (1024 token changes unread) loses one; the next tick catches up.
+                    // Token changes are rare (robots and producers coming and going): 1024 unread
+                    // would mean this thread is stuck, and then one more is lost.
                     let _ = tx.try_send(Token { topic: topic.to_string(), leaf: leaf.to_string(), alive });
                 }
             })
@@ -251,7 +255,16 @@ impl Import<'_> {
         };
         let index = match self.topics.iter().position(|t| t.topic == token.topic) {
             Some(i) => i,
-            None if token.alive => self.add_topic(&token.topic)?,
+            None if token.alive && self.topics.len() < MAX_TOPICS => self.add_topic(&token.topic)?,
+            None if token.alive => {
+                if !self.opts.quiet {
+                    eprintln!(
+                        "posegauge: bridge: topic {} refused: this import already serves {MAX_TOPICS} topics",
+                        token.topic
+                    );
+                }
+                return Ok(());
+            }
             None => return Ok(()),
         };
         let topic = &mut self.topics[index];
@@ -378,10 +391,11 @@ impl Import<'_> {
             let loan = publisher.loan_uninit().map_err(|e| port_error("loan", &s.channel.name, e))?;
             let delivered = loan.write_payload(sample).send().map_err(|e| port_error("send", &s.channel.name, e))?;
             let subscribers = s.channel.pubsub.dynamic_config().number_of_subscribers();
-            if !self.opts.lossless || delivered >= subscribers {
+            if !(self.opts.lossless || end_of_stream) || delivered >= subscribers {
                 break;
             }
-            // Lossless: the evaluator's buffer is full; wake it and send the same sample again.
+            // Lossless, or an end of stream (which a producer re-sends until delivered, as this
+            // does): the evaluator's buffer is full; wake it and send the same sample again.
             let _ = notifier.notify_with_custom_event_id(events::DATA);
             waits += 1;
             if waits % 2048 == 0 {
@@ -433,8 +447,12 @@ impl Import<'_> {
                                 .attachment()
                                 .and_then(|a| <[u8; 8]>::try_from(&a.to_bytes()[..]).ok())
                                 .map(i64::from_le_bytes);
+                            // An end of stream is never dropped (its `flags` word, WIRE.md §5).
+                            let end = bytes.is_ok_and(|b| {
+                                u32::from_le_bytes([b[8], b[9], b[10], b[11]]) & flags::END_OF_STREAM != 0
+                            });
                             let incoming = Incoming { topic: index, stream: k, bytes, sent_ns, received_ns };
-                            if lossless {
+                            if lossless || end {
                                 let _ = tx.send(incoming);
                             } else if tx.try_send(incoming).is_err() {
                                 dropped.fetch_add(1, Ordering::Relaxed);
