@@ -42,6 +42,10 @@ const CLOCK_PERIOD_NS: i64 = 1_000_000_000;
 /// Topics one import recreates at most: each costs services and memory here, and the names come
 /// off the network (a peer declaring endless topics must not exhaust this host).
 const MAX_TOPICS: usize = 64;
+/// Lossy: how long a sample may wait for a full evaluator buffer before it is dropped, ns.
+const LOSSY_WAIT_NS: i64 = 50_000_000;
+/// Lossy: the same for an end of stream, ns.
+const LOSSY_END_WAIT_NS: i64 = 2_000_000_000;
 /// How often the link's measurements are published for the evaluator, ns.
 const LINK_PERIOD_NS: i64 = 100_000_000;
 /// How often dead local nodes are cleaned up, ns.
@@ -385,17 +389,25 @@ impl Import<'_> {
         s.end_at_ns = s.end_at_ns.map(|t| t.max(incoming.received_ns + PRESENCE_GRACE_NS));
         ensure_port(s)?;
         let Some((publisher, notifier)) = &s.port else { return Ok(()) };
+        // A full evaluator buffer (a burst, a busy evaluator): the same sample again after a short
+        // back-off, as a lossless producer does. Lossy, only for a while: the queue behind this
+        // thread, not the robot, absorbs the wait, and a stuck evaluator cannot hold up the
+        // others (its samples are then dropped, and it counts the gaps). Lossless, until it
+        // takes it or leaves.
+        let give_up_ns = match (self.opts.lossless, end_of_stream) {
+            (true, _) => i64::MAX,
+            (false, true) => incoming.received_ns.saturating_add(LOSSY_END_WAIT_NS),
+            (false, false) => incoming.received_ns.saturating_add(LOSSY_WAIT_NS),
+        };
         let mut waits = 0u32;
         loop {
             sample.publish_ns = monotonic_now_ns();
             let loan = publisher.loan_uninit().map_err(|e| port_error("loan", &s.channel.name, e))?;
             let delivered = loan.write_payload(sample).send().map_err(|e| port_error("send", &s.channel.name, e))?;
             let subscribers = s.channel.pubsub.dynamic_config().number_of_subscribers();
-            if !(self.opts.lossless || end_of_stream) || delivered >= subscribers {
+            if delivered >= subscribers || sample.publish_ns >= give_up_ns {
                 break;
             }
-            // Lossless, or an end of stream (which a producer re-sends until delivered, as this
-            // does): the evaluator's buffer is full; wake it and send the same sample again.
             let _ = notifier.notify_with_custom_event_id(events::DATA);
             waits += 1;
             if waits % 2048 == 0 {

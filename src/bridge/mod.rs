@@ -122,7 +122,7 @@ pub(crate) fn topic_pattern(pattern: &str) -> Result<String, String> {
 
 /// The Zenoh configuration of a bridge: the file when given, else posegauge's defaults (peer
 /// mode, no multicast or gossip scouting, so the session stays on the endpoints given; a 2 s lease
-/// so a silent link is declared lost within 2 s; background connection retries (Zenoh: from 1 s, at most 4 s apart) so
+/// so a silent link is declared lost within 2 s; a 16-batch data queue for bursts; background connection retries (Zenoh: from 1 s, at most 4 s apart) so
 /// either side may start first and a restarted peer is found again), then the endpoints given.
 pub(crate) fn zenoh_config(link: &Link) -> Result<zenoh::Config, BridgeError> {
     let set = |config: &mut zenoh::Config, key: &str, value: &str| {
@@ -142,6 +142,9 @@ pub(crate) fn zenoh_config(link: &Link) -> Result<zenoh::Config, BridgeError> {
             set(&mut c, "connect/exit_on_failure", "false")?;
             set(&mut c, "transport/link/tx/lease", "2000")?;
             set(&mut c, "transport/link/tx/keep_alive", "4")?;
+            // Room for a burst (a replay at full speed, a stalled link): 16 batches of the data
+            // priority instead of 2 before a lossy put is dropped.
+            set(&mut c, "transport/link/tx/queue/size/data", "16")?;
             c
         }
     };
