@@ -56,6 +56,9 @@ fn produce() {
         ..ProducerOptions::default()
     };
     let mut producer = Producer::open(&topic, Stream::Estimate, opts).expect("producer");
+    // The clock starts once the chain is connected end to end (the evaluator's subscription
+    // reached this host): samples/s, not the time to connect.
+    assert!(producer.wait_for_evaluator(60_000_000_000).expect("wait"), "no evaluator within 60 s");
     let start = Instant::now();
     for k in 0..count {
         if let Some(offset_ns) = (k * 1_000_000_000).checked_div(rate_hz) {
@@ -234,4 +237,19 @@ fn main() {
         }
     }
     let _ = std::fs::remove_dir_all(&root);
+    remove_domains();
+}
+
+/// Removes what iceoryx2 leaves of this run's domains once every process is gone: the 16-byte
+/// node counter each domain keeps in `/dev/shm` by design (`*.global_mgmt`).
+fn remove_domains() {
+    let prefix = format!("pgb{}", std::process::id());
+    let root = iceoryx2::config::Config::default().global.root_path().to_string();
+    for dir in [PathBuf::from("/dev/shm"), PathBuf::from(root)] {
+        for entry in std::fs::read_dir(&dir).into_iter().flatten().flatten() {
+            if entry.file_name().to_string_lossy().starts_with(&prefix) && entry.path().is_file() {
+                let _ = std::fs::remove_file(entry.path());
+            }
+        }
+    }
 }
