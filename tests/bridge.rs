@@ -15,12 +15,11 @@
 
 mod common;
 
-use common::compare::{assert_same, json};
+use common::compare::{assert_same, eval_report, json};
 use common::domain::{Domain, Proc};
-use common::{posegauge, shared_data, unique_topic};
+use common::{shared_data, unique_topic};
 use serde_json::Value;
-use std::path::Path;
-use std::process::{ExitStatus, Stdio};
+use std::process::ExitStatus;
 use std::time::{Duration, Instant};
 
 /// Longest any process of these tests may run before it is killed as hung.
@@ -55,27 +54,30 @@ fn export(robot: &Domain, name: &str, topic: &str, port: u16, extra: &[&str]) ->
     robot.start(name, &args)
 }
 
+/// A robot and a station (two domains), a topic, and the two bridges between them on a free port.
+struct Bridged {
+    robot: Domain,
+    station: Domain,
+    topic: String,
+    port: u16,
+    importer: Proc,
+    exporter: Proc,
+}
+
+fn bridged(name: &str, import_extra: &[&str], export_extra: &[&str]) -> Bridged {
+    let (robot, station) = (Domain::new(&format!("{name}-robot")), Domain::new(&format!("{name}-station")));
+    let topic = unique_topic(name);
+    let port = free_port();
+    let importer = import(&station, "import", &[&topic], port, import_extra);
+    let exporter = export(&robot, "export", &topic, port, export_extra);
+    Bridged { robot, station, topic, port, importer, exporter }
+}
+
 /// Stops a bridge as a user would (SIGINT) and checks that it stopped cleanly.
 fn stop(mut bridge: Proc) {
     bridge.signal(libc::SIGINT);
     let status = bridge.wait(REACT_GUARD);
     assert_eq!(code(status), Some(0), "{} did not stop cleanly on SIGINT: {}", bridge.what, bridge.stderr());
-}
-
-fn eval(reference: &Path, estimate: &Path, out: &Path) -> Value {
-    let status = posegauge()
-        .arg("eval")
-        .arg("--ref")
-        .arg(reference)
-        .arg("--est")
-        .arg(estimate)
-        .arg("--json")
-        .arg(out)
-        .stdout(Stdio::null())
-        .status()
-        .expect("eval");
-    assert!(status.success(), "eval {}", estimate.display());
-    json(out)
 }
 
 /// The station's report equals eval's, every sample crossed, nothing was lost.
@@ -97,11 +99,8 @@ fn a_real_pair_through_two_bridges_gives_the_batch_report_on_the_station() {
         ("fr1_rgbdslam", evo.join("freiburg1_xyz-groundtruth.txt"), evo.join("freiburg1_xyz-rgbdslam.txt")),
         ("V102_euroc", evo.join("V102_groundtruth.csv"), evo.join("V102.txt")),
     ];
-    let (robot, station) = (Domain::new("bridge-pair-robot"), Domain::new("bridge-pair-station"));
-    let topic = unique_topic("bridge-pair");
-    let port = free_port();
-    let importer = import(&station, "import", &[&topic], port, &["--lossless"]);
-    let exporter = export(&robot, "export", &topic, port, &["--lossless", "--return-health"]);
+    let Bridged { robot, station, topic, importer, exporter, .. } =
+        bridged("bridge-pair", &["--lossless"], &["--lossless", "--return-health"]);
     // The same bridges carry one run after the other: each new evaluator is found again.
     for (name, reference, estimate) in &pairs {
         let (mut listen, live_json) = station.listen(&topic, &format!("listen-{name}"), &["--idle-timeout", "60"]);
@@ -124,7 +123,7 @@ fn a_real_pair_through_two_bridges_gives_the_batch_report_on_the_station() {
         // its end of stream taken.
         assert_eq!(code(p), Some(0), "{name}: robot publish: {}", publish.stderr());
         assert!(publish.stderr().contains("evaluator confirmed end of stream"), "{name}: {}", publish.stderr());
-        let batch = eval(reference, estimate, &station.path(&format!("batch-{name}.json")));
+        let batch = eval_report(reference, estimate, &station.path(&format!("batch-{name}.json")));
         let live = json(&live_json);
         assert_bridged(name, &batch, &live);
         // The link's own latency, on no mixed clocks: every sample measured, with the bound.
@@ -181,7 +180,7 @@ fn two_robots_into_one_station_are_evaluated_side_by_side() {
         let l = listen.wait(HANG_GUARD);
         assert_eq!(code(l), Some(0), "robot {k}: station listen: {}", listen.stderr());
         assert_eq!(code(p), Some(0), "robot {k}: publish: {}", publish.stderr());
-        let batch = eval(&reference, estimate, &station.path(&format!("batch-{k}.json")));
+        let batch = eval_report(&reference, estimate, &station.path(&format!("batch-{k}.json")));
         let live = json(&live_json);
         assert_eq!(live["stream"]["transport"]["topic"], topics[k].as_str());
         assert_bridged(&format!("robot {k}"), &batch, &live);
@@ -201,11 +200,7 @@ const PACED_LONG: [&str; 6] = ["--scenario", "corridor", "--duration", "60", "--
 
 #[test]
 fn a_robot_bridge_killed_mid_stream_ends_the_station_stream_as_publisher_died() {
-    let (robot, station) = (Domain::new("bridge-kill-robot"), Domain::new("bridge-kill-station"));
-    let topic = unique_topic("bridge-kill");
-    let port = free_port();
-    let importer = import(&station, "import", &[&topic], port, &[]);
-    let exporter = export(&robot, "export", &topic, port, &[]);
+    let Bridged { robot, station, topic, importer, exporter, .. } = bridged("bridge-kill", &[], &[]);
     let (mut listen, live_json) = station.listen(&topic, "listen", &[]);
     let _publish = robot.publish(&topic, "publish", &PACED_LONG);
     // Until samples cross: the report must be partial, not empty.
@@ -229,11 +224,7 @@ fn a_robot_bridge_killed_mid_stream_ends_the_station_stream_as_publisher_died() 
 fn a_silent_link_ends_the_station_stream_within_the_lease() {
     // SIGSTOP freezes the robot bridge with its TCP connection open: no data, no keep-alive, the
     // case of a link that drops without either process dying.
-    let (robot, station) = (Domain::new("bridge-silent-robot"), Domain::new("bridge-silent-station"));
-    let topic = unique_topic("bridge-silent");
-    let port = free_port();
-    let importer = import(&station, "import", &[&topic], port, &[]);
-    let exporter = export(&robot, "export", &topic, port, &[]);
+    let Bridged { robot, station, topic, importer, exporter, .. } = bridged("bridge-silent", &[], &[]);
     let (mut listen, live_json) = station.listen(&topic, "listen", &[]);
     let _publish = robot.publish(&topic, "publish", &PACED_LONG);
     wait_for(&station, &topic, Duration::from_secs(60));
@@ -251,11 +242,7 @@ fn a_silent_link_ends_the_station_stream_within_the_lease() {
 fn a_slow_station_never_blocks_the_robot_and_counts_exactly_what_it_lost() {
     // Lossy bridges, a lossless producer (it blocks if anything on the robot does) and a station
     // evaluator slowed to 20 µs a sample: the producer finishes, the station counts every loss.
-    let (robot, station) = (Domain::new("bridge-slow-robot"), Domain::new("bridge-slow-station"));
-    let topic = unique_topic("bridge-slow");
-    let port = free_port();
-    let importer = import(&station, "import", &[&topic], port, &[]);
-    let exporter = export(&robot, "export", &topic, port, &[]);
+    let Bridged { robot, station, topic, importer, exporter, .. } = bridged("bridge-slow", &[], &[]);
     let (mut listen, live_json) =
         station.listen(&topic, "listen", &["--idle-timeout", "30", "--simulate-load-us", "20"]);
     let mut publish = robot.publish(
@@ -288,11 +275,8 @@ fn a_slow_station_never_blocks_the_robot_and_counts_exactly_what_it_lost() {
 
 #[test]
 fn with_await_reconnect_a_restarted_robot_bridge_lets_the_station_stream_go_on() {
-    let (robot, station) = (Domain::new("bridge-back-robot"), Domain::new("bridge-back-station"));
-    let topic = unique_topic("bridge-back");
-    let port = free_port();
-    let importer = import(&station, "import", &[&topic], port, &["--await-reconnect"]);
-    let mut exporter = export(&robot, "export", &topic, port, &[]);
+    let Bridged { robot, station, topic, importer, mut exporter, port } =
+        bridged("bridge-back", &["--await-reconnect"], &[]);
     let (mut listen, live_json) = station.listen(&topic, "listen", &[]);
     let mut publish = robot.publish(&topic, "publish", &["--scenario", "corridor", "--duration", "12", "--rate", "1"]);
     wait_for(&station, &topic, Duration::from_secs(60));

@@ -9,7 +9,7 @@
 
 mod common;
 
-use common::compare::{assert_same, json, num};
+use common::compare::{assert_same, eval_report, json, num};
 use common::{Scratch, posegauge, python, shared_data, unique_topic, wait_or_kill};
 use serde_json::Value;
 use std::path::{Path, PathBuf};
@@ -92,22 +92,6 @@ fn listen(topic: &str, report: &Path, extra: &[&str]) -> Child {
         .expect("listen")
 }
 
-fn eval(reference: &Path, estimate: &Path, report: &Path) -> Value {
-    let status = posegauge()
-        .arg("eval")
-        .arg("--ref")
-        .arg(reference)
-        .arg("--est")
-        .arg(estimate)
-        .arg("--json")
-        .arg(report)
-        .stdout(Stdio::null())
-        .status()
-        .expect("eval");
-    assert!(status.success(), "eval failed");
-    json(report)
-}
-
 /// Runs `producer` (a command publishing `reference` and `estimate` on `topic`) against a
 /// listener; asserts both exit 0 and the live report equals eval's; returns the live report.
 fn live_equals_batch(name: &str, mut producer: Command, topic: &str, reference: &Path, estimate: &Path) -> Value {
@@ -123,7 +107,7 @@ fn live_equals_batch(name: &str, mut producer: Command, topic: &str, reference: 
     let l = wait_or_kill(&mut listener, HANG_GUARD);
     assert!(p.is_some_and(|s| s.success()), "{name}: producer {p:?}:\n{stderr}");
     assert!(l.is_some_and(|s| s.success()), "{name}: listener {l:?}");
-    let batch = eval(reference, estimate, &batch_json);
+    let batch = eval_report(reference, estimate, &batch_json);
     let live = json(&live_json);
     assert_same(name, &batch, &live, false);
     let t = &live["stream"]["transport"];

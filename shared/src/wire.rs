@@ -587,7 +587,8 @@ pub struct Channel<T: core::fmt::Debug + ZeroCopySend + 'static> {
     pub event: event_factory::PortFactory<ipc::Service>,
 }
 
-fn ipc_error(what: &'static str, service: &str, e: impl core::fmt::Debug) -> WireError {
+/// An iceoryx2 failure on `service`, as [`WireError::Ipc`] (also for the ports other crates open).
+pub fn ipc_error(what: &'static str, service: &str, e: impl core::fmt::Debug) -> WireError {
     WireError::Ipc { what, service: service.to_string(), detail: format!("{e:?}") }
 }
 

@@ -47,14 +47,30 @@ pub(crate) struct ExportOptions {
     pub(crate) quiet: bool,
 }
 
-/// What an export did, per stream of every topic.
-#[derive(Debug, Default, Clone)]
+/// What an export did (`--json`), per stream of every topic.
+#[derive(Debug, Clone, serde::Serialize)]
 pub(crate) struct ExportSummary {
-    /// (topic, stream, samples forwarded, samples Zenoh refused).
-    pub(crate) streams: Vec<(String, Stream, u64, u64)>,
-    /// Returned metrics and health samples republished, and those refused (bad size, magic or
-    /// version).
-    pub(crate) returned: (u64, u64),
+    pub(crate) streams: Vec<StreamSummary>,
+    pub(crate) returned: Returned,
+}
+
+/// One stream of one topic.
+#[derive(Debug, Clone, serde::Serialize)]
+pub(crate) struct StreamSummary {
+    pub(crate) topic: String,
+    pub(crate) stream: &'static str,
+    /// Samples put on Zenoh.
+    pub(crate) forwarded: u64,
+    /// Samples Zenoh refused.
+    pub(crate) refused: u64,
+}
+
+/// Returned metrics and health samples republished here, and those refused (bad size, magic or
+/// version).
+#[derive(Debug, Clone, Copy, Default, serde::Serialize)]
+pub(crate) struct Returned {
+    pub(crate) republished: u64,
+    pub(crate) refused: u64,
 }
 
 struct ExportStream {
@@ -75,7 +91,7 @@ struct ExportStream {
 }
 
 /// The station's verdicts, republished on the robot.
-struct Returned {
+struct ReturnPath {
     metrics: Channel<MetricsSnapshot>,
     health: Channel<HealthEvent>,
     ports: Option<ReturnPorts>,
@@ -92,7 +108,7 @@ struct ReturnPorts {
 struct ExportTopic {
     topic: String,
     streams: [ExportStream; 2],
-    returned: Option<Returned>,
+    returned: Option<ReturnPath>,
     _alive: LivelinessToken,
     _clock: zenoh::query::Queryable<()>,
 }
@@ -172,7 +188,7 @@ pub(crate) fn run(opts: &ExportOptions) -> Result<ExportSummary, BridgeError> {
                     .wait()
                     .map_err(|e| zenoh_error(format!("subscribe to the returned {leaf}"), e))
             };
-            Some(Returned {
+            Some(ReturnPath {
                 metrics: wire::metrics_channel(&node, topic)?,
                 health: wire::health_channel(&node, topic)?,
                 ports: None,
@@ -195,22 +211,38 @@ pub(crate) fn run(opts: &ExportOptions) -> Result<ExportSummary, BridgeError> {
     for listener in &listeners {
         guards.push(waitset.attach_notification(listener).map_err(|e| port_error("attach a listener", "export", e))?);
     }
-    let mut returned = (0u64, 0u64);
-    let mut next_cleanup_ns = 0;
+    let mut returned = Returned::default();
+    let mut fired = vec![false; listeners.len()];
+    let (mut next_tick_ns, mut next_cleanup_ns) = (0, 0);
     loop {
-        let result = waitset.wait_and_process_once_with_timeout(|_| CallbackProgression::Continue, TICK);
+        fired.fill(false);
+        let result = waitset.wait_and_process_once_with_timeout(
+            |id| {
+                for (fired, guard) in fired.iter_mut().zip(&guards) {
+                    *fired |= id.has_event_from(guard);
+                }
+                CallbackProgression::Continue
+            },
+            TICK,
+        );
         match result {
             Ok(WaitSetRunResult::TerminationRequest | WaitSetRunResult::Interrupt) => break,
             Ok(_) => {}
             Err(e) => return Err(port_error("wait", "export", e)),
         }
-        for listener in &listeners {
+        // Only the listeners that fired are drained (each `try_wait` is a system call).
+        for (listener, _) in listeners.iter().zip(&fired).filter(|(_, f)| **f) {
             let _ = listener.try_wait(|_| {});
         }
         for t in topics.iter_mut() {
             forward(t)?;
         }
+        // Presence, matching and the returned verdicts on the tick, not per wake-up.
         let now = monotonic_now_ns();
+        if now < next_tick_ns {
+            continue;
+        }
+        next_tick_ns = now + TICK.as_nanos() as i64;
         let cleanup = now >= next_cleanup_ns;
         if cleanup {
             next_cleanup_ns = now + CLEANUP_PERIOD_NS;
@@ -226,12 +258,19 @@ pub(crate) fn run(opts: &ExportOptions) -> Result<ExportSummary, BridgeError> {
         }
         while let Ok(verdict) = verdict_rx.try_recv() {
             let ok = republish(&mut topics, verdict)?;
-            if ok { returned.0 += 1 } else { returned.1 += 1 }
+            if ok { returned.republished += 1 } else { returned.refused += 1 }
         }
     }
     let streams = topics
         .iter()
-        .flat_map(|t| t.streams.iter().map(|s| (t.topic.clone(), s.stream, s.forwarded, s.refused)))
+        .flat_map(|t| {
+            t.streams.iter().map(|s| StreamSummary {
+                topic: t.topic.clone(),
+                stream: s.stream.name(),
+                forwarded: s.forwarded,
+                refused: s.refused,
+            })
+        })
         .collect();
     Ok(ExportSummary { streams, returned })
 }

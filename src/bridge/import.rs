@@ -9,8 +9,8 @@
 //! topics and streams exist), keeps a Zenoh subscription only while a local evaluator is
 //! subscribed, asks each robot's clock, and sends the station's metrics and health back.
 
-use super::clock::{self, ClockEstimate};
-use super::{BridgeError, Link, control_key, open_session, port_error, topic_of_key, zenoh_error};
+use super::clock::{self, ClockEstimate, Offset};
+use super::{BridgeError, CONTROL_ROOT, Link, control_key, open_session, port_error, topic_of_key, zenoh_error};
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher as IoxPublisher;
 use iceoryx2::port::subscriber::Subscriber;
@@ -137,6 +137,9 @@ struct ImportTopic {
     /// The robot's export token is there.
     export_alive: bool,
     clock: Arc<ClockEstimate>,
+    /// The clock estimate as of the last tick (it changes with a reply, about once a second):
+    /// samples read this, not the shared window.
+    offset: Option<Offset>,
     clock_queries: u32,
     next_clock_ns: i64,
     link: Series,
@@ -174,7 +177,7 @@ pub(crate) fn run(opts: &ImportOptions) -> Result<ImportSummary, BridgeError> {
             .declare_subscriber(control_key(pattern, "*"))
             .history(true)
             .callback(move |sample| {
-                if let Some((topic, leaf)) = topic_of_key(sample.key_expr().as_str(), "posegauge-bridge") {
+                if let Some((topic, leaf)) = topic_of_key(sample.key_expr().as_str(), CONTROL_ROOT) {
                     let alive = sample.kind() == SampleKind::Put;
                     // Token changes are rare (robots and producers coming and going): 1024 unread
                     // would mean this thread is stuck, and then one more is lost.
@@ -334,6 +337,7 @@ impl Import<'_> {
             streams: [stream(Stream::Reference)?, stream(Stream::Estimate)?],
             export_alive: false,
             clock: Arc::new(ClockEstimate::default()),
+            offset: None,
             clock_queries: 0,
             next_clock_ns: 0,
             link: Series::new("link"),
@@ -374,7 +378,7 @@ impl Import<'_> {
         {
             s.counts.invalid += 1;
         }
-        match (incoming.sent_ns, topic.clock.offset()) {
+        match (incoming.sent_ns, topic.offset) {
             // The export's send time on this host's clock; a negative latency (within the
             // estimate's error) counts as 0.
             (Some(sent_ns), Some(o)) => match incoming.received_ns.checked_sub(sent_ns.saturating_sub(o.offset_ns)) {
@@ -477,6 +481,7 @@ impl Import<'_> {
                     s.subscription = None;
                 }
             }
+            topic.offset = topic.clock.offset();
             if now >= topic.next_clock_ns {
                 topic.clock_queries += 1;
                 let period = if topic.clock_queries < CLOCK_BURST { CLOCK_BURST_PERIOD_NS } else { CLOCK_PERIOD_NS };
@@ -526,7 +531,7 @@ fn publish_link(topic: &ImportTopic) -> Result<(), BridgeError> {
         count: summary.count,
         skipped: summary.skipped,
         saturated: summary.saturated,
-        clock_rtt_ns: topic.clock.offset().map_or(-1, |o| o.rtt_ns),
+        clock_rtt_ns: topic.offset.map_or(-1, |o| o.rtt_ns),
         rejected: rejected - topic.link_base.0,
         dropped: dropped - topic.link_base.1,
         ..LinkSnapshot::default()

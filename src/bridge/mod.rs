@@ -56,19 +56,9 @@ pub(crate) enum BridgeError {
         /// Zenoh's error.
         detail: String,
     },
-    /// A local service could not be opened.
+    /// A local service could not be opened, or iceoryx2 refused a port operation.
     #[error(transparent)]
     Wire(#[from] WireError),
-    /// iceoryx2 refused a port operation.
-    #[error("{what} on {service}: {detail}")]
-    Port {
-        /// What was attempted.
-        what: &'static str,
-        /// Service.
-        service: String,
-        /// iceoryx2's error.
-        detail: String,
-    },
 }
 
 pub(crate) fn zenoh_error(what: impl Into<String>, e: impl std::fmt::Display) -> BridgeError {
@@ -88,12 +78,15 @@ fn zenoh_message(e: impl std::fmt::Display) -> String {
 }
 
 pub(crate) fn port_error(what: &'static str, service: &str, e: impl std::fmt::Debug) -> BridgeError {
-    BridgeError::Port { what, service: service.to_string(), detail: format!("{e:?}") }
+    BridgeError::Wire(wire::ipc_error(what, service, e))
 }
+
+/// First chunk of the bridges' control keys.
+pub(crate) const CONTROL_ROOT: &str = "posegauge-bridge";
 
 /// `posegauge-bridge/<topic>/<what>`: the bridges' control keys.
 pub(crate) fn control_key(topic: &str, what: &str) -> String {
-    format!("posegauge-bridge/{topic}/{what}")
+    format!("{CONTROL_ROOT}/{topic}/{what}")
 }
 
 /// The topic of a key `<root>/<topic>/<leaf>`, when it is a valid topic (keys come off the
@@ -189,7 +182,7 @@ mod tests {
     #[test]
     fn keys_off_the_network_give_valid_topics_only() {
         assert_eq!(topic_of_key("posegauge/r1/estimate", "posegauge"), Some(("r1", "estimate")));
-        assert_eq!(topic_of_key("posegauge-bridge/r.1/export", "posegauge-bridge"), Some(("r.1", "export")));
+        assert_eq!(topic_of_key("posegauge-bridge/r.1/export", CONTROL_ROOT), Some(("r.1", "export")));
         assert_eq!(topic_of_key("posegauge/a/b/estimate", "posegauge"), None);
         assert_eq!(topic_of_key("posegauge//estimate", "posegauge"), None);
         assert_eq!(topic_of_key("other/r1/estimate", "posegauge"), None);

@@ -114,27 +114,16 @@ pub(crate) fn run(args: &BridgeArgs) -> Result<ExitCode, Failure> {
                 quiet: a.quiet,
             };
             let summary = export::run(&opts).map_err(failure)?;
-            let streams: Vec<serde_json::Value> = summary
-                .streams
-                .iter()
-                .map(|(topic, stream, forwarded, refused)| {
-                    serde_json::json!({"topic": topic, "stream": stream.name(), "forwarded": forwarded, "refused": refused})
-                })
-                .collect();
             if !a.quiet {
-                for (topic, stream, forwarded, refused) in &summary.streams {
+                for s in &summary.streams {
                     eprintln!(
-                        "posegauge: bridge export: {topic}/{}: {forwarded} forwarded, {refused} refused by zenoh",
-                        stream.name()
+                        "posegauge: bridge export: {}/{}: {} forwarded, {} refused by zenoh",
+                        s.topic, s.stream, s.forwarded, s.refused
                     );
                 }
             }
             if let Some(path) = &a.json {
-                let doc = serde_json::json!({
-                    "streams": streams,
-                    "returned": {"republished": summary.returned.0, "refused": summary.returned.1},
-                });
-                write_json(&doc, path)?;
+                write_json(&summary, path)?;
             }
             Ok(ExitCode::SUCCESS)
         }

@@ -45,6 +45,24 @@ pub fn assert_round_trip(v: &Value, what: &str) {
     assert!(again == *v, "{what}: the report read back writes different JSON:\n{again}\nnot\n{v}");
 }
 
+/// `posegauge eval --ref REFERENCE --est ESTIMATE --json REPORT` with default options: the
+/// batch side of a live = batch comparison, read back as [`json`] reads it.
+pub fn eval_report(reference: &Path, estimate: &Path, report: &Path) -> Value {
+    let status = super::posegauge()
+        .arg("eval")
+        .arg("--ref")
+        .arg(reference)
+        .arg("--est")
+        .arg(estimate)
+        .arg("--json")
+        .arg(report)
+        .stdout(std::process::Stdio::null())
+        .status()
+        .expect("eval");
+    assert!(status.success(), "eval of {} failed", estimate.display());
+    json(report)
+}
+
 /// The number at the dotted `path` of `v` (panics naming it when absent).
 pub fn num(v: &Value, path: &str) -> f64 {
     path.split('.')
