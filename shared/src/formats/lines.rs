@@ -5,19 +5,23 @@ use std::ops::Range;
 
 use crate::input::ReadErrorKind;
 
-/// Reads a file line by line into one reused buffer and hands out its data lines (not blank, not
-/// a `#` comment), trimmed of leading whitespace and of the line end.
+/// Reads a file line by line and hands out its data lines (not blank, not a `#` comment),
+/// trimmed of leading whitespace and of the line end. A line that lies whole in the reader's
+/// buffer is handed out from there (no copy); only one that straddles two reads, or the last line
+/// without a line end, is copied into `buf`.
 pub(super) struct DataLines<R> {
     pub(super) reader: R,
-    pub(super) buf: Vec<u8>,
+    buf: Vec<u8>,
+    /// Bytes of the reader's buffer taken by the line handed out last, consumed at the next call.
+    pending: usize,
     /// 1-based number of the line last read (0 before the first).
     pub(super) line: u64,
-    pub(super) finished: bool,
+    finished: bool,
 }
 
 impl<R: BufRead> DataLines<R> {
     pub(super) fn new(reader: R) -> Self {
-        Self { reader, buf: Vec::with_capacity(256), line: 0, finished: false }
+        Self { reader, buf: Vec::with_capacity(256), pending: 0, line: 0, finished: false }
     }
 
     /// The next data line, `None` at the end of the file. After an I/O error the file is done.
@@ -28,29 +32,62 @@ impl<R: BufRead> DataLines<R> {
     /// [`next_data`](Self::next_data) before the UTF-8 check: the bytes of the next data line and
     /// where they start in the raw line (for [`utf8_line`]).
     pub(super) fn next_data_bytes(&mut self) -> Option<Result<(&[u8], usize), ReadErrorKind>> {
-        let range = loop {
+        loop {
             if self.finished {
                 return None;
             }
-            self.buf.clear();
-            match self.reader.read_until(b'\n', &mut self.buf) {
-                Ok(0) => {
+            self.reader.consume(std::mem::take(&mut self.pending));
+            let whole = match self.reader.fill_buf() {
+                Ok([]) => {
                     self.finished = true;
                     return None;
                 }
-                Ok(_) => self.line += 1,
+                Ok(available) => memchr::memchr(b'\n', available)
+                    .map(|end| (end + 1, data_range(&available[..=end], self.line == 0))),
+                Err(error) if error.kind() == std::io::ErrorKind::Interrupted => continue,
                 Err(error) => {
+                    // The line that failed counts as read.
                     self.finished = true;
                     self.line += 1;
                     return Some(Err(ReadErrorKind::Io { error }));
                 }
+            };
+            self.line += 1;
+            match whole {
+                Some((len, range)) => {
+                    self.pending = len;
+                    let Some(range) = range else { continue };
+                    // The same bytes again: `fill_buf` does no I/O while its buffer is not consumed.
+                    return match self.reader.fill_buf() {
+                        Ok(available) if available.len() >= len => {
+                            let start = range.start;
+                            Some(Ok((&available[range], start)))
+                        }
+                        Ok(_) => {
+                            self.finished = true;
+                            Some(Err(ReadErrorKind::Io {
+                                error: std::io::Error::other("the read buffer changed without a read"),
+                            }))
+                        }
+                        Err(error) => {
+                            self.finished = true;
+                            Some(Err(ReadErrorKind::Io { error }))
+                        }
+                    };
+                }
+                None => {
+                    self.buf.clear();
+                    if let Err(error) = self.reader.read_until(b'\n', &mut self.buf) {
+                        self.finished = true;
+                        return Some(Err(ReadErrorKind::Io { error }));
+                    }
+                    if let Some(range) = data_range(&self.buf, self.line == 1) {
+                        let start = range.start;
+                        return Some(Ok((&self.buf[range], start)));
+                    }
+                }
             }
-            if let Some(range) = data_range(&self.buf, self.line == 1) {
-                break range;
-            }
-        };
-        let start = range.start;
-        Some(Ok((&self.buf[range], start)))
+        }
     }
 }
 
@@ -115,4 +152,43 @@ pub(super) fn split_commas_into<'a>(line: &'a str, out: &mut [&'a str]) -> usize
         count += 1;
     }
     count
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::io::{BufReader, Cursor};
+
+    /// Every data line as (line number, bytes, start), read through a buffer of `capacity` bytes.
+    fn data_lines(text: &[u8], capacity: usize) -> Vec<(u64, Vec<u8>, usize)> {
+        let mut lines = DataLines::new(BufReader::with_capacity(capacity, Cursor::new(text)));
+        let mut out = Vec::new();
+        while let Some(next) = lines.next_data_bytes() {
+            let (bytes, start) = next.map(|(b, s)| (b.to_vec(), s)).expect("no I/O error on a cursor");
+            out.push((lines.line, bytes, start));
+        }
+        out
+    }
+
+    #[test]
+    fn lines_read_in_place_equal_lines_copied_across_reads() {
+        let text = b"\xEF\xBB\xBF  # header\r\n1 2 3\r\n\n   \t\n# comment\n  4 5 6  \nx\n\n7 8 9";
+        let whole = data_lines(text, 1 << 16);
+        let expected: Vec<(u64, Vec<u8>, usize)> = vec![
+            (2, b"1 2 3".to_vec(), 0),
+            (6, b"4 5 6  ".to_vec(), 2),
+            (7, b"x".to_vec(), 0),
+            (9, b"7 8 9".to_vec(), 0),
+        ];
+        assert_eq!(whole, expected);
+        // Every buffer size, down to one byte: each line then straddles reads somewhere.
+        for capacity in 1..=text.len() + 1 {
+            assert_eq!(data_lines(text, capacity), expected, "buffer of {capacity} bytes");
+        }
+        // A BOM on the first line only, and a first line that is data.
+        assert_eq!(
+            data_lines(b"\xEF\xBB\xBF1 2\n\xEF\xBB\xBF3\n", 4),
+            vec![(1, b"1 2".to_vec(), 3), (2, b"\xEF\xBB\xBF3".to_vec(), 0)]
+        );
+    }
 }
