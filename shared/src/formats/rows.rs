@@ -522,6 +522,27 @@ mod tests {
         assert!(answered > lines.len() / 10, "{answered} of {}", lines.len());
     }
 
+    #[test]
+    fn digit_runs_read_eight_bytes_at_a_time_equal_digits_read_one_by_one() {
+        // Bytes next to the digits' range ('/' 0x2F, ':' 0x3A), separators, non-ASCII, NUL.
+        let alphabet = b"0123456789012345678901234567890123456789/: .\te-#\x00\x7F\x80\xB0\xFF";
+        let mut rng = crate::rng::SplitMix64::new(17);
+        for _ in 0..200_000 {
+            let len = (rng.next_u64() % 24) as usize;
+            let b: Vec<u8> = (0..len).map(|_| alphabet[(rng.next_u64() % alphabet.len() as u64) as usize]).collect();
+            let start = (rng.next_u64() as usize) % (len + 1);
+            let m0 = rng.next_u64() % 1000;
+            let (mut expected_m, mut expected_end) = (m0, start);
+            while let Some(&c) = b.get(expected_end).filter(|c| c.is_ascii_digit()) {
+                expected_m = expected_m.wrapping_mul(10).wrapping_add(u64::from(c - b'0'));
+                expected_end += 1;
+            }
+            let mut m = m0;
+            let end = accumulate_digits(&b, start, &mut m);
+            assert_eq!((m, end), (expected_m, expected_end), "{b:?} from {start}");
+        }
+    }
+
     /// [`scan_plain_f64`] of a whole token.
     fn parse_plain_f64(b: &[u8]) -> Option<f64> {
         scan_plain_f64(b, 0).and_then(|(v, end)| (end == b.len()).then_some(v))
