@@ -25,7 +25,6 @@ use crate::stages::{
 use crate::stats::{ErrorStats, median};
 use crate::subt::subt_scorer;
 use posegauge_shared::pose::rotation_angle_rad;
-use posegauge_shared::se3::isometry_from_pose;
 use posegauge_shared::time::ns_to_s;
 use posegauge_shared::{Hint, Pose, Trajectory};
 
@@ -315,9 +314,9 @@ fn robustness_and_motion(
         );
         return (Err(why), None);
     };
-    let est_poses = est.poses.iter().map(|p| isometry_from_pose(&g.map_or(*p, |g| g.apply(p))));
-    let ref_poses = reference.poses.iter().map(isometry_from_pose);
-    let ref_knots = knot_states(rs, ref_poses, &opts.robustness);
+    // Poses as they are: the sampler converts a rotation matrix only when a knot needs it.
+    let est_poses = est.poses.iter().map(|p| g.map_or(*p, |g| g.apply(p)));
+    let ref_knots = knot_states(rs, &reference.poses, &opts.robustness);
     let est_knots = knot_states_shifted(es, opts.association.t_offset_ns, est_poses, &opts.robustness);
     let mut series = series;
     let robustness = robustness_section(&ref_knots, &est_knots, opts, series.as_deref_mut())
@@ -677,7 +676,7 @@ fn no_reference_velocity(reference: &Trajectory, stamps: &[i64], r: &RobustnessO
     const MAX_CHECKED_KNOTS: i64 = 10_000_000;
     let works = |spacing_ns: i64, gap_ns: i64| {
         let o = RobustnessOptions { knot_spacing_ns: spacing_ns, knot_max_gap_ns: gap_ns, ..*r };
-        !knot_states(stamps, reference.poses.iter().map(isometry_from_pose), &o).is_empty()
+        !knot_states(stamps, &reference.poses, &o).is_empty()
     };
     let to_ns = |s: f64| (s * 1e9).round() as i64;
     let mut fix = None;

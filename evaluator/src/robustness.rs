@@ -16,10 +16,10 @@
 
 use heapless::Deque;
 use nalgebra::{Isometry3, Vector3};
-use posegauge_shared::se3::interpolate;
+use posegauge_shared::Pose;
+use posegauge_shared::se3::{interpolate, isometry_from_pose};
 use posegauge_shared::spline::{SplineKind, SplineSegment};
 use serde::Serialize;
-use std::borrow::Borrow;
 
 /// Frame of the angular velocity compared (`--angular-frame`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, serde::Deserialize)]
@@ -71,15 +71,58 @@ pub struct KnotState {
     pub linear_acceleration: Vector3<f64>,
 }
 
-/// Turns samples in stamp order into control poses on the knot grid (step 1 of the module doc).
-#[derive(Debug, Clone)]
-pub struct KnotSampler {
-    spacing_ns: i64,
-    max_gap_ns: i64,
-    last: Option<(i64, Isometry3<f64>)>,
+/// A sample's pose as [`KnotSampler`] takes it: an isometry, or a [`Pose`] (rotation matrix),
+/// which the sampler converts only when a knot needs it. A trajectory sampled faster than its
+/// knots has most samples between knots, and those are never converted.
+pub trait ControlPose: Copy {
+    /// The pose as an isometry (its rotation as a unit quaternion).
+    fn isometry(&self) -> Isometry3<f64>;
 }
 
-impl KnotSampler {
+impl ControlPose for Isometry3<f64> {
+    #[inline]
+    fn isometry(&self) -> Isometry3<f64> {
+        *self
+    }
+}
+
+impl ControlPose for Pose {
+    #[inline]
+    fn isometry(&self) -> Isometry3<f64> {
+        isometry_from_pose(self)
+    }
+}
+
+impl<P: ControlPose> ControlPose for &P {
+    #[inline]
+    fn isometry(&self) -> Isometry3<f64> {
+        (**self).isometry()
+    }
+}
+
+/// A sample kept by [`KnotSampler`], with its isometry once a knot needed it.
+#[derive(Debug, Clone, Copy)]
+struct Kept<P> {
+    stamp_ns: i64,
+    pose: P,
+    isometry: Option<Isometry3<f64>>,
+}
+
+impl<P: ControlPose> Kept<P> {
+    fn isometry(&mut self) -> Isometry3<f64> {
+        *self.isometry.get_or_insert_with(|| self.pose.isometry())
+    }
+}
+
+/// Turns samples in stamp order into control poses on the knot grid (step 1 of the module doc).
+#[derive(Debug, Clone)]
+pub struct KnotSampler<P = Isometry3<f64>> {
+    spacing_ns: i64,
+    max_gap_ns: i64,
+    last: Option<Kept<P>>,
+}
+
+impl<P: ControlPose> KnotSampler<P> {
     /// A sampler for knots every `spacing_ns`, bridging sample gaps up to `max_gap_ns`.
     pub fn new(spacing_ns: i64, max_gap_ns: i64) -> Self {
         Self { spacing_ns: spacing_ns.max(1), max_gap_ns, last: None }
@@ -93,11 +136,13 @@ impl KnotSampler {
     /// Adds a sample and calls `emit(j, control_pose)` for every knot it decides.
     /// Samples must come in non-decreasing stamp order; a repeated stamp is ignored (the first
     /// sample of a stamp is used), a decreasing stamp restarts the sampler.
-    pub fn push(&mut self, stamp_ns: i64, pose: &Isometry3<f64>, mut emit: impl FnMut(i64, Isometry3<f64>)) {
+    pub fn push(&mut self, stamp_ns: i64, pose: &P, mut emit: impl FnMut(i64, Isometry3<f64>)) {
         let dt = self.spacing_ns;
-        match self.last {
-            Some((t0, _)) if stamp_ns == t0 => return,
-            Some((t0, p0)) if stamp_ns > t0 => {
+        let mut current = Kept { stamp_ns, pose: *pose, isometry: None };
+        match &mut self.last {
+            Some(previous) if stamp_ns == previous.stamp_ns => return,
+            Some(previous) if stamp_ns > previous.stamp_ns => {
+                let t0 = previous.stamp_ns;
                 // Knots in (t0, stamp].
                 let first = t0.div_euclid(dt) + 1;
                 let last = stamp_ns.div_euclid(dt);
@@ -109,23 +154,23 @@ impl KnotSampler {
                         // In (t0, stamp]: fits.
                         let tau = j * dt;
                         if tau == stamp_ns {
-                            emit(j, *pose);
+                            emit(j, current.isometry());
                         } else {
                             let s = tau.saturating_sub(t0) as f64 / span as f64;
-                            emit(j, interpolate(&p0, pose, s));
+                            emit(j, interpolate(&previous.isometry(), &current.isometry(), s));
                         }
                     }
                 } else if last.saturating_mul(dt) == stamp_ns && last >= first {
-                    emit(last, *pose);
+                    emit(last, current.isometry());
                 }
             }
             _ => {
                 if stamp_ns.rem_euclid(dt) == 0 {
-                    emit(stamp_ns / dt, *pose);
+                    emit(stamp_ns / dt, current.isometry());
                 }
             }
         }
-        self.last = Some((stamp_ns, *pose));
+        self.last = Some(current);
     }
 }
 
@@ -187,7 +232,7 @@ impl SplineWindow {
 pub fn knot_states<I>(stamps_ns: &[i64], poses: I, opts: &RobustnessOptions) -> Vec<KnotState>
 where
     I: IntoIterator,
-    I::Item: Borrow<Isometry3<f64>>,
+    I::Item: ControlPose,
 {
     knot_states_shifted(stamps_ns, 0, poses, opts)
 }
@@ -201,7 +246,7 @@ pub(crate) fn knot_states_shifted<I>(
 ) -> Vec<KnotState>
 where
     I: IntoIterator,
-    I::Item: Borrow<Isometry3<f64>>,
+    I::Item: ControlPose,
 {
     let mut sampler = KnotSampler::new(opts.knot_spacing_ns, opts.knot_max_gap_ns);
     let mut window = SplineWindow::new(opts.spline, opts.knot_spacing_ns, opts.angular_frame);
@@ -214,7 +259,7 @@ where
     };
     let mut out = Vec::with_capacity(span);
     for (&t, p) in stamps_ns.iter().zip(poses) {
-        sampler.push(shifted(t), p.borrow(), |j, c| out.extend(window.push(j, c)));
+        sampler.push(shifted(t), &p, |j, c| out.extend(window.push(j, c)));
     }
     out
 }

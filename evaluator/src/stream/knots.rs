@@ -5,7 +5,7 @@ use super::*;
 
 /// One stream's sampler and spline window.
 pub(super) struct KnotTrack {
-    pub(super) sampler: KnotSampler,
+    pub(super) sampler: KnotSampler<Pose>,
     pub(super) window: SplineWindow,
     /// Latest stamp given to the sampler (offset included for the estimate), across segments.
     pub(super) latest_ns: Option<i64>,

@@ -88,7 +88,6 @@ use crate::stages::motion::{MotionAccumulator, ValueStore};
 use crate::stages::pairs::{PairNode, PairRule, PairSelector};
 use crate::stats::{ErrorStats, RunningStats};
 use nalgebra::{Matrix3, Vector3};
-use posegauge_shared::se3::isometry_from_pose;
 use posegauge_shared::time::ns_to_s;
 use posegauge_shared::{Hint, Pose};
 
@@ -415,7 +414,7 @@ impl StreamEngine {
         track.motion.sample(stamp_ns, pose);
         let merge = &mut self.merge;
         let KnotTrack { sampler, window, last_knot, motion, .. } = track;
-        sampler.push(ns, &isometry_from_pose(pose), |j, control| {
+        sampler.push(ns, pose, |j, control| {
             if let Some(state) = window.push(j, control) {
                 motion.knot(&state);
                 if last_knot.is_some_and(|k| state.knot <= k) {
