@@ -225,22 +225,23 @@ pub fn ns_to_s(ns: i64) -> f64 {
         magnitude as f64 / 1e9
     } else {
         // |value| ≥ 2^53 ns ≈ 9.0e6 s: every double there is m·2^e with e ≥ −29, so scaling by
-        // 2^32 makes candidates and target integers that fit in i128; pick the nearest candidate.
+        // 2^32 makes candidates and target integers that fit in i128 (below 2^98). The guess is
+        // within one ulp of the target; its neighbours differ from it by one ulp, m ± 1 (and
+        // the one below a power of two by half of it), so one product gives all three errors.
         let target = (magnitude as i128) << 32;
-        let scaled = |c: f64| -> i128 {
-            let bits = c.to_bits();
-            let exp = ((bits >> 52) & 0x7ff) as i32 - 1075;
-            let mantissa = ((bits & ((1u64 << 52) - 1)) | (1u64 << 52)) as i128;
-            (mantissa << (exp + 32)) * 1_000_000_000
-        };
         let guess = magnitude as f64 / 1e9;
+        let bits = guess.to_bits();
+        let fraction = bits & ((1u64 << 52) - 1);
+        let shift = ((bits >> 52) & 0x7ff) as i32 - 1075 + 32;
+        let step = 1_000_000_000i128 << shift;
+        let err = ((((fraction | (1u64 << 52)) as i128) * 1_000_000_000) << shift) - target;
+        let below = if fraction == 0 { step / 2 } else { step };
         let mut best = guess;
-        let mut best_err = (scaled(guess) - target).abs();
-        for candidate in [f64::from_bits(guess.to_bits() - 1), f64::from_bits(guess.to_bits() + 1)] {
-            let err = (scaled(candidate) - target).abs();
-            if err < best_err || (err == best_err && candidate.to_bits() % 2 == 0) {
+        let mut best_err = err.abs();
+        for (candidate, e) in [(f64::from_bits(bits - 1), err - below), (f64::from_bits(bits + 1), err + step)] {
+            if e.abs() < best_err || (e.abs() == best_err && candidate.to_bits() % 2 == 0) {
                 best = candidate;
-                best_err = err;
+                best_err = e.abs();
             }
         }
         best
@@ -442,6 +443,30 @@ mod tests {
             let ns = base + k;
             let text = format!("{}.{:09}", ns / NANOS_PER_SEC, ns % NANOS_PER_SEC);
             assert_eq!(ns_to_s(ns), text.parse::<f64>().unwrap(), "{text}");
+        }
+    }
+
+    #[test]
+    fn seconds_from_large_nanoseconds_equal_the_correctly_rounded_decimal() {
+        // Every magnitude from 2^53 ns to i64's ends, log-uniformly, and next to the nanoseconds
+        // of power-of-two seconds, where the guess's neighbour below is half an ulp away.
+        let mut rng = crate::rng::SplitMix64::new(21);
+        let mut stamps: Vec<i64> = vec![i64::MAX, i64::MIN, i64::MIN + 1, 1 << 53, (1 << 53) + 1, -(1 << 53)];
+        for _ in 0..200_000 {
+            let bits = 53 + rng.next_u64() % 11;
+            let ns = ((rng.next_u64() >> (64 - bits)) | (1 << (bits - 1))) as i64;
+            stamps.push(if rng.next_u64() % 2 == 0 { ns } else { -ns });
+        }
+        for k in 24..34 {
+            let edge = (1i64 << k) * NANOS_PER_SEC;
+            stamps.extend((-3000..3000).map(|d| edge + d * 1_000));
+            stamps.extend((-300..300).map(|d| edge + d));
+        }
+        for ns in stamps {
+            let sign = if ns < 0 { "-" } else { "" };
+            let m = ns.unsigned_abs();
+            let text = format!("{sign}{}.{:09}", m / 1_000_000_000, m % 1_000_000_000);
+            assert_eq!(ns_to_s(ns).to_bits(), text.parse::<f64>().unwrap().to_bits(), "{text}");
         }
     }
 
