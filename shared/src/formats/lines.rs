@@ -37,19 +37,20 @@ impl<R: BufRead> DataLines<R> {
                 return None;
             }
             self.reader.consume(std::mem::take(&mut self.pending));
+            let first_line = self.line == 0;
             let whole = match self.reader.fill_buf() {
                 Ok([]) => {
                     self.finished = true;
                     return None;
                 }
-                Ok(available) => memchr::memchr(b'\n', available)
-                    .map(|end| (end + 1, data_range(&available[..=end], self.line == 0))),
+                Ok(available) => {
+                    memchr::memchr(b'\n', available).map(|end| (end + 1, data_range(&available[..=end], first_line)))
+                }
                 Err(error) if error.kind() == std::io::ErrorKind::Interrupted => continue,
                 Err(error) => {
                     // The line that failed counts as read.
-                    self.finished = true;
                     self.line += 1;
-                    return Some(Err(ReadErrorKind::Io { error }));
+                    return Some(Err(io_failure(&mut self.finished, error)));
                 }
             };
             self.line += 1;
@@ -58,30 +59,22 @@ impl<R: BufRead> DataLines<R> {
                     self.pending = len;
                     let Some(range) = range else { continue };
                     // The same bytes again: `fill_buf` does no I/O while its buffer is not consumed.
-                    return match self.reader.fill_buf() {
-                        Ok(available) if available.len() >= len => {
-                            let start = range.start;
-                            Some(Ok((&available[range], start)))
-                        }
-                        Ok(_) => {
-                            self.finished = true;
-                            Some(Err(ReadErrorKind::Io {
-                                error: std::io::Error::other("the read buffer changed without a read"),
-                            }))
-                        }
-                        Err(error) => {
-                            self.finished = true;
-                            Some(Err(ReadErrorKind::Io { error }))
-                        }
-                    };
+                    let start = range.start;
+                    return Some(match self.reader.fill_buf() {
+                        Ok(available) if available.len() >= len => Ok((&available[range], start)),
+                        Ok(_) => Err(io_failure(
+                            &mut self.finished,
+                            std::io::Error::other("the read buffer changed without a read"),
+                        )),
+                        Err(error) => Err(io_failure(&mut self.finished, error)),
+                    });
                 }
                 None => {
                     self.buf.clear();
                     if let Err(error) = self.reader.read_until(b'\n', &mut self.buf) {
-                        self.finished = true;
-                        return Some(Err(ReadErrorKind::Io { error }));
+                        return Some(Err(io_failure(&mut self.finished, error)));
                     }
-                    if let Some(range) = data_range(&self.buf, self.line == 1) {
+                    if let Some(range) = data_range(&self.buf, first_line) {
                         let start = range.start;
                         return Some(Ok((&self.buf[range], start)));
                     }
@@ -89,6 +82,12 @@ impl<R: BufRead> DataLines<R> {
             }
         }
     }
+}
+
+/// An I/O error of the current line: the file is done.
+fn io_failure(finished: &mut bool, error: std::io::Error) -> ReadErrorKind {
+    *finished = true;
+    ReadErrorKind::Io { error }
 }
 
 /// A data line as text, or the error naming its first byte that is not UTF-8 (1-based, counted
