@@ -30,6 +30,9 @@
 //! * `associate/nearest_300k`: the batch's nearest-stamp association (`max_dt` 10 ms) of two
 //!   300 000-pose trajectories at 100 Hz, every estimate stamp 0.5-4.5 ms after a reference stamp
 //!   (`Throughput::Elements`: estimate poses).
+//! * `offset/estimate_120s`: the clock-offset estimate of two minutes of a 100 Hz estimate
+//!   (2 mm / 2 mrad noise, its clock 40 ms late) against the reference around them, searched
+//!   ±1 s on the 5 ms grid: what every stamped batch run pays for its clock-offset check.
 
 use std::f64::consts::{FRAC_PI_2, TAU};
 use std::fmt::Write as _;
@@ -41,6 +44,7 @@ use posegauge_evaluator::align::{AlignMethod, UmeyamaSums};
 use posegauge_evaluator::associate::{AssociationOptions, associate};
 use posegauge_evaluator::eval::EvalOptions;
 use posegauge_evaluator::health::{HealthConfig, HealthMonitor};
+use posegauge_evaluator::offset::{OffsetOptions, estimate_offset};
 use posegauge_evaluator::stream::{LostCounts, StreamEngine};
 use posegauge_shared::formats::{Format, RecordReader};
 use posegauge_shared::se3::{isometry_from_pose, so3_exp};
@@ -68,6 +72,11 @@ const UMEYAMA_PAIRS: usize = 1024;
 const PARSE_LINES: usize = 100_000;
 /// Poses of each trajectory of the association benchmark (the size of the batch issue's pair).
 const ASSOCIATE_POSES: usize = 300_000;
+/// Poses of the estimate of the offset benchmark: the two minutes at 100 Hz that the batch's
+/// clock-offset check reads.
+const OFFSET_POSES: usize = 12_000;
+/// How late the offset benchmark's estimate clock runs, ns.
+const OFFSET_LATE_NS: i64 = 40_000_000;
 /// First stamp of the parsing buffers, ns (EuRoC MH_01's first ground-truth second).
 const PARSE_FIRST_NS: i64 = 1_403_636_580_000_000_000;
 
@@ -435,5 +444,32 @@ fn association(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, spline, engine, umeyama, parse, association);
+// ---------------------------------------------------------------------------------------------
+// Clock-offset estimation.
+
+/// `n` poses of [`path_pose`] at 100 Hz from [`PARSE_FIRST_NS`] on the trajectory's own clock,
+/// which runs `late_ns` behind the loop's.
+fn on_loop(n: usize, late_ns: i64, noise: f64, seed: u64) -> Trajectory {
+    let stamps: Vec<i64> = (0..n).map(|k| PARSE_FIRST_NS + k as i64 * 10_000_000).collect();
+    let poses = stamps.iter().map(|&t| path_pose(secs(t - PARSE_FIRST_NS + late_ns), noise, seed)).collect();
+    Trajectory { stamps_ns: Some(stamps), poses, lines: (1..=n as u32).collect(), input: Default::default() }
+}
+
+fn offset(c: &mut Criterion) {
+    // What every batch run pays for its clock-offset check: two minutes of the estimate (the
+    // check's span) against the reference around them, searched ±1 s on the 5 ms grid.
+    let reference = on_loop(OFFSET_POSES + 400, 0, 0.0, 0);
+    let est = on_loop(OFFSET_POSES, OFFSET_LATE_NS, 0.002, 3);
+    let opts = OffsetOptions::default();
+    let found = estimate_offset(&est, &reference, &opts).expect("a clear offset");
+    assert!((found.offset_ns - OFFSET_LATE_NS).abs() < 1_000_000, "offset found: {found:?}");
+    let mut g = c.benchmark_group("offset");
+    g.sampling_mode(SamplingMode::Flat).sample_size(20).warm_up_time(Duration::from_secs(1));
+    g.bench_function("estimate_120s", |b| {
+        b.iter(|| estimate_offset(black_box(&est), black_box(&reference), &opts).map(|e| e.offset_ns))
+    });
+    g.finish();
+}
+
+criterion_group!(benches, spline, engine, umeyama, parse, association, offset);
 criterion_main!(benches);

@@ -59,8 +59,9 @@
 //! best correlation at the edge of the search window, a weak correlation, or a second peak nearly
 //! as high as the best (a periodic motion).
 
-use nalgebra::UnitQuaternion;
+use nalgebra::{UnitQuaternion, Vector3};
 use posegauge_shared::Trajectory;
+use posegauge_shared::se3::{so3_exp, so3_log};
 use posegauge_shared::time::ns_to_s;
 use serde::{Deserialize, Serialize};
 
@@ -87,6 +88,12 @@ const BASELINE_PERIODS: i64 = 4;
 const TOP_OF_LOBE: f64 = 0.25;
 /// At most this many grid lags on each side of the peak go into its fit.
 const MAX_FIT_HALF_WIDTH: usize = 20;
+/// The coarse correlation sums this many lags at once, one per vector lane, where no sample is
+/// masked out ([`Sums::of_unmasked_lags`], three sums a lag) ...
+const LAG_LANES: usize = 4;
+/// ... and this many where some are ([`Sums::of_lags`], six sums a lag: more lanes would not fit
+/// the sixteen registers of the baseline x86-64 target). Measured with `offset/estimate_120s`.
+const MASKED_LAG_LANES: usize = 2;
 
 /// How [`estimate_offset`] searches and when it refuses.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -349,10 +356,11 @@ pub fn estimate_offset(
     let h = ns_to_s(h_ns);
     let gs = ns_to_s(g);
     // Rates: 0 where invalid, with a 0/1 mask beside them (branch-free sums below).
-    let sample = |track: &Track, t: f64| track.rate(t, h).map_or((0.0, 0.0), |r| (r, 1.0));
-    let (mut e, me): (Vec<f64>, Vec<f64>) = (0..n_est).map(|i| sample(&est, i as f64 * gs)).unzip();
-    let (mut r, mr): (Vec<f64>, Vec<f64>) =
-        (0..n_ref).map(|j| sample(&reference_track, (j as i64 + k_lo) as f64 * gs)).unzip();
+    let valued = |rate: Option<f64>| rate.map_or((0.0, 0.0), |r| (r, 1.0));
+    let mut est_rate = est.rates(h);
+    let (mut e, me): (Vec<f64>, Vec<f64>) = (0..n_est).map(|i| valued(est_rate(i as f64 * gs))).unzip();
+    let mut ref_rate = reference_track.rates(h);
+    let (mut r, mr): (Vec<f64>, Vec<f64>) = (0..n_ref).map(|j| valued(ref_rate((j as i64 + k_lo) as f64 * gs))).unzip();
     center(&mut e, &me, Side::Estimate, opts.min_rate_std_rad_s)?;
     let r_mean = center(&mut r, &mr, Side::Reference, opts.min_rate_std_rad_s)?;
     // Make the masked-out entries exactly 0 again after centring.
@@ -361,14 +369,9 @@ pub fn estimate_offset(
     }
 
     // Coarse correlation at every grid lag.
-    let mut ncc = vec![f64::NAN; n_lags];
-    let mut counts = vec![0.0f64; n_lags];
-    for (l, (c, n_out)) in ncc.iter_mut().zip(counts.iter_mut()).enumerate() {
-        let (rr, mm) = (&r[l..l + n_est], &mr[l..l + n_est]);
-        let s = Sums::of(&e, &me, rr, mm);
-        *n_out = s.n;
-        *c = s.pearson();
-    }
+    let sums = lag_sums(&e, &me, &r, &mr, n_lags);
+    let mut ncc: Vec<f64> = sums.iter().map(Sums::pearson).collect();
+    let counts: Vec<f64> = sums.iter().map(|s| s.n).collect();
     let max_count = counts.iter().copied().fold(0.0, f64::max);
     let min_count = (opts.min_overlap_ns as f64 / g as f64).max(0.5 * max_count).max(3.0);
     if max_count < min_count {
@@ -403,9 +406,10 @@ pub fn estimate_offset(
     // there on the continuous signal.
     let corr_at = |tau: f64| {
         let mut at = Sums::default();
+        let mut rate = reference_track.rates(h);
         for (i, (&x, &m)) in e.iter().zip(&me).enumerate() {
             if m != 0.0 {
-                if let Some(y) = reference_track.rate(i as f64 * gs + tau, h) {
+                if let Some(y) = rate(i as f64 * gs + tau) {
                     at.add(x, y - r_mean);
                 }
             }
@@ -563,6 +567,45 @@ impl Sums {
         s
     }
 
+    /// [`Sums::of`] of `x` against `y[l..l + x.len()]` for the `W` lags `l = 0..W` at once, when
+    /// neither side has a masked-out sample there (`x_sums`: the sums of `x` alone, the same at
+    /// every such lag). Each lag's sums are taken in the order of [`Sums::of`], where a mask of 1
+    /// multiplies exactly, so they are the same bit for bit; the lags lie side by side in vector
+    /// lanes. `y` holds `x.len() + W − 1` values.
+    fn of_unmasked_lags<const W: usize>(x: &[f64], y: &[f64], x_sums: &Sums) -> [Sums; W] {
+        let (mut sy, mut yy, mut xy) = ([0.0; W], [0.0; W], [0.0; W]);
+        for (&a, w) in x.iter().zip(y.windows(W)) {
+            let w: &[f64; W] = w.try_into().unwrap_or(&[0.0; W]);
+            for k in 0..W {
+                sy[k] += w[k];
+                yy[k] += w[k] * w[k];
+                xy[k] += a * w[k];
+            }
+        }
+        std::array::from_fn(|k| Sums { y: sy[k], yy: yy[k], xy: xy[k], ..*x_sums })
+    }
+
+    /// [`Sums::of`] of `x` against `y[l..l + x.len()]` for the `W` lags `l = 0..W` at once, each
+    /// lag's sums in the order of [`Sums::of`] (so the same bit for bit), the lags side by side
+    /// in vector lanes. `y` and `my` hold `x.len() + W − 1` values.
+    fn of_lags<const W: usize>(x: &[f64], mx: &[f64], y: &[f64], my: &[f64]) -> [Sums; W] {
+        let mut s = [[0.0; W]; 6];
+        for (((&xi, &mxi), yw), myw) in x.iter().zip(mx).zip(y.windows(W)).zip(my.windows(W)) {
+            let yw: &[f64; W] = yw.try_into().unwrap_or(&[0.0; W]);
+            let myw: &[f64; W] = myw.try_into().unwrap_or(&[0.0; W]);
+            for k in 0..W {
+                let (a, b) = (xi * myw[k], yw[k] * mxi);
+                s[0][k] += mxi * myw[k];
+                s[1][k] += a;
+                s[2][k] += b;
+                s[3][k] += a * a;
+                s[4][k] += b * b;
+                s[5][k] += a * b;
+            }
+        }
+        std::array::from_fn(|k| Sums { n: s[0][k], x: s[1][k], y: s[2][k], xx: s[3][k], yy: s[4][k], xy: s[5][k] })
+    }
+
     fn add(&mut self, a: f64, b: f64) {
         self.n += 1.0;
         self.x += a;
@@ -584,6 +627,50 @@ impl Sums {
         }
         cov / (vx * vy).sqrt()
     }
+}
+
+/// [`Sums::of`] of `x` against `y[l..l + x.len()]` at every lag `l < n_lags` (`y`: at least
+/// `x.len() + n_lags − 1` values), the same bit for bit: blocks of [`LAG_LANES`] lags where no
+/// sample of either side is masked out take [`Sums::of_unmasked_lags`] (half the operations),
+/// the others [`Sums::of_lags`], the last few lags [`Sums::of`].
+fn lag_sums(x: &[f64], mx: &[f64], y: &[f64], my: &[f64], n_lags: usize) -> Vec<Sums> {
+    let n = x.len();
+    // A term with a mask of 0 adds ±0 to every sum, which changes no sum (a sum from +0 never
+    // becomes −0): so x's masked-out ends can be left out, and the rest must be unmasked.
+    let first = mx.iter().position(|&m| m != 0.0).unwrap_or(n);
+    let last = mx.iter().rposition(|&m| m != 0.0).map_or(first, |i| i + 1);
+    let inner = &x[first..last];
+    let x_whole = mx[first..last].iter().all(|&m| m == 1.0);
+    let mut x_sums = Sums::default();
+    for &a in inner {
+        x_sums.n += 1.0;
+        x_sums.x += a;
+        x_sums.xx += a * a;
+    }
+    // masked_before[j]: masked-out samples of y before j.
+    let masked_before: Vec<u32> = std::iter::once(0)
+        .chain(my.iter().scan(0u32, |c, &m| {
+            *c += u32::from(m != 1.0);
+            Some(*c)
+        }))
+        .collect();
+    let mut out = Vec::with_capacity(n_lags);
+    let mut l = 0;
+    while l < n_lags {
+        let (from, to) = (l + first, l + last + LAG_LANES - 1);
+        if x_whole && l + LAG_LANES <= n_lags && masked_before[to] == masked_before[from] {
+            out.extend(Sums::of_unmasked_lags::<LAG_LANES>(inner, &y[from..to], &x_sums));
+            l += LAG_LANES;
+        } else if l + MASKED_LAG_LANES <= n_lags {
+            let (y, my) = (&y[l..l + n + MASKED_LAG_LANES - 1], &my[l..l + n + MASKED_LAG_LANES - 1]);
+            out.extend(Sums::of_lags::<MASKED_LAG_LANES>(x, mx, y, my));
+            l += MASKED_LAG_LANES;
+        } else {
+            out.push(Sums::of(x, mx, &y[l..l + n], &my[l..l + n]));
+            l += 1;
+        }
+    }
+    out
 }
 
 /// The highest local maximum outside the main lobe around `best` and its lag index (module doc,
@@ -666,23 +753,29 @@ fn parabola_vertex(ys: &[f64]) -> Option<f64> {
 struct Track {
     t: Vec<f64>,
     q: Vec<UnitQuaternion<f64>>,
+    /// `log(q[i]⁻¹ q[i + 1])`, the slerp's rotation from each sample to the next: computed once
+    /// here, not at every time that falls between them.
+    delta: Vec<Vector3<f64>>,
     max_gap_s: f64,
 }
 
 impl Track {
     fn new(stamps: &[i64], traj: &Trajectory, origin_ns: i64, max_gap_ns: i64) -> Track {
+        let q: Vec<UnitQuaternion<f64>> = traj.poses.iter().map(|p| p.unit_quaternion()).collect();
         Track {
             t: stamps.iter().map(|&s| ns_to_s(s.saturating_sub(origin_ns))).collect(),
-            q: traj.poses.iter().map(|p| p.unit_quaternion()).collect(),
+            delta: q.windows(2).map(|w| so3_log(&(w[0].inverse() * w[1]))).collect(),
+            q,
             max_gap_s: ns_to_s(max_gap_ns),
         }
     }
 
     /// Orientation at `t` by slerp between the bracketing samples; `None` outside the span or in
-    /// a gap wider than the max gap.
-    fn orientation(&self, t: f64) -> Option<UnitQuaternion<f64>> {
+    /// a gap wider than the max gap. `from` is where the search for the samples starts (see
+    /// [`Track::after`]).
+    fn orientation(&self, t: f64, from: &mut usize) -> Option<UnitQuaternion<f64>> {
         let n = self.t.len();
-        let i = self.t.partition_point(|&s| s <= t);
+        let i = self.after(t, from);
         if i == 0 {
             return None;
         }
@@ -695,17 +788,35 @@ impl Track {
             return None;
         }
         let s = (t - ta) / span;
-        let (qa, qb) = (&self.q[i - 1], &self.q[i]);
-        let delta = posegauge_shared::se3::so3_log(&(qa.inverse() * qb));
-        Some(qa * posegauge_shared::se3::so3_exp(&(delta * s)))
+        Some(self.q[i - 1] * so3_exp(&(self.delta[i - 1] * s)))
     }
 
-    /// `|ω(t)| = angle(R(t−h/2)ᵀ R(t+h/2)) / h`, rad/s.
-    fn rate(&self, t: f64, h: f64) -> Option<f64> {
-        let a = self.orientation(t - 0.5 * h)?;
-        let b = self.orientation(t + 0.5 * h)?;
-        let d = a.inverse() * b;
-        Some(2.0 * d.imag().norm().atan2(d.w.abs()) / h)
+    /// Index of the first stamp after `t` (`partition_point(|s| s <= t)`). Searched forward from
+    /// `*from` when every stamp before it is at most `t`, as on a rising grid of times, else by
+    /// bisection; `*from` is left at the answer.
+    fn after(&self, t: f64, from: &mut usize) -> usize {
+        let mut i = (*from).min(self.t.len());
+        if i == 0 || self.t[i - 1] <= t {
+            while self.t.get(i).is_some_and(|&s| s <= t) {
+                i += 1;
+            }
+        } else {
+            i = self.t.partition_point(|&s| s <= t);
+        }
+        *from = i;
+        i
+    }
+
+    /// The rates `|ω(t)| = angle(R(t−h/2)ᵀ R(t+h/2)) / h` (rad/s) at rising times: each call
+    /// continues the sample search where the previous one stopped.
+    fn rates(&self, h: f64) -> impl FnMut(f64) -> Option<f64> + '_ {
+        let (mut lo, mut hi) = (0, 0);
+        move |t| {
+            let a = self.orientation(t - 0.5 * h, &mut lo)?;
+            let b = self.orientation(t + 0.5 * h, &mut hi)?;
+            let d = a.inverse() * b;
+            Some(2.0 * d.imag().norm().atan2(d.w.abs()) / h)
+        }
     }
 }
 

@@ -304,3 +304,58 @@ fn second_peak_skips_the_main_lobe() {
     let ncc = [0.6, 0.8, 0.9, 0.85, 0.7];
     assert_eq!(second_peak(&ncc, 2), (0.7, 4));
 }
+
+/// Masks as the rate grids have them: masked-out ends, and for `gaps` a few masked-out runs
+/// inside; the values are 0 where masked out, as after centring.
+fn masked_signal(r: &mut SplitMix64, n: usize, ends: (usize, usize), gaps: bool) -> (Vec<f64>, Vec<f64>) {
+    let mut m: Vec<f64> = (0..n).map(|i| if i < ends.0 || i + ends.1 >= n { 0.0 } else { 1.0 }).collect();
+    if gaps {
+        for _ in 0..3 {
+            let start = (uniform(r) * n as f64) as usize;
+            for x in m.iter_mut().skip(start).take(1 + (uniform(r) * 9.0) as usize) {
+                *x = 0.0;
+            }
+        }
+    }
+    let x = m.iter().map(|&m| m * gauss(r)).collect();
+    (x, m)
+}
+
+#[test]
+fn lag_sums_equal_the_sums_of_each_lag_bit_for_bit() {
+    let mut rng = SplitMix64::new(11);
+    for (case, &(n, lags, est_ends, ref_ends, est_gaps, ref_gaps)) in [
+        (500, 41, (0, 0), (0, 0), false, false),
+        (500, 41, (4, 4), (30, 12), false, false),
+        (501, 43, (4, 5), (30, 12), true, false),
+        (500, 40, (3, 3), (0, 7), false, true),
+        (37, 9, (1, 2), (2, 1), true, true),
+        (3, 2, (0, 0), (0, 0), false, false),
+    ]
+    .iter()
+    .enumerate()
+    {
+        let (x, mx) = masked_signal(&mut rng, n, est_ends, est_gaps);
+        let (y, my) = masked_signal(&mut rng, n + lags - 1, ref_ends, ref_gaps);
+        let fast = lag_sums(&x, &mx, &y, &my, lags);
+        assert_eq!(fast.len(), lags);
+        for (l, s) in fast.iter().enumerate() {
+            let one = Sums::of(&x, &mx, &y[l..l + n], &my[l..l + n]);
+            let bits = |s: &Sums| [s.n, s.x, s.y, s.xx, s.yy, s.xy].map(f64::to_bits);
+            assert_eq!(bits(s), bits(&one), "case {case}, lag {l}");
+        }
+    }
+}
+
+#[test]
+fn the_sample_search_from_a_cursor_equals_bisection() {
+    let stamps: Vec<i64> = [0, 10, 10, 20, 35, 35, 35, 50].iter().map(|ms| T0 + ms * 1_000_000).collect();
+    let t = traj(stamps.clone(), stamps.iter().map(|&s| rich(ns_to_s(s - T0))).collect());
+    let track = Track::new(&stamps, &t, T0, 1_000_000_000);
+    let mut from = 0;
+    // Rising, repeated, then falling and rising again: every answer is the bisection's.
+    for q in [-1.0, 0.0, 0.005, 0.01, 0.01, 0.02, 0.034, 0.035, 0.049, 0.05, 0.06, 0.02, 0.0, -0.5, 0.035, 1.0] {
+        assert_eq!(track.after(q, &mut from), track.t.partition_point(|&s| s <= q), "t = {q}");
+        assert_eq!(from, track.t.partition_point(|&s| s <= q));
+    }
+}
