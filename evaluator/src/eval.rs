@@ -3,7 +3,7 @@
 //! [`evaluate_with_series`] also keeps the per-sample values behind it for the figures.
 
 use crate::align::{AlignMethod, Alignment, UmeyamaSums, origin_alignment};
-use crate::associate::{Association, AssociationOptions, associate};
+use crate::associate::{Association, AssociationOptions, Matched, associate};
 use crate::drift::{KittiDrift, RpgLength, kitti_drift, rpg_relative_errors};
 use crate::offset::{OffsetOptions, estimate_offset, preferred_offset};
 pub use crate::options::{CURVE_STEP, CURVE_STEPS, EvalOptions, OptionsError, RobustnessAlign};
@@ -24,6 +24,7 @@ use crate::stages::{
 };
 use crate::stats::{ErrorStats, median};
 use crate::subt::subt_scorer;
+use nalgebra::Vector3;
 use posegauge_shared::pose::rotation_angle_rad;
 use posegauge_shared::time::ns_to_s;
 use posegauge_shared::{Hint, Pose, Trajectory};
@@ -138,18 +139,18 @@ fn run(
     })?;
     let (subt_scorer, offset_warning) = side.unwrap_or_else(|panic| std::panic::resume_unwind(panic));
     let subt_scorer = subt_scorer?;
-    let (ape, rpe, kitti, rpg) = relative?;
+    let (ape, rpe, kitti, rpg, shape) = relative?;
     let (mut robustness, motion) = spline.unwrap_or_else(|panic| std::panic::resume_unwind(panic));
     let mut warnings = input_hints(reference, est);
     if opts.robustness_align == RobustnessAlign::None
-        && let Some(fw) = frame_check(&association, &alignment.alignment)
+        && let Some(fw) = frame_check(&association, &alignment.alignment, &shape)
     {
         warnings.push(Hint { code: "robustness_frames_apart".into(), message: fw.message.clone() });
         if let Ok(r) = robustness.as_mut() {
             r.frame_warning = Some(fw);
         }
     }
-    warnings.extend(plausibility_checks(reference, est, &association, &alignment.alignment, &ape, opts));
+    warnings.extend(plausibility_checks(reference, est, &association, &alignment.alignment, (&ape, &shape), opts));
     warnings.extend(offset_warning);
     let mut association_section = stages::association_section(
         &opts.association,
@@ -208,7 +209,54 @@ fn offset_warning(reference: &Trajectory, est: &Trajectory, opts: &EvalOptions) 
     })
 }
 
-type RelativeSections = (ApeSection, RpeSection, Option<KittiDrift>, Option<Vec<RpgLength>>);
+type RelativeSections = (ApeSection, RpeSection, Option<KittiDrift>, Option<Vec<RpgLength>>, MatchedShape);
+type RpeSections = (RpeSection, Option<KittiDrift>, Option<Vec<RpgLength>>);
+
+/// The shape of the matched poses that the plausibility and frame checks need, taken in the APE
+/// loop, where the poses are already in cache (each a pass over the pairs of its own before:
+/// a twentieth of a 300k run). Every sum is taken in the order the checks used to take it.
+#[derive(Debug, Default)]
+struct MatchedShape {
+    /// Bounding box of the reference positions, once one pose is added.
+    reference_box: Option<(Vector3<f64>, Vector3<f64>)>,
+    /// Path lengths of the reference and of the estimate (unaligned), m.
+    reference_length: f64,
+    estimate_length: f64,
+    /// Sum of the estimate positions.
+    estimate_sum: Vector3<f64>,
+    /// Poses added, and the last pair.
+    count: usize,
+    last: Option<(Vector3<f64>, Vector3<f64>)>,
+}
+
+impl MatchedShape {
+    fn add(&mut self, reference: &Pose, estimate: &Pose) {
+        let (r, e) = (reference.translation, estimate.translation);
+        match self.last {
+            // `Sum for f64` starts from −0.0, which adds exactly.
+            None => (self.reference_length, self.estimate_length) = (-0.0, -0.0),
+            Some((pr, pe)) => {
+                self.reference_length += (r - pr).norm();
+                self.estimate_length += (e - pe).norm();
+            }
+        }
+        let (lo, hi) = self.reference_box.get_or_insert((r, r));
+        (*lo, *hi) = (lo.inf(&r), hi.sup(&r));
+        self.estimate_sum += e;
+        self.count += 1;
+        self.last = Some((r, e));
+    }
+
+    /// Diagonal of the reference positions' bounding box, m.
+    fn reference_extent(&self) -> f64 {
+        self.reference_box.map_or(0.0, |(lo, hi)| (hi - lo).norm())
+    }
+
+    /// Mean of the estimate positions.
+    fn estimate_centroid(&self) -> Vector3<f64> {
+        self.estimate_sum / self.count as f64
+    }
+}
 
 /// APE, RPE and the optional drift metrics over the matched pairs.
 fn relative_metrics(
@@ -219,28 +267,55 @@ fn relative_metrics(
 ) -> Result<RelativeSections, EvalError> {
     let refs = association.reference();
     let aligned = Aligned { poses: association.estimate(), alignment: &alignment.alignment };
-    let (mut ape_t, mut ape_r): (Vec<f64>, Vec<f64>) =
-        (0..refs.len()).map(|k| ape_errors(refs.get(k), &aligned.pose(k))).unzip();
-    // Copied before the statistics reorder them.
     let at = |k: usize| association.pairs[k].stamp_ns.unwrap_or(i64::from(association.pairs[k].est_index));
-    let mut series = series;
-    if let Some(s) = series.as_deref_mut() {
-        s.ape = (0..refs.len())
-            .map(|k| ApeSample {
-                at: at(k),
-                position_m: aligned.pose(k).translation,
-                translation_m: ape_t[k],
-                rotation_deg: ape_r[k],
-            })
-            .collect();
-    }
-    let ape = ApeSection {
-        translation_m: ErrorStats::from_errors(&mut ape_t),
-        rotation_deg: ErrorStats::from_errors(&mut ape_r),
-        translation_sse_closed_form: alignment.closed_form_sse,
-    };
-    // The error vectors are sorted by now; they go before RPE's are filled.
-    drop((ape_t, ape_r));
+    let (ape_series, rpe_series) = series.map(|s| (&mut s.ape, &mut s.rpe)).unzip();
+    // APE on a second thread, RPE and the drift metrics on this one: they share only the poses.
+    std::thread::scope(|s| {
+        let ape = s.spawn(|| {
+            let (est, n) = (association.estimate(), refs.len());
+            let (mut ape_t, mut ape_r) = (Vec::with_capacity(n), Vec::with_capacity(n));
+            let mut shape = MatchedShape::default();
+            for k in 0..n {
+                let (r, e) = (refs.get(k), est.get(k));
+                shape.add(r, e);
+                let (t, a) = ape_errors(r, &alignment.alignment.apply(e));
+                ape_t.push(t);
+                ape_r.push(a);
+            }
+            // Copied before the statistics reorder them.
+            if let Some(s) = ape_series {
+                *s = (0..refs.len())
+                    .map(|k| ApeSample {
+                        at: at(k),
+                        position_m: aligned.pose(k).translation,
+                        translation_m: ape_t[k],
+                        rotation_deg: ape_r[k],
+                    })
+                    .collect();
+            }
+            let ape = ApeSection {
+                translation_m: ErrorStats::from_errors(&mut ape_t),
+                rotation_deg: ErrorStats::from_errors(&mut ape_r),
+                translation_sse_closed_form: alignment.closed_form_sse,
+            };
+            (ape, shape)
+        });
+        let rest = rpe_and_drift(association, &aligned, opts, rpe_series, at);
+        let (ape, shape) = ape.join().unwrap_or_else(|panic| std::panic::resume_unwind(panic));
+        rest.map(|(rpe, kitti, rpg)| (ape, rpe, kitti, rpg, shape))
+    })
+}
+
+/// RPE and the optional drift metrics over the matched pairs (the part of [`relative_metrics`]
+/// beside APE).
+fn rpe_and_drift(
+    association: &Association,
+    aligned: &Aligned<'_, Matched<'_>>,
+    opts: &EvalOptions,
+    series: Option<&mut Vec<RpeSample>>,
+    at: impl Fn(usize) -> i64,
+) -> Result<RpeSections, EvalError> {
+    let refs = association.reference();
     let stamps = association.pairs.iter().all(|p| p.stamp_ns.is_some());
     let stamp_ns = stamps.then_some(|k: usize| association.pairs[k].stamp_ns.unwrap_or_default());
     let (mut rpe_t, mut rpe_r) = (Vec::new(), Vec::new());
@@ -256,7 +331,7 @@ fn relative_metrics(
     if opts.pairs_from_reference {
         for_each_pair(&refs, stamp_ns, &opts.rpe, on_pair)?;
     } else {
-        for_each_pair(&aligned, stamp_ns, &opts.rpe, on_pair)?;
+        for_each_pair(aligned, stamp_ns, &opts.rpe, on_pair)?;
     }
     if rpe_t.is_empty() && opts.require_pairs {
         let source: Vec<Pose> = if opts.pairs_from_reference {
@@ -268,10 +343,10 @@ fn relative_metrics(
         return Err(EvalError::NoPairs(no_rpe_pair(&source, stamps.as_deref(), opts)));
     }
     if let (Some(s), Some(samples)) = (series, samples) {
-        s.rpe = samples;
+        *s = samples;
     }
     let rpe = stages::rpe_section(opts, ErrorStats::from_errors(&mut rpe_t), ErrorStats::from_errors(&mut rpe_r));
-    let kitti = opts.kitti.then(|| kitti_drift(&refs, &aligned));
+    let kitti = opts.kitti.then(|| kitti_drift(&refs, aligned));
     if let Some(k) = &kitti
         && k.segments == 0
         && opts.require_pairs
@@ -282,7 +357,7 @@ fn relative_metrics(
             refs.len()
         )));
     }
-    let rpg = opts.rpg.then(|| rpg_relative_errors(&refs, &aligned));
+    let rpg = opts.rpg.then(|| rpg_relative_errors(&refs, aligned));
     if let Some(r) = &rpg
         && r.iter().all(|l| l.translation_m.is_none())
         && opts.require_pairs
@@ -293,7 +368,7 @@ fn relative_metrics(
             refs.len()
         )));
     }
-    Ok((ape, rpe, kitti, rpg))
+    Ok((rpe, kitti, rpg))
 }
 
 /// Robustness and motion statistics; `None` for both when either file has no stamps.
@@ -446,20 +521,9 @@ fn path_length<'a>(poses: impl Iterator<Item = &'a Pose> + Clone) -> f64 {
     poses.clone().zip(poses.skip(1)).map(|(a, b)| (b.translation - a.translation).norm()).sum()
 }
 
-/// Diagonal of the bounding box of `poses`' positions, metres.
-fn extent<'a>(poses: impl Iterator<Item = &'a Pose> + Clone) -> f64 {
-    let Some(first) = poses.clone().next() else { return 0.0 };
-    let (mut lo, mut hi) = (first.translation, first.translation);
-    for p in poses {
-        lo = lo.inf(&p.translation);
-        hi = hi.sup(&p.translation);
-    }
-    (hi - lo).norm()
-}
-
 /// The frame warning of the report, when the world frames look apart beyond the bound of
 /// [`FRAME_WARN_ROTATION_DEG`].
-fn frame_check(association: &Association, fitted: &Alignment) -> Option<FrameWarning> {
+fn frame_check(association: &Association, fitted: &Alignment, shape: &MatchedShape) -> Option<FrameWarning> {
     let own;
     let a = match fitted.method {
         AlignMethod::Se3 | AlignMethod::Sim3 if fitted.fitted_pairs > 0 => fitted,
@@ -468,8 +532,7 @@ fn frame_check(association: &Association, fitted: &Alignment) -> Option<FrameWar
             &own
         }
     };
-    let n = association.pairs.len() as f64;
-    let centroid = association.estimate().iter().map(|p| p.translation).sum::<nalgebra::Vector3<f64>>() / n;
+    let centroid = shape.estimate_centroid();
     let moved = a.scale * (a.rotation * centroid) + a.translation - centroid;
     let rotation_deg = rotation_angle_rad(&a.rotation).to_degrees();
     let translation_m = moved.norm();
@@ -506,12 +569,12 @@ fn plausibility_checks(
     est: &Trajectory,
     association: &Association,
     alignment: &Alignment,
-    ape: &ApeSection,
+    (ape, shape): (&ApeSection, &MatchedShape),
     opts: &EvalOptions,
 ) -> Vec<Hint> {
     let mut out = Vec::new();
     let (refs, matched_est) = (association.reference(), association.estimate());
-    let size = extent(refs.iter());
+    let size = shape.reference_extent();
     if let (Some(r), Some(t)) = (&ape.rotation_deg, &ape.translation_m)
         && let Some(median) = r.median
         && median > W_FIRST_MEDIAN_DEG
@@ -553,7 +616,7 @@ fn plausibility_checks(
         });
     }
     if !matches!(opts.align, AlignMethod::Sim3 | AlignMethod::Scale) {
-        let (le, lr) = (path_length(matched_est.iter()), path_length(refs.iter()));
+        let (le, lr) = (shape.estimate_length, shape.reference_length);
         if lr > 0.0 && le > 0.0 {
             let ratio = le / lr;
             if !(1.0 / UNIT_RATIO..=UNIT_RATIO).contains(&ratio) {
