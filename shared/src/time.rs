@@ -236,6 +236,10 @@ pub fn ns_to_s(ns: i64) -> f64 {
         let step = 1_000_000_000i128 << shift;
         let err = ((((fraction | (1u64 << 52)) as i128) * 1_000_000_000) << shift) - target;
         let below = if fraction == 0 { step / 2 } else { step };
+        // Nearer than half the closer neighbour's distance: nearest, the common case.
+        if 2 * err.abs() < below {
+            return if ns < 0 { -guess } else { guess };
+        }
         let mut best = guess;
         let mut best_err = err.abs();
         for (candidate, e) in [(f64::from_bits(bits - 1), err - below), (f64::from_bits(bits + 1), err + step)] {
