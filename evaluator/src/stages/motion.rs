@@ -24,17 +24,19 @@ impl ValueStore for Vec<f64> {
         Vec::push(self, v);
     }
 
+    /// The two order statistics around `q` by selection (O(n), not a sort): the `lo`-th, then
+    /// the least of the values above it, which is the `lo + 1`-th.
     fn quantile(&self, q: f64) -> Option<f64> {
-        let mut sorted = self.clone();
-        sorted.sort_unstable_by(f64::total_cmp);
-        let n = sorted.len();
+        let n = self.len();
         if n == 0 {
             return None;
         }
         let h = q * (n - 1) as f64;
         let lo = (h.floor() as usize).min(n - 1);
-        let hi = (lo + 1).min(n - 1);
-        Some(sorted[lo] + (h - lo as f64) * (sorted[hi] - sorted[lo]))
+        let mut values = self.clone();
+        let (_, &mut at_lo, above) = values.select_nth_unstable_by(lo, f64::total_cmp);
+        let at_hi = above.iter().copied().min_by(f64::total_cmp).unwrap_or(at_lo);
+        Some(at_lo + (h - lo as f64) * (at_hi - at_lo))
     }
 }
 
@@ -119,6 +121,36 @@ impl<S: ValueStore> MotionAccumulator<S> {
             p95_angular_rate_deg_per_s: p95(&self.rate_deg),
             max_acceleration_m_per_s2: max(&self.acceleration),
             p95_acceleration_m_per_s2: p95(&self.acceleration),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::ValueStore;
+    use posegauge_shared::rng::SplitMix64;
+
+    /// numpy's linear-interpolation quantile, from a full sort.
+    fn sorted_quantile(v: &[f64], q: f64) -> f64 {
+        let mut s = v.to_vec();
+        s.sort_unstable_by(f64::total_cmp);
+        let h = q * (s.len() - 1) as f64;
+        let lo = (h.floor() as usize).min(s.len() - 1);
+        let hi = (lo + 1).min(s.len() - 1);
+        s[lo] + (h - lo as f64) * (s[hi] - s[lo])
+    }
+
+    #[test]
+    fn the_quantile_by_selection_is_the_sorted_one_bit_for_bit() {
+        let mut rng = SplitMix64::new(5);
+        assert_eq!(Vec::<f64>::new().quantile(0.95), None);
+        for n in [1, 2, 3, 20, 21, 1000, 1001] {
+            // Few distinct values, so that ties lie on the order statistics too.
+            let v: Vec<f64> = (0..n).map(|_| (rng.next_u64() % 17) as f64 * 0.37 - 2.0).collect();
+            for q in [0.0, 0.05, 0.5, 0.95, 1.0] {
+                let got = v.quantile(q).map(f64::to_bits);
+                assert_eq!(got, Some(sorted_quantile(&v, q).to_bits()), "n {n}, q {q}");
+            }
         }
     }
 }
