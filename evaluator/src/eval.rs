@@ -389,15 +389,24 @@ fn robustness_and_motion(
         );
         return (Err(why), None);
     };
+    // The two splines and their motion statistics at once, the estimate's on a second thread.
     // Poses as they are: the sampler converts a rotation matrix only when a knot needs it.
-    let est_poses = est.poses.iter().map(|p| g.map_or(*p, |g| g.apply(p)));
-    let ref_knots = knot_states(rs, &reference.poses, &opts.robustness);
-    let est_knots = knot_states_shifted(es, opts.association.t_offset_ns, est_poses, &opts.robustness);
+    let ((ref_knots, ref_motion), (est_knots, est_motion)) = std::thread::scope(|s| {
+        let estimate = s.spawn(|| {
+            let est_poses = est.poses.iter().map(|p| g.map_or(*p, |g| g.apply(p)));
+            let knots = knot_states_shifted(es, opts.association.t_offset_ns, est_poses, &opts.robustness);
+            let motion = motion_of(est, &knots);
+            (knots, motion)
+        });
+        let knots = knot_states(rs, &reference.poses, &opts.robustness);
+        let motion = motion_of(reference, &knots);
+        ((knots, motion), estimate.join().unwrap_or_else(|panic| std::panic::resume_unwind(panic)))
+    });
     let mut series = series;
     let robustness = robustness_section(&ref_knots, &est_knots, opts, series.as_deref_mut())
         .ok_or_else(|| no_reference_velocity(reference, rs, &opts.robustness));
     let dt = opts.robustness.knot_spacing_ns;
-    let motion = MotionSection { reference: motion_of(reference, &ref_knots), estimate: motion_of(est, &est_knots) };
+    let motion = MotionSection { reference: ref_motion, estimate: est_motion };
     if let Some(s) = series {
         s.motion_reference = ref_knots.iter().map(|k| MotionSample::at_knot(k, dt)).collect();
         s.motion_estimate = est_knots.iter().map(|k| MotionSample::at_knot(k, dt)).collect();
