@@ -60,7 +60,22 @@ enum Command {
     BenchPeer(cli::bench::BenchPeerArgs),
 }
 
+/// glibc raises its mmap threshold (up to 32 MiB) each time a large block is freed; blocks of that
+/// size then come from the allocating thread's arena and stay there when freed. A batch run frees
+/// and allocates per-pose vectors on several threads: at 1M poses it peaked 35 MiB higher. A fixed
+/// threshold (glibc's default, 128 KiB) keeps every large block mmapped, returned when freed.
+#[cfg(all(target_os = "linux", target_env = "gnu"))]
+fn fix_mmap_threshold() {
+    // SAFETY: mallopt sets an allocator parameter and touches no memory of ours; it is called
+    // before any other thread starts.
+    unsafe {
+        libc::mallopt(libc::M_MMAP_THRESHOLD, 128 * 1024);
+    }
+}
+
 fn main() -> ExitCode {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    fix_mmap_threshold();
     let parsed = Cli::parse();
     let result = match &parsed.command {
         Command::Eval(args) => cli::eval::run(args),
