@@ -135,12 +135,12 @@ fn run(
             }
         };
         let relative = relative_metrics(&association, &alignment, opts, relative_series);
-        Ok((association, alignment, relative, spline.join(), side.join()))
+        Ok((association, alignment, relative, joined(spline), joined(side)))
     })?;
-    let (subt_scorer, offset_warning) = side.unwrap_or_else(|panic| std::panic::resume_unwind(panic));
+    let (subt_scorer, offset_warning) = side;
     let subt_scorer = subt_scorer?;
     let (ape, rpe, kitti, rpg, shape) = relative?;
-    let (mut robustness, motion) = spline.unwrap_or_else(|panic| std::panic::resume_unwind(panic));
+    let (mut robustness, motion) = spline;
     let mut warnings = input_hints(reference, est);
     if opts.robustness_align == RobustnessAlign::None
         && let Some(fw) = frame_check(&association, &alignment.alignment, &shape)
@@ -209,12 +209,17 @@ fn offset_warning(reference: &Trajectory, est: &Trajectory, opts: &EvalOptions) 
     })
 }
 
+/// The value a scoped thread returned; its panic, if it panicked, goes on in this thread.
+fn joined<T>(handle: std::thread::ScopedJoinHandle<'_, T>) -> T {
+    handle.join().unwrap_or_else(|panic| std::panic::resume_unwind(panic))
+}
+
 type RelativeSections = (ApeSection, RpeSection, Option<KittiDrift>, Option<Vec<RpgLength>>, MatchedShape);
 type RpeSections = (RpeSection, Option<KittiDrift>, Option<Vec<RpgLength>>);
 
-/// The shape of the matched poses that the plausibility and frame checks need, taken in the APE
-/// loop, where the poses are already in cache (each a pass over the pairs of its own before:
-/// a twentieth of a 300k run). Every sum is taken in the order the checks used to take it.
+/// The shape of the matched poses that the plausibility and frame checks need, summed in the APE
+/// loop, where the poses are in cache anyway (as four passes of their own over the cold poses
+/// they took 20 ms of a 300k run). Every sum is taken in the order the checks took it.
 #[derive(Debug, Default)]
 struct MatchedShape {
     /// Bounding box of the reference positions, once one pose is added.
@@ -301,7 +306,7 @@ fn relative_metrics(
             (ape, shape)
         });
         let rest = rpe_and_drift(association, &aligned, opts, rpe_series, at);
-        let (ape, shape) = ape.join().unwrap_or_else(|panic| std::panic::resume_unwind(panic));
+        let (ape, shape) = joined(ape);
         rest.map(|(rpe, kitti, rpg)| (ape, rpe, kitti, rpg, shape))
     })
 }
@@ -400,7 +405,7 @@ fn robustness_and_motion(
         });
         let knots = knot_states(rs, &reference.poses, &opts.robustness);
         let motion = motion_of(reference, &knots);
-        ((knots, motion), estimate.join().unwrap_or_else(|panic| std::panic::resume_unwind(panic)))
+        ((knots, motion), joined(estimate))
     });
     let mut series = series;
     let robustness = robustness_section(&ref_knots, &est_knots, opts, series.as_deref_mut())
