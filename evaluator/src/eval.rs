@@ -323,21 +323,41 @@ fn rpe_and_drift(
     let refs = association.reference();
     let stamps = association.pairs.iter().all(|p| p.stamp_ns.is_some());
     let stamp_ns = stamps.then_some(|k: usize| association.pairs[k].stamp_ns.unwrap_or_default());
-    let (mut rpe_t, mut rpe_r) = (Vec::new(), Vec::new());
-    let mut samples = series.is_some().then(Vec::new);
-    let on_pair = |i: usize, j: usize| {
-        let (t, r) = rpe_errors(refs.get(i), refs.get(j), &aligned.pose(i), &aligned.pose(j));
-        rpe_t.push(t);
-        rpe_r.push(r);
-        if let Some(s) = samples.as_mut() {
-            s.push(RpeSample { from: at(i), at: at(j), translation_m: t, rotation_deg: r });
-        }
-    };
+    // The pairs first (their selection is sequential), then their errors in two halves on two
+    // threads, joined in pair order: RPE was the last thread of a run to end, alone on a core.
+    // Indices fit u32 (the association refuses 2^32 poses).
+    let mut pairs: Vec<(u32, u32)> = Vec::new();
+    let on_pair = |i: usize, j: usize| pairs.push((i as u32, j as u32));
     if opts.pairs_from_reference {
         for_each_pair(&refs, stamp_ns, &opts.rpe, on_pair)?;
     } else {
         for_each_pair(aligned, stamp_ns, &opts.rpe, on_pair)?;
     }
+    let errors = |pairs: &[(u32, u32)]| -> (Vec<f64>, Vec<f64>) {
+        let pose = |k: u32| (refs.get(k as usize), aligned.pose(k as usize));
+        let pair_errors = |&(i, j): &(u32, u32)| {
+            let ((ri, ei), (rj, ej)) = (pose(i), pose(j));
+            rpe_errors(ri, rj, &ei, &ej)
+        };
+        pairs.iter().map(pair_errors).unzip()
+    };
+    let (first, second) = pairs.split_at(pairs.len() / 2);
+    let ((mut rpe_t, mut rpe_r), (second_t, second_r)) = std::thread::scope(|s| {
+        let second = s.spawn(|| errors(second));
+        (errors(first), joined(second))
+    });
+    rpe_t.extend(second_t);
+    rpe_r.extend(second_r);
+    let samples = series.is_some().then(|| {
+        let sample = |(&(i, j), (&t, &r))| RpeSample {
+            from: at(i as usize),
+            at: at(j as usize),
+            translation_m: t,
+            rotation_deg: r,
+        };
+        pairs.iter().zip(rpe_t.iter().zip(&rpe_r)).map(sample).collect()
+    });
+    drop(pairs);
     if rpe_t.is_empty() && opts.require_pairs {
         let source: Vec<Pose> = if opts.pairs_from_reference {
             refs.iter().copied().collect()
