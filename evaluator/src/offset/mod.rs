@@ -552,18 +552,10 @@ struct Sums {
 }
 
 impl Sums {
-    /// Over `i`, pairs `(x[i], y[i])` where both masks are 1 (values are 0 where masked out).
+    /// Over `i`, pairs `(x[i], y[i])` where both masks are 1 (values are 0 where masked out):
+    /// [`Sums::of_lags`] at the one lag 0.
     fn of(x: &[f64], mx: &[f64], y: &[f64], my: &[f64]) -> Sums {
-        let mut s = Sums::default();
-        for (((&a, &ma), &b), &mb) in x.iter().zip(mx).zip(y).zip(my) {
-            let (a, b) = (a * mb, b * ma);
-            s.n += ma * mb;
-            s.x += a;
-            s.y += b;
-            s.xx += a * a;
-            s.yy += b * b;
-            s.xy += a * b;
-        }
+        let [s] = Self::of_lags::<1>(x, mx, y, my);
         s
     }
 
@@ -585,9 +577,10 @@ impl Sums {
         std::array::from_fn(|k| Sums { y: sy[k], yy: yy[k], xy: xy[k], ..*x_sums })
     }
 
-    /// [`Sums::of`] of `x` against `y[l..l + x.len()]` for the `W` lags `l = 0..W` at once, each
-    /// lag's sums in the order of [`Sums::of`] (so the same bit for bit), the lags side by side
-    /// in vector lanes. `y` and `my` hold `x.len() + W − 1` values.
+    /// The sums of `x` against `y[l..l + x.len()]` for the `W` lags `l = 0..W` at once, over `i`
+    /// in order (a masked-out value is 0 and its mask zeroes the other side's), the lags side by
+    /// side in vector lanes: each lag's sums are the same bit for bit whatever `W`. `y` and `my`
+    /// hold `x.len() + W − 1` values.
     fn of_lags<const W: usize>(x: &[f64], mx: &[f64], y: &[f64], my: &[f64]) -> [Sums; W] {
         let mut s = [[0.0; W]; 6];
         for (((&xi, &mxi), yw), myw) in x.iter().zip(mx).zip(y.windows(W)).zip(my.windows(W)) {
