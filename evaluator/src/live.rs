@@ -7,8 +7,8 @@
 //! inter-arrival histograms), the latency window and the release of the shared-memory chunk, all
 //! after the update time so that they are not on the receive → updated path.
 //! Nothing on it allocates or prints; everything that is not per sample (status line, snapshot
-//! publishing, JSON, the interval log's encoding and writing) happens on the reporter or log
-//! thread or after the stream, fed through bounded crossbeam channels that the hot path never
+//! publishing, dead-node cleanup, JSON, the interval log's encoding and writing) happens on the
+//! reporter or log thread or after the stream, fed through bounded crossbeam channels that the hot path never
 //! blocks on.
 //!
 //! Waiting: [`WaitMode::Event`] sleeps on a WaitSet until the producer's event notification (no
@@ -270,6 +270,10 @@ fn reporter(topic: String, rx: Receiver<ReporterMessage>, print: bool) -> Result
                     last_print = Some(now);
                     let _ = writeln!(std::io::stderr().lock(), "{}", line(&s));
                 }
+                // Dead nodes (a producer killed without end of stream) are removed here, once a
+                // tick: reading every node's details takes about a millisecond on this host, which
+                // on the receive thread delayed every sample that arrived meanwhile.
+                let _ = node.try_cleanup_dead_nodes();
             }
             ReporterMessage::Health(event) => {
                 let _ = health_publisher.update_connections();
@@ -610,9 +614,8 @@ pub fn listen(opts: &ListenOptions) -> Result<ListenOutcome, ListenError> {
                 break EndReason::Interrupted;
             }
             link.poll(&node, &opts.topic, now);
-            // A producer that vanished without end of stream: its stale resources are removed
-            // and the stream is over.
-            let _ = node.try_cleanup_dead_nodes();
+            // A producer that vanished without end of stream: the reporter thread removes its
+            // stale resources (a tick later its publisher count here is 0) and the stream is over.
             let mut died = false;
             for inlet in inlets.iter_mut() {
                 let publishers = inlet.channel.pubsub.dynamic_config().number_of_publishers();
