@@ -371,6 +371,9 @@ impl Producer {
             let now = monotonic_now_ns();
             if now >= self.next_liveness_check_ns {
                 self.next_liveness_check_ns = now.saturating_add(LIVENESS_PERIOD_NS);
+                // The evaluator just notified may be queued on this CPU: it takes its sample
+                // first, not after the cleanup's millisecond of reading node files.
+                std::thread::yield_now();
                 let _ = self.node.try_cleanup_dead_nodes();
                 if self.subscribers() == 0 && !self.opts.await_new_evaluator {
                     return Err(ProducerError::EvaluatorGone(self.service.clone()));
