@@ -8,8 +8,11 @@
 //!    sample rate; the latency is the evaluator's `end_to_end` series (publish → every metric
 //!    updated).
 //!
-//! Both run busy-polling (`spin`) and event-driven (`event`). Then a lossless replay at full speed
-//! gives the sustained throughput. With `--pin`, subscribers and evaluators run on core 1 and
+//! Both run busy-polling (`spin`) and event-driven (`event`), each in alternating rounds (bare,
+//! pipeline, bare, pipeline, …: `--rounds`, the samples split among them) so that a shared host
+//! whose speed drifts within a minute weighs on both sides alike; a ratio is the median of the
+//! rounds' ratios, a side's percentile the median of its rounds'. Then a lossless replay at full
+//! speed gives the sustained throughput. With `--pin`, subscribers and evaluators run on core 1 and
 //! producers on core 0 (`taskset`), as IPC-NOTES.md recommends for spinning.
 //!
 //! Beside that default the bench reports the best configuration measured on the 2-core VM
@@ -181,8 +184,10 @@ pub fn bare_publisher(topic: &str, samples: u64, rate_hz: f64) -> anyhow::Result
 /// Options of `posegauge bench`.
 #[derive(Debug, Clone)]
 pub struct BenchOptions {
-    /// Samples per latency run.
+    /// Samples per latency run, split among its rounds.
     pub samples: u64,
+    /// Alternating bare/pipeline rounds per latency run (at least 1).
+    pub rounds: u32,
     /// Sample rate of the latency runs, Hz.
     pub rate_hz: f64,
     /// Pin consumers to core 1 and producers to core 0.
@@ -215,7 +220,14 @@ fn wait_success(mut child: Child, what: &str) -> anyhow::Result<()> {
     Ok(())
 }
 
-fn bare_run(exe: &Path, opts: &BenchOptions, wait: PeerWait, dir: &Path, name: &str) -> anyhow::Result<Percentiles> {
+fn bare_run(
+    exe: &Path,
+    opts: &BenchOptions,
+    wait: PeerWait,
+    dir: &Path,
+    samples: u64,
+    name: &str,
+) -> anyhow::Result<Percentiles> {
     let topic = format!("bench-bare-{}-{name}", std::process::id());
     let out = dir.join(format!("bare-{name}.json"));
     let sub = command(exe, opts.pin.then_some(1))
@@ -226,7 +238,7 @@ fn bare_run(exe: &Path, opts: &BenchOptions, wait: PeerWait, dir: &Path, name: &
         .context("starting the bare subscriber")?;
     let publisher = command(exe, opts.pin.then_some(0))
         .args(["bench-peer", "--role", "bare-pub", "--topic", &topic, "--wait", wait.name()])
-        .args(["--samples", &opts.samples.to_string(), "--rate", &opts.rate_hz.to_string()])
+        .args(["--samples", &samples.to_string(), "--rate", &opts.rate_hz.to_string()])
         .spawn()
         .context("starting the bare publisher")?;
     wait_success(publisher, "the bare publisher")?;
@@ -278,44 +290,119 @@ fn ratios(pipeline: &Percentiles, bare: &Percentiles) -> (f64, f64) {
     (ratio(pipeline.p50_ns, bare.p50_ns), ratio(pipeline.p99_ns, bare.p99_ns))
 }
 
-/// One side-by-side pair: bare iceoryx2, then the pipeline, in mode `wait`; the pipeline's
-/// `end_to_end` and `compute` (engine update) series.
+/// The paced scenario of `samples` samples (reference and estimate together) at `rate_hz`.
+fn paced_scenario(samples: u64, rate_hz: f64) -> Vec<String> {
+    let duration_s = samples as f64 / SCENARIO_SAMPLES_PER_S;
+    let rate_factor = rate_hz / SCENARIO_SAMPLES_PER_S;
+    ["--scenario", "corridor", "--seed", "1"]
+        .iter()
+        .map(|s| s.to_string())
+        .chain(["--duration".into(), format!("{duration_s}"), "--rate".into(), format!("{rate_factor}")])
+        .collect()
+}
+
+/// The middle value (the mean of the two middle ones for an even count; 0 for none).
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    match v.len() {
+        0 => 0.0,
+        n if n % 2 == 1 => v[n / 2],
+        n => 0.5 * (v[n / 2 - 1] + v[n / 2]),
+    }
+}
+
+/// Each percentile the median of the rounds' (rounded to ns), the counts summed.
+fn median_percentiles(rounds: &[Percentiles]) -> Percentiles {
+    let of = |f: fn(&Percentiles) -> u64| median(rounds.iter().map(|p| f(p) as f64).collect()).round() as u64;
+    Percentiles {
+        p50_ns: of(|p| p.p50_ns),
+        p99_ns: of(|p| p.p99_ns),
+        p999_ns: of(|p| p.p999_ns),
+        count: rounds.iter().map(|p| p.count).sum(),
+    }
+}
+
+/// One side-by-side measurement in mode `wait`: bare iceoryx2 and the pipeline's `end_to_end`
+/// and `compute` (engine update) series, in alternating rounds.
+struct LatencyPair {
+    bare: Percentiles,
+    pipeline: Percentiles,
+    compute: Percentiles,
+    /// Median over the rounds of each round's pipeline / bare ratio: p50, p99.
+    ratio: (f64, f64),
+    /// Each round's (bare p50, pipeline p50), ns.
+    rounds: Vec<(u64, u64)>,
+}
+
 fn latency_pair(
     exe: &Path,
     opts: &BenchOptions,
     wait: PeerWait,
     dir: &Path,
-    paced: &[String],
     name: &str,
-) -> anyhow::Result<(Percentiles, Percentiles, Percentiles)> {
-    let bare = bare_run(exe, opts, wait, dir, name)?;
-    let report = listen_report(exe, opts, wait, dir, paced, name)?;
-    Ok((bare, series(&report, "end_to_end"), series(&report, "compute")))
+) -> anyhow::Result<LatencyPair> {
+    let rounds = u64::from(opts.rounds);
+    let (mut bare, mut pipeline, mut compute, mut ratios_p50, mut ratios_p99) =
+        (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    for r in 0..rounds {
+        // The samples split as evenly as they go, the first rounds taking the remainder.
+        let samples = opts.samples / rounds + u64::from(r < opts.samples % rounds);
+        let round = format!("{name}-{r}");
+        let b = bare_run(exe, opts, wait, dir, samples, &round)?;
+        let report = listen_report(exe, opts, wait, dir, &paced_scenario(samples, opts.rate_hz), &round)?;
+        let p = series(&report, "end_to_end");
+        let (p50, p99) = ratios(&p, &b);
+        ratios_p50.push(p50);
+        ratios_p99.push(p99);
+        bare.push(b);
+        pipeline.push(p);
+        compute.push(series(&report, "compute"));
+    }
+    Ok(LatencyPair {
+        bare: median_percentiles(&bare),
+        pipeline: median_percentiles(&pipeline),
+        compute: median_percentiles(&compute),
+        ratio: (median(ratios_p50), median(ratios_p99)),
+        rounds: bare.iter().zip(&pipeline).map(|(b, p)| (b.p50_ns, p.p50_ns)).collect(),
+    })
 }
 
 fn has_taskset() -> bool {
     Command::new("taskset").arg("--version").stdout(Stdio::null()).status().is_ok_and(|s| s.success())
 }
 
+/// `1.23/1.45 us  …`: each round's bare and pipeline p50.
+fn rounds_text(rounds: &[(u64, u64)]) -> String {
+    let us = |ns: u64| ns as f64 / 1e3;
+    rounds.iter().map(|&(b, p)| format!("{:.2}/{:.2} us", us(b), us(p))).collect::<Vec<_>>().join("  ")
+}
+
+/// `[{"bare_p50_ns", "pipeline_p50_ns", "ratio_p50"}, …]`, one per round.
+fn rounds_json(rounds: &[(u64, u64)]) -> Value {
+    rounds
+        .iter()
+        .map(|&(b, p)| {
+            let ratio = if b == 0 { f64::NAN } else { p as f64 / b as f64 };
+            serde_json::json!({ "bare_p50_ns": b, "pipeline_p50_ns": p, "ratio_p50": ratio })
+        })
+        .collect()
+}
+
 /// Runs the whole benchmark, prints it, and returns the JSON result.
 pub fn run(opts: &BenchOptions) -> anyhow::Result<Value> {
     let exe = std::env::current_exe().context("locating the posegauge executable")?;
+    // At least 100 samples a round: fewer say nothing about a percentile.
+    let opts = &BenchOptions { rounds: opts.rounds.clamp(1, (opts.samples / 100).max(1) as u32), ..opts.clone() };
     if opts.pin && !has_taskset() {
         bail!("--pin needs taskset (util-linux)");
     }
     let dir = std::env::temp_dir().join(format!("posegauge-bench-{}", std::process::id()));
     std::fs::create_dir_all(&dir)?;
-    let duration_s = opts.samples as f64 / SCENARIO_SAMPLES_PER_S;
-    let rate_factor = opts.rate_hz / SCENARIO_SAMPLES_PER_S;
-    let paced: Vec<String> = ["--scenario", "corridor", "--seed", "1"]
-        .iter()
-        .map(|s| s.to_string())
-        .chain(["--duration".into(), format!("{duration_s}"), "--rate".into(), format!("{rate_factor}")])
-        .collect();
     crate::out::outln!(
-        "posegauge bench: {} samples at {} Hz per latency run{}",
+        "posegauge bench: {} samples at {} Hz per latency run in {} alternating bare/pipeline rounds{}",
         opts.samples,
         opts.rate_hz,
+        opts.rounds,
         if opts.pin { ", consumers pinned to core 1, producers to core 0" } else { ", unpinned" }
     )?;
     let mut result = serde_json::json!({});
@@ -323,18 +410,21 @@ pub fn run(opts: &BenchOptions) -> anyhow::Result<Value> {
     let mut spin = None;
     for wait in [PeerWait::Spin, PeerWait::Event] {
         let w = wait.name();
-        let (bare, pipeline, compute) = latency_pair(&exe, opts, wait, &dir, &paced, w)?;
-        let (p50, p99) = ratios(&pipeline, &bare);
-        crate::out::outln!("  {w:<5} bare     {}", bare.text())?;
-        crate::out::outln!("  {w:<5} pipeline {}  ratio p50 {p50:.2}  p99 {p99:.2}", pipeline.text())?;
-        result["bare"][w] = serde_json::to_value(bare)?;
-        result["pipeline"][w] = serde_json::to_value(pipeline)?;
+        let pair = latency_pair(&exe, opts, wait, &dir, w)?;
+        let (p50, p99) = pair.ratio;
+        crate::out::outln!("  {w:<5} bare     {}", pair.bare.text())?;
+        crate::out::outln!("  {w:<5} pipeline {}  ratio p50 {p50:.2}  p99 {p99:.2}", pair.pipeline.text())?;
+        crate::out::outln!("  {w:<5} rounds (bare / pipeline p50): {}", rounds_text(&pair.rounds))?;
+        result["bare"][w] = serde_json::to_value(pair.bare)?;
+        result["pipeline"][w] = serde_json::to_value(pair.pipeline)?;
         result["ratio"][format!("{w}_p50")] = serde_json::json!(p50);
         result["ratio"][format!("{w}_p99")] = serde_json::json!(p99);
-        result["engine"]["update_ns_by_mode"][w] = serde_json::json!({ "p50": compute.p50_ns, "p99": compute.p99_ns });
+        result["rounds"][w] = rounds_json(&pair.rounds);
+        result["engine"]["update_ns_by_mode"][w] =
+            serde_json::json!({ "p50": pair.compute.p50_ns, "p99": pair.compute.p99_ns });
         match wait {
-            PeerWait::Event => engine = compute,
-            PeerWait::Spin => spin = Some((bare, pipeline, compute)),
+            PeerWait::Event => engine = pair.compute,
+            PeerWait::Spin => spin = Some(pair),
         }
     }
     // `update_ns` is the event-driven run's (one sample per wake-up, caches cold after the wait).
@@ -344,11 +434,11 @@ pub fn run(opts: &BenchOptions) -> anyhow::Result<Value> {
         engine.p50_ns,
         engine.p99_ns
     )?;
-    if let Some((_, _, compute)) = spin {
+    if let Some(pair) = &spin {
         crate::out::outln!(
             "  engine update, busy-polling (caches warm): p50 {} ns  p99 {} ns",
-            compute.p50_ns,
-            compute.p99_ns
+            pair.compute.p50_ns,
+            pair.compute.p99_ns
         )?;
     }
     // The best configuration beside the default: busy-polling, pinned.
@@ -357,18 +447,18 @@ pub fn run(opts: &BenchOptions) -> anyhow::Result<Value> {
         (true, true, Some(pair)) => Some(pair),
         (true, false, _) if has_taskset() => {
             let pinned = BenchOptions { pin: true, ..opts.clone() };
-            Some(latency_pair(&exe, &pinned, PeerWait::Spin, &dir, &paced, "spin-best")?)
+            Some(latency_pair(&exe, &pinned, PeerWait::Spin, &dir, "spin-best")?)
         }
         (true, _, _) => {
             crate::out::outln!("  best ({BEST_CONFIG}): not measured, taskset (util-linux) is missing")?;
             None
         }
     };
-    if let Some((bare, pipeline, compute)) = best {
-        let (p50, p99) = ratios(&pipeline, &bare);
+    if let Some(LatencyPair { bare, pipeline, compute, ratio: (p50, p99), rounds }) = best {
         crate::out::outln!("  best ({BEST_CONFIG}):")?;
         crate::out::outln!("  spin  bare     {}", bare.text())?;
         crate::out::outln!("  spin  pipeline {}  ratio p50 {p50:.2}  p99 {p99:.2}", pipeline.text())?;
+        crate::out::outln!("  spin  rounds (bare / pipeline p50): {}", rounds_text(&rounds))?;
         crate::out::outln!("  engine update, best: p50 {} ns  p99 {} ns", compute.p50_ns, compute.p99_ns)?;
         result["best"] = serde_json::json!({
             "config": BEST_CONFIG,
@@ -377,6 +467,7 @@ pub fn run(opts: &BenchOptions) -> anyhow::Result<Value> {
             "bare": bare,
             "pipeline": pipeline,
             "ratio": { "p50": p50, "p99": p99 },
+            "rounds": rounds_json(&rounds),
             "engine": { "update_ns": { "p50": compute.p50_ns, "p99": compute.p99_ns } },
         });
     }

@@ -32,6 +32,17 @@ fn bench_measures_bare_and_pipeline_in_both_modes_and_writes_the_contract_keys()
     for key in ["spin_p50", "spin_p99", "event_p50", "event_p99"] {
         assert!(v["ratio"][key].as_f64().is_some_and(|r| r.is_finite() && r > 0.0), "ratio.{key}");
     }
+    // 300 samples: three rounds of 100 (at least 100 a round), each with both sides' p50.
+    for mode in ["spin", "event"] {
+        let rounds = v["rounds"][mode].as_array().unwrap_or_else(|| panic!("rounds.{mode} in {v}"));
+        assert_eq!(rounds.len(), 3, "rounds.{mode}");
+        for r in rounds {
+            assert!(
+                r["bare_p50_ns"].as_u64().is_some_and(|x| x > 0)
+                    && r["pipeline_p50_ns"].as_u64().is_some_and(|x| x > 0)
+            );
+        }
+    }
     assert!(v["engine"]["update_ns"]["p50"].as_u64().is_some_and(|x| x > 0));
     assert!(v["engine"]["update_ns"]["p99"].as_u64().is_some());
     assert!(v["throughput"]["lossless_poses_per_s"].as_f64().is_some_and(|x| x > 0.0));

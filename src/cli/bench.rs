@@ -11,9 +11,13 @@ use std::process::ExitCode;
 
 #[derive(Args, Debug)]
 pub(crate) struct BenchArgs {
-    /// Samples per latency run.
+    /// Samples per latency run, split among its rounds.
     #[arg(long, value_name = "N", default_value = "20000", value_parser = clap::value_parser!(u64).range(100..=100_000_000))]
     samples: u64,
+    /// Alternating bare/pipeline rounds each latency run's samples are split into (a host whose
+    /// speed drifts then weighs on both sides alike; ratios are the median of the rounds').
+    #[arg(long, value_name = "N", default_value = "4", value_parser = clap::value_parser!(u32).range(1..=100))]
+    rounds: u32,
     /// Sample rate of the latency runs, Hz.
     #[arg(long, value_name = "HZ", default_value = "1000", value_parser = positive_factor)]
     rate: f64,
@@ -49,6 +53,7 @@ pub(crate) struct BenchPeerArgs {
 pub(crate) fn run(args: &BenchArgs) -> Result<ExitCode, Failure> {
     bench::run(&bench::BenchOptions {
         samples: args.samples,
+        rounds: args.rounds,
         rate_hz: args.rate,
         pin: args.pin,
         json: args.json.clone(),
