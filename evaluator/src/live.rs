@@ -191,6 +191,9 @@ const MAX_PASSED_OVER: u32 = posegauge_shared::wire::POSE_BUFFER as u32;
 const SNAPSHOT_PERIOD_NS: i64 = 100_000_000;
 /// Busy-polling reads the clock on one empty pass in this many (and after every sample).
 const IDLE_CLOCK_EVERY: u32 = 64;
+/// The most samples one drain hands the engine before the loop comes back to the tick: a flood
+/// (a lossless `--max` replay) must not hold back status, health and timeouts until it ends.
+const DRAIN_BATCH: u32 = 4096;
 
 fn fmt_opt(v: Option<f64>, digits: usize) -> String {
     v.map_or("-".to_string(), |v| format!("{v:.digits$}"))
@@ -410,7 +413,9 @@ pub fn listen(opts: &ListenOptions) -> Result<ListenOutcome, ListenError> {
         WaitMode::Spin => None,
     };
 
+    // The receive time of the first sample: the run's duration counts from it.
     let mut first_sample_ns: Option<i64> = None;
+    let mut link_polled = false;
     let mut last_activity_ns = monotonic_now_ns();
     let mut next_tick_ns = last_activity_ns;
     let mut last_estimate_stamp_ns = 0;
@@ -427,8 +432,11 @@ pub fn listen(opts: &ListenOptions) -> Result<ListenOutcome, ListenError> {
     // A stream that came across hosts: the bridge import's link measurements (`timing.link`),
     // looked for at the first sample and then once a second until found, the latest kept.
     let mut link = LinkInlet::default();
+    // The last drain stopped at DRAIN_BATCH with samples left: the next pass drains without waiting.
+    let mut pending = false;
     let end_reason = loop {
         match opts.wait {
+            WaitMode::Event if pending => {}
             WaitMode::Event => {
                 let mut woke = [false; 2];
                 let result = waitset.wait_and_process_once_with_timeout(
@@ -467,7 +475,13 @@ pub fn listen(opts: &ListenOptions) -> Result<ListenOutcome, ListenError> {
         // in stamp order, so this hands the engine (nearly) the recorded order however the two
         // buffers filled; draining one buffer first would put one stream up to a buffer ahead.
         let mut received_any = false;
+        let mut drained = 0u32;
+        pending = false;
         loop {
+            if drained == DRAIN_BATCH {
+                pending = true;
+                break;
+            }
             for (i, ((slot, chunk), inlet)) in held.iter_mut().zip(chunks.iter_mut()).zip(inlets.iter()).enumerate() {
                 if slot.is_none() {
                     match inlet.subscriber.receive() {
@@ -475,7 +489,9 @@ pub fn listen(opts: &ListenOptions) -> Result<ListenOutcome, ListenError> {
                             if sample.flags & posegauge_shared::wire::flags::RESET != 0 {
                                 segments[i] += 1;
                             }
-                            *slot = Some((*sample, monotonic_now_ns(), segments[i]));
+                            let received_ns = monotonic_now_ns();
+                            first_sample_ns.get_or_insert(received_ns);
+                            *slot = Some((*sample, received_ns, segments[i]));
                             *chunk = Some(sample);
                         }
                         Ok(None) => {}
@@ -509,6 +525,7 @@ pub fn listen(opts: &ListenOptions) -> Result<ListenOutcome, ListenError> {
             }
             let Some((s, received_ns, _)) = held[k].take() else { break };
             received_any = true;
+            drained += 1;
             let inlet = &mut inlets[k];
             let was_ended = inlet.validator.ended;
             let backwards_before = inlet.validator.rejected.stamp_decreasing;
@@ -587,12 +604,12 @@ pub fn listen(opts: &ListenOptions) -> Result<ListenOutcome, ListenError> {
         }
         let now = monotonic_now_ns();
         if received_any {
-            if first_sample_ns.is_none() {
+            if !link_polled {
                 // A bridge import creates the link service before any of its samples can arrive:
                 // look for it now, once, so that a short run misses none of its snapshots.
                 link.poll(&node, &opts.topic, i64::MAX);
+                link_polled = true;
             }
-            first_sample_ns.get_or_insert(now);
             last_activity_ns = now;
             // The samples ran the health rules; their changes go out now (time alone runs them on the tick).
             publish_health(&mut health, &tx);
