@@ -378,6 +378,11 @@ impl Import<'_> {
         {
             s.counts.invalid += 1;
         }
+        // Until the first clock reply the loop's copy is empty: look again per sample, so that a
+        // flood sent right after the evaluator appeared is measured from that reply on.
+        if topic.offset.is_none() {
+            topic.offset = topic.clock.offset();
+        }
         match (incoming.sent_ns, topic.offset) {
             // The export's send time on this host's clock; a negative latency (within the
             // estimate's error) counts as 0.
