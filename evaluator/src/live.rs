@@ -435,12 +435,6 @@ pub fn listen(opts: &ListenOptions) -> Result<ListenOutcome, ListenError> {
     // The last drain stopped at DRAIN_BATCH with samples left: the next pass drains without waiting.
     let mut pending = false;
     let end_reason = loop {
-        // The streams the drain's first pass receives from. After an event wait, only those whose
-        // listener fired: a producer notifies after each send (or, batching at full speed, both
-        // streams together), so a stream that did not fire holds nothing older than what fired, and
-        // an empty receive there would cost the update a few hundred nanoseconds of cold shared
-        // memory. Every later pass, and a wait that timed out, look at both.
-        let mut receive_from = [true; 2];
         match opts.wait {
             WaitMode::Event if pending => {}
             WaitMode::Event => {
@@ -461,9 +455,6 @@ pub fn listen(opts: &ListenOptions) -> Result<ListenOutcome, ListenError> {
                     if woke {
                         let _ = listener.try_wait(|_| {});
                     }
-                }
-                if woke.contains(&true) {
-                    receive_from = woke;
                 }
                 match result {
                     Ok(WaitSetRunResult::TerminationRequest | WaitSetRunResult::Interrupt) => {
@@ -492,7 +483,7 @@ pub fn listen(opts: &ListenOptions) -> Result<ListenOutcome, ListenError> {
                 break;
             }
             for (i, ((slot, chunk), inlet)) in held.iter_mut().zip(chunks.iter_mut()).zip(inlets.iter()).enumerate() {
-                if slot.is_none() && receive_from[i] {
+                if slot.is_none() {
                     match inlet.subscriber.receive() {
                         Ok(Some(sample)) => {
                             if sample.flags & posegauge_shared::wire::flags::RESET != 0 {
@@ -508,7 +499,6 @@ pub fn listen(opts: &ListenOptions) -> Result<ListenOutcome, ListenError> {
                     }
                 }
             }
-            receive_from = [true; 2];
             // Order by (segment, stamp): after a clock jump back, a reset sample must not overtake
             // the other stream's samples of the old segment. End of stream sorts last.
             let order_key = |s: &PoseSample, segment: u64| {

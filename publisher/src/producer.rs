@@ -62,9 +62,6 @@ pub struct ProducerOptions {
     /// How long [`Producer::finish`] waits for the evaluator to take the end of stream, ns.
     pub linger_ns: i64,
     /// Notify the evaluator every this many samples (1: every sample, the lowest latency).
-    /// Above 1 with both streams sent from one thread, notify both producers together
-    /// ([`Producer::notify`]): a woken evaluator takes the stream that fired before it looks at
-    /// the other, so an older sample left unnotified there would be evaluated one place late.
     pub notify_every: u32,
     /// Catch SIGINT/SIGTERM in the node (`posegauge publish`): waits then return
     /// [`ProducerError::Interrupted`]. Off for a library inside someone else's process, whose

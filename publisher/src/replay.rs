@@ -230,10 +230,8 @@ pub fn replay(
         connect_timeout_ns: opts.connect_timeout_ns,
         await_new_evaluator: opts.await_new_evaluator,
         linger_ns: opts.linger_ns,
-        // Every paced sample is notified; at full speed, one wake-up per batch, both producers
-        // notified together below (the evaluator reads a stream that did not fire only after the
-        // one that did: an unnotified older sample of the other stream would come after it).
-        notify_every: if paced { 1 } else { u32::MAX },
+        // Every paced sample is notified; at full speed, one wake-up per batch.
+        notify_every: if paced { 1 } else { opts.notify_every.max(1) },
         handle_signals: true,
         node_name: "posegauge-publish".into(),
     };
@@ -316,9 +314,6 @@ pub fn replay(
         match item.stream {
             Stream::Reference => report.reference_sent += 1,
             Stream::Estimate => report.estimate_sent += 1,
-        }
-        if !paced && (k + 1) % opts.notify_every.max(1) as usize == 0 {
-            producers.iter_mut().for_each(Producer::notify);
         }
     }
     let end_ns = clock.now_ns();
