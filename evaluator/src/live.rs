@@ -191,9 +191,6 @@ const MAX_PASSED_OVER: u32 = posegauge_shared::wire::POSE_BUFFER as u32;
 const SNAPSHOT_PERIOD_NS: i64 = 100_000_000;
 /// Busy-polling reads the clock on one empty pass in this many (and after every sample).
 const IDLE_CLOCK_EVERY: u32 = 64;
-/// The most samples one drain hands the engine before the loop comes back to the tick: a flood
-/// (a lossless `--max` replay) must not hold back status, health and timeouts until it ends.
-const DRAIN_BATCH: u32 = 4096;
 
 fn fmt_opt(v: Option<f64>, digits: usize) -> String {
     v.map_or("-".to_string(), |v| format!("{v:.digits$}"))
@@ -432,11 +429,8 @@ pub fn listen(opts: &ListenOptions) -> Result<ListenOutcome, ListenError> {
     // A stream that came across hosts: the bridge import's link measurements (`timing.link`),
     // looked for at the first sample and then once a second until found, the latest kept.
     let mut link = LinkInlet::default();
-    // The last drain stopped at DRAIN_BATCH with samples left: the next pass drains without waiting.
-    let mut pending = false;
     let end_reason = loop {
         match opts.wait {
-            WaitMode::Event if pending => {}
             WaitMode::Event => {
                 let mut woke = [false; 2];
                 let result = waitset.wait_and_process_once_with_timeout(
@@ -475,13 +469,7 @@ pub fn listen(opts: &ListenOptions) -> Result<ListenOutcome, ListenError> {
         // in stamp order, so this hands the engine (nearly) the recorded order however the two
         // buffers filled; draining one buffer first would put one stream up to a buffer ahead.
         let mut received_any = false;
-        let mut drained = 0u32;
-        pending = false;
         loop {
-            if drained == DRAIN_BATCH {
-                pending = true;
-                break;
-            }
             for (i, ((slot, chunk), inlet)) in held.iter_mut().zip(chunks.iter_mut()).zip(inlets.iter()).enumerate() {
                 if slot.is_none() {
                     match inlet.subscriber.receive() {
@@ -525,7 +513,6 @@ pub fn listen(opts: &ListenOptions) -> Result<ListenOutcome, ListenError> {
             }
             let Some((s, received_ns, _)) = held[k].take() else { break };
             received_any = true;
-            drained += 1;
             let inlet = &mut inlets[k];
             let was_ended = inlet.validator.ended;
             let backwards_before = inlet.validator.rejected.stamp_decreasing;
