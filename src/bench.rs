@@ -303,12 +303,7 @@ fn paced_scenario(samples: u64, rate_hz: f64) -> Vec<String> {
 
 /// The middle value (the mean of the two middle ones for an even count; 0 for none).
 fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(f64::total_cmp);
-    match v.len() {
-        0 => 0.0,
-        n if n % 2 == 1 => v[n / 2],
-        n => 0.5 * (v[n / 2 - 1] + v[n / 2]),
-    }
+    posegauge_evaluator::stats::median(&mut v).unwrap_or(0.0)
 }
 
 /// Each percentile the median of the rounds' (rounded to ns), the counts summed.
@@ -330,8 +325,8 @@ struct LatencyPair {
     compute: Percentiles,
     /// Median over the rounds of each round's pipeline / bare ratio: p50, p99.
     ratio: (f64, f64),
-    /// Each round's (bare p50, pipeline p50), ns.
-    rounds: Vec<(u64, u64)>,
+    /// Each round's bare p50 and pipeline p50 (ns) and their ratio.
+    rounds: Vec<(u64, u64, f64)>,
 }
 
 fn latency_pair(
@@ -362,8 +357,8 @@ fn latency_pair(
         bare: median_percentiles(&bare),
         pipeline: median_percentiles(&pipeline),
         compute: median_percentiles(&compute),
+        rounds: bare.iter().zip(&pipeline).zip(&ratios_p50).map(|((b, p), &r)| (b.p50_ns, p.p50_ns, r)).collect(),
         ratio: (median(ratios_p50), median(ratios_p99)),
-        rounds: bare.iter().zip(&pipeline).map(|(b, p)| (b.p50_ns, p.p50_ns)).collect(),
     })
 }
 
@@ -372,19 +367,16 @@ fn has_taskset() -> bool {
 }
 
 /// `1.23/1.45 us  …`: each round's bare and pipeline p50.
-fn rounds_text(rounds: &[(u64, u64)]) -> String {
+fn rounds_text(rounds: &[(u64, u64, f64)]) -> String {
     let us = |ns: u64| ns as f64 / 1e3;
-    rounds.iter().map(|&(b, p)| format!("{:.2}/{:.2} us", us(b), us(p))).collect::<Vec<_>>().join("  ")
+    rounds.iter().map(|&(b, p, _)| format!("{:.2}/{:.2} us", us(b), us(p))).collect::<Vec<_>>().join("  ")
 }
 
 /// `[{"bare_p50_ns", "pipeline_p50_ns", "ratio_p50"}, …]`, one per round.
-fn rounds_json(rounds: &[(u64, u64)]) -> Value {
+fn rounds_json(rounds: &[(u64, u64, f64)]) -> Value {
     rounds
         .iter()
-        .map(|&(b, p)| {
-            let ratio = if b == 0 { f64::NAN } else { p as f64 / b as f64 };
-            serde_json::json!({ "bare_p50_ns": b, "pipeline_p50_ns": p, "ratio_p50": ratio })
-        })
+        .map(|&(b, p, ratio)| serde_json::json!({ "bare_p50_ns": b, "pipeline_p50_ns": p, "ratio_p50": ratio }))
         .collect()
 }
 

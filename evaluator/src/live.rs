@@ -8,8 +8,8 @@
 //! after the update time so that they are not on the receive → updated path.
 //! Nothing on it allocates or prints; everything that is not per sample (status line, snapshot
 //! publishing, dead-node cleanup, JSON, the interval log's encoding and writing) happens on the
-//! reporter or log thread or after the stream, fed through bounded crossbeam channels that the hot path never
-//! blocks on.
+//! reporter or log thread or after the stream, fed through bounded crossbeam channels that the
+//! hot path never blocks on.
 //!
 //! Waiting: [`WaitMode::Event`] sleeps on a WaitSet until the producer's event notification (no
 //! CPU while idle); [`WaitMode::Spin`] busy-polls the subscribers for the lowest latency.
